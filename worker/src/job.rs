@@ -1,0 +1,209 @@
+//! What a render job is: image size, sampler and its parameters, path
+//! settings. One plain struct with defaults, built from the CLI by the
+//! binaries, passed by reference and recorded in the EXR header.
+
+use glam::Vec3A;
+
+use crate::integrator::TraceSettings;
+use crate::refine::{Criterion, TreeParams};
+
+/// Which sampler distributes the camera paths over the image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SamplerKind {
+    /// N paths per pixel: stratified k×k when N = k², else independent.
+    Uniform,
+    /// The paper's quadtree with the given homogeneity measure.
+    Tree(Criterion),
+}
+
+impl SamplerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SamplerKind::Uniform => "uniform",
+            SamplerKind::Tree(c) => c.name(),
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "uniform" => SamplerKind::Uniform,
+            "entropy" => SamplerKind::Tree(Criterion::Entropy),
+            "binary-entropy" => SamplerKind::Tree(Criterion::BinaryEntropy),
+            "classic" => SamplerKind::Tree(Criterion::Classic),
+            other => {
+                return Err(format!(
+                    "unknown sampler {other:?}; choose one of uniform, entropy, binary-entropy, classic"
+                ))
+            }
+        })
+    }
+
+    pub fn is_adaptive(self) -> bool {
+        matches!(self, SamplerKind::Tree(_))
+    }
+}
+
+/// How an adaptive sampler's threshold δ is set.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Budget {
+    /// Choose δ so the image averages this many paths per pixel.
+    Spp(u32),
+    /// Use this δ.
+    Threshold(f64),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobSettings {
+    pub width: u32,
+    pub height: u32,
+    pub seed: u64,
+    /// Mitsuba's max_depth: 1 = emitters only, 2 = direct light, −1 = unbounded.
+    pub max_depth: i32,
+    pub background: [f32; 3],
+    pub sampler: SamplerKind,
+    pub budget: Budget,
+    pub tree: TreeParams,
+}
+
+impl Default for JobSettings {
+    fn default() -> Self {
+        Self {
+            width: 256,
+            height: 256,
+            seed: 0,
+            max_depth: -1,
+            background: [0.0; 3],
+            sampler: SamplerKind::Uniform,
+            budget: Budget::Spp(64),
+            tree: TreeParams::default(),
+        }
+    }
+}
+
+/// Largest accepted image side; keeps pixel counts and buffers sane.
+pub const MAX_IMAGE_SIDE: u32 = 65_536;
+/// Largest accepted uniform spp.
+pub const MAX_UNIFORM_SPP: u32 = 1 << 20;
+
+impl JobSettings {
+    /// Every check a user can fail, with the flag to fix in the message.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 {
+            return Err(format!(
+                "image size {}x{} is empty: --width and --height must be at least 1",
+                self.width, self.height
+            ));
+        }
+        if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
+            return Err(format!(
+                "image size {}x{} exceeds the maximum side {MAX_IMAGE_SIDE}",
+                self.width, self.height
+            ));
+        }
+        if self.max_depth == 0 || self.max_depth < -1 {
+            return Err(format!(
+                "--max-depth {} must be -1 (unbounded) or at least 1",
+                self.max_depth
+            ));
+        }
+        if !self.background.iter().all(|c| c.is_finite() && *c >= 0.0) {
+            return Err(format!(
+                "--background {:?} must be three finite non-negative numbers",
+                self.background
+            ));
+        }
+        match (self.sampler, self.budget) {
+            (SamplerKind::Uniform, Budget::Spp(n)) => {
+                if n == 0 || n > MAX_UNIFORM_SPP {
+                    return Err(format!("--spp {n} must lie in [1, {MAX_UNIFORM_SPP}]"));
+                }
+            }
+            (SamplerKind::Uniform, Budget::Threshold(_)) => {
+                return Err(
+                    "--threshold only applies to the adaptive samplers; use --spp with uniform"
+                        .into(),
+                )
+            }
+            (SamplerKind::Tree(_), budget) => {
+                self.tree.validate()?;
+                match budget {
+                    Budget::Spp(n) => {
+                        let (lo, hi) = (self.tree.node_samples as u64, self.tree.max_count());
+                        if (n as u64) < lo || n as u64 > hi {
+                            return Err(format!(
+                                "--spp {n} is outside what the tree can reach with --node-samples {} and --max-level {}: [{lo}, {hi}]",
+                                self.tree.node_samples, self.tree.max_level
+                            ));
+                        }
+                    }
+                    Budget::Threshold(d) => {
+                        if !(d.is_finite() && d >= 0.0) {
+                            return Err(format!("--threshold {d} must be a finite number ≥ 0"));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    pub fn trace_settings(&self) -> TraceSettings {
+        TraceSettings {
+            max_depth: self.max_depth,
+            background: Vec3A::from_array(self.background),
+        }
+    }
+
+    pub fn pixel_count(&self) -> u64 {
+        self.width as u64 * self.height as u64
+    }
+}
+
+/// A rectangle of pixels: the unit of work.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Rect {
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Rect {
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_names_the_flag() {
+        let mut j = JobSettings {
+            width: 0,
+            ..Default::default()
+        };
+        assert!(j.validate().unwrap_err().contains("--width"));
+        j.width = 4;
+        j.budget = Budget::Spp(0);
+        assert!(j.validate().unwrap_err().contains("--spp"));
+        j.sampler = SamplerKind::Tree(Criterion::Entropy);
+        j.budget = Budget::Spp(2);
+        assert!(j.validate().unwrap_err().contains("[4, 1024]"));
+        j.budget = Budget::Threshold(f64::NAN);
+        assert!(j.validate().unwrap_err().contains("--threshold"));
+        j.budget = Budget::Threshold(0.0);
+        j.tree.node_samples = 9;
+        assert!(j.validate().unwrap_err().contains("--node-samples"));
+        j.tree.node_samples = 16;
+        j.tree.alpha = 1.5;
+        assert!(j.validate().unwrap_err().contains("--alpha"));
+        j.tree.alpha = 0.9;
+        j.tree.max_level = 9;
+        assert!(j.validate().unwrap_err().contains("--max-level"));
+        j.tree.max_level = 0;
+        assert!(j.validate().is_ok());
+        assert!(SamplerKind::parse("bogus").unwrap_err().contains("uniform"));
+    }
+}

@@ -1,0 +1,42 @@
+//! # worker: the entropy-tree path tracer
+//!
+//! Implements Rigau, Feixas and Sbert, "Entropy-based adaptive supersampling"
+//! on top of a path tracer with next-event estimation. A render is a set of
+//! tiles; each pixel of a tile is sampled by the job's sampler (uniform, or
+//! the paper's quadtree refined while the Shannon entropy of a node's samples
+//! says it is not homogeneous), and every sample is a camera path traced
+//! through the glTF scene.
+//!
+//! # Layout (the data path, in one direction)
+//!
+//! - [`scene`]: glTF → triangles, materials, emitters, camera; warnings for
+//!   what is not modelled, errors naming what is malformed.
+//! - [`camera`]: (pixel, point in pixel) → ray.
+//! - [`bvh`]: closest-hit and occlusion queries (obvhs CWBVH).
+//! - [`material`], [`light`], [`sampling`]: BSDFs, emitters by power, warps.
+//! - [`integrator`]: one camera path → radiance and first-hit geometry.
+//! - [`rng`]: counter-based random numbers keyed by a sample's name.
+//! - [`refine`]: the quadtree, the homogeneity criteria and the contrast.
+//! - [`job`]: the settings of a render; [`tile`]: one tile → [`TileResult`].
+//! - [`pilot`]: the sparse pilot pass and the choice of δ for a budget.
+
+pub mod bvh;
+pub mod camera;
+pub mod integrator;
+pub mod job;
+pub mod light;
+pub mod material;
+pub mod pilot;
+pub mod refine;
+pub mod rng;
+pub mod sampling;
+pub mod scene;
+pub mod tile;
+
+pub use integrator::{PathSample, PathStats, World};
+pub use job::{Budget, JobSettings, Rect, SamplerKind};
+pub use scene::{Scene, SceneError};
+pub use tile::{render_tile, TileResult, TileTrees};
+
+/// The version recorded in outputs and checked between coordinator and workers.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
