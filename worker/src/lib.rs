@@ -19,6 +19,8 @@
 //! - [`refine`]: the quadtree, the homogeneity criteria and the contrast.
 //! - [`job`]: the settings of a render; [`tile`]: one tile → [`TileResult`].
 //! - [`pilot`]: the sparse pilot pass and the choice of δ for a budget.
+//! - [`work`]: the work items a worker executes (pilot, pass) and the
+//!   [`Renderer`] that keeps tile trees between them.
 
 pub mod bvh;
 pub mod camera;
@@ -32,11 +34,13 @@ pub mod rng;
 pub mod sampling;
 pub mod scene;
 pub mod tile;
+pub mod work;
 
 pub use integrator::{PathSample, PathStats, World};
 pub use job::{Budget, JobSettings, Rect, SamplerKind};
 pub use scene::{Scene, SceneError};
 pub use tile::{render_tile, TileResult, TileTrees};
+pub use work::{PilotPixel, PilotResult, Renderer, Work, WorkItem, WorkOutput};
 
 /// The version recorded in outputs and checked between coordinator and workers.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -11,4 +11,4 @@ mod tests;
 
 pub use contrast::{ContrastParts, ImageMeans};
 pub use criteria::Criterion;
-pub use tree::{PixelTree, PixelValue, SampleRequest, SplitRule, TreeParams};
+pub use tree::{split_thresholds, NodeSummary, PixelTree, PixelValue, SampleRequest, SplitRule, TreeParams};

@@ -151,7 +151,7 @@ fn split_thresholds_predict_counts() {
     };
     let (t, _, _) = build(3, &p, SplitRule::Full);
     let mut th = Vec::new();
-    t.split_thresholds(&p, &means, &mut th);
+    tree::split_thresholds(&t.summary(), &p, &means, &mut th);
     let curve = crate::pilot::DeltaCurve::new(th, 1, &p);
     for delta in [0.0, 0.001, 0.01, 0.05, 0.2, 1.0] {
         let (_, v, _) = build(3, &p, SplitRule::Threshold { delta, means });

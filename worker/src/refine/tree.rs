@@ -100,6 +100,30 @@ struct Node {
     children: u32,
 }
 
+/// A node as the pilot reports it (see [`PixelTree::summary`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeSummary {
+    pub parent: Option<u32>,
+    pub level: u32,
+    pub parts: ContrastParts,
+}
+
+/// For every summarised node, the largest δ below which it is split: min C
+/// over the node and its ancestors (nodes at level L never split; nodes with
+/// C = 0 never split). Appends the positive ones to `out`. With a tree built
+/// under [`SplitRule::Full`], the pixel's count at δ is
+/// ns + 3·ns·#{thresholds > δ}.
+pub fn split_thresholds(nodes: &[NodeSummary], params: &TreeParams, means: &ImageMeans, out: &mut Vec<f64>) {
+    let mut t = vec![0.0f64; nodes.len()];
+    for (i, n) in nodes.iter().enumerate() {
+        let above = n.parent.map(|p| t[p as usize]).unwrap_or(f64::INFINITY);
+        t[i] = if n.level >= params.max_level { 0.0 } else { above.min(n.parts.contrast(means)) };
+        if t[i] > 0.0 {
+            out.push(t[i]);
+        }
+    }
+}
+
 /// Whether a node splits.
 #[derive(Clone, Copy, Debug)]
 pub enum SplitRule {
@@ -300,27 +324,23 @@ impl PixelTree {
         self.nodes[idx].children = first;
     }
 
-    /// For every node that exists, the largest δ below which it is split:
-    /// min C over the node and its ancestors (nodes at level L never split).
-    /// The pixel's count at δ is ns + 3·ns·#{values > δ}, provided the tree
-    /// was built with [`SplitRule::Full`].
-    pub fn split_thresholds(&self, params: &TreeParams, means: &ImageMeans, out: &mut Vec<f64>) {
-        let mut stack = vec![(0usize, f64::INFINITY)];
-        while let Some((idx, above)) = stack.pop() {
-            let n = &self.nodes[idx];
-            if n.level >= params.max_level {
-                continue;
-            }
-            let t = above.min(n.parts.contrast(means));
-            if t > 0.0 {
-                out.push(t);
-            }
+    /// Every node's parent (None for the root), level and contrast parts, in
+    /// build order (parents first): enough to compute split thresholds once
+    /// the image means are known, away from the samples.
+    pub fn summary(&self) -> Vec<NodeSummary> {
+        let mut parent = vec![None; self.nodes.len()];
+        for (i, n) in self.nodes.iter().enumerate() {
             if n.children != 0 {
                 for c in 0..4 {
-                    stack.push((n.children as usize + c, t));
+                    parent[n.children as usize + c] = Some(i as u32);
                 }
             }
         }
+        self.nodes
+            .iter()
+            .zip(parent)
+            .map(|(n, parent)| NodeSummary { parent, level: n.level, parts: n.parts })
+            .collect()
     }
 }
 

@@ -1,0 +1,42 @@
+//! Places tile results into the image. Each pixel is written by exactly one
+//! tile, so the image does not depend on the order tiles arrive in.
+
+use worker::TileResult;
+
+/// The assembled image: linear RGB and per-pixel sample counts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major RGB, row 0 at the top.
+    pub rgb: Vec<[f32; 3]>,
+    pub samples: Vec<u32>,
+}
+
+impl Image {
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        Self { width, height, rgb: vec![[0.0; 3]; n], samples: vec![0; n] }
+    }
+
+    /// Copies a tile's pixels in. The caller has validated the tile's shape.
+    pub fn place(&mut self, tile: &TileResult) {
+        let r = tile.rect;
+        for py in 0..r.height {
+            let src = (py * r.width) as usize;
+            let dst = ((r.y0 + py) * self.width + r.x0) as usize;
+            let n = r.width as usize;
+            self.rgb[dst..dst + n].copy_from_slice(&tile.radiance[src..src + n]);
+            self.samples[dst..dst + n].copy_from_slice(&tile.samples[src..src + n]);
+        }
+    }
+
+    /// Σ samples, summed as integers (exact, order-independent).
+    pub fn total_samples(&self) -> u64 {
+        self.samples.iter().map(|&s| s as u64).sum()
+    }
+
+    pub fn mean_spp(&self) -> f64 {
+        self.total_samples() as f64 / self.samples.len().max(1) as f64
+    }
+}

@@ -1,0 +1,110 @@
+//! Command-line definitions (clap derive). Parsing only; `render` and
+//! `compare` do the work.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(name = "coordinator", version, about = "Entropy-based adaptive supersampling path tracer: render glTF scenes to OpenEXR")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a glTF scene to OpenEXR (R, G, B and a `samples` channel).
+    Render(RenderArgs),
+    /// Print error metrics of image A against reference B (relMSE, RMSE, MAE, mean ratios).
+    Compare(CompareArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
+    /// Scene file: .gltf (data: URIs or .bin beside it) or .glb.
+    pub scene: PathBuf,
+    /// Output EXR [default: <scene stem>.exr in the working directory].
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    #[arg(long, default_value_t = 256)]
+    pub width: u32,
+    #[arg(long, default_value_t = 256)]
+    pub height: u32,
+    /// uniform | entropy (the paper) | binary-entropy | classic.
+    #[arg(long, default_value = "entropy")]
+    pub sampler: String,
+    /// Average camera paths per pixel [default: 64]. For the tree samplers δ is chosen to meet it.
+    #[arg(long, conflicts_with = "threshold")]
+    pub spp: Option<u32>,
+    /// The tree samplers' split threshold δ, set directly instead of --spp.
+    #[arg(long)]
+    pub threshold: Option<f64>,
+    /// Longest path in segments (Mitsuba's max_depth): 1 = emitters only, 2 = direct light; -1 = unbounded with roulette.
+    #[arg(long, default_value_t = -1, allow_negative_numbers = true)]
+    pub max_depth: i32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Render threads (0 = every core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Camera to render: node or camera name, or index in depth-first order [default: the first].
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Radiance of rays that leave the scene, as R,G,B.
+    #[arg(long, default_value = "0,0,0")]
+    pub background: String,
+    /// Also write an sRGB PNG preview beside the EXR.
+    #[arg(long)]
+    pub png: bool,
+    /// Write the sample-density heat map (blue = fewest, red = most) to this PNG.
+    #[arg(long)]
+    pub heatmap: Option<PathBuf>,
+    /// L, the deepest quadtree level (tree samplers; at most 8).
+    #[arg(long, default_value_t = 4)]
+    pub max_level: u32,
+    /// ns, samples per node: the square of an even number (4, 16, 36, …).
+    #[arg(long, default_value_t = 4)]
+    pub node_samples: u32,
+    /// α, the weight of colour against geometry in a node's contrast.
+    #[arg(long, default_value_t = 0.9)]
+    pub alpha: f64,
+    /// Tile side in pixels.
+    #[arg(long, default_value_t = 32)]
+    pub tile_size: u32,
+    /// Write the run's figures as JSON.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// No progress bar or progress lines.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct CompareArgs {
+    /// Image under test.
+    pub a: PathBuf,
+    /// Reference image (same size).
+    pub b: PathBuf,
+    /// Exit with status 1 if relMSE exceeds this.
+    #[arg(long)]
+    pub max_relmse: Option<f64>,
+}
+
+/// Parses "R,G,B" into three finite non-negative numbers.
+pub fn parse_rgb(s: &str) -> Result<[f32; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let bad = || format!("--background {s:?} must be three comma-separated non-negative numbers, e.g. 0.1,0.1,0.1");
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut out = [0.0f32; 3];
+    for (o, p) in out.iter_mut().zip(parts) {
+        let v: f32 = p.parse().map_err(|_| bad())?;
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(bad());
+        }
+        *o = v;
+    }
+    Ok(out)
+}

@@ -1,0 +1,163 @@
+//! Drives one job through its phases over an [`Executor`]: the uniform
+//! sampler in one pass; the tree samplers as pilot, then passes at δ until
+//! the budget is met. Which machine renders a work item is the executor's
+//! business; the engine only sees items go out and results come back, and
+//! it folds them in tile order, so the image never depends on who rendered
+//! what or when.
+
+use std::time::{Duration, Instant};
+
+use worker::pilot::{image_means, DeltaCurve};
+use worker::refine::{split_thresholds, ImageMeans, PixelValue};
+use worker::{Budget, JobSettings, PathStats, Rect, Work, WorkItem, WorkOutput};
+
+use crate::assemble::Image;
+use crate::budget::DeltaSearch;
+
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error("{0}")]
+    Executor(String),
+    #[error("work item for tile {tile} came back as the wrong kind of result")]
+    WrongOutput { tile: u32 },
+    #[error("interrupted")]
+    Interrupted,
+}
+
+/// Runs work items somewhere and returns their outputs in item order.
+pub trait Executor {
+    fn run(&mut self, phase: &str, items: Vec<WorkItem>) -> Result<Vec<WorkOutput>, EngineError>;
+}
+
+/// One pass of the δ search: the threshold and the average it achieved.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PassRecord {
+    pub delta: f64,
+    pub spp: f64,
+    pub traced: u64,
+}
+
+#[derive(Clone, Debug)]
+pub struct RenderOutcome {
+    pub image: Image,
+    /// The δ of the final pass (tree samplers).
+    pub delta: Option<f64>,
+    pub means: Option<ImageMeans>,
+    pub passes: Vec<PassRecord>,
+    /// Paths traced in all, and by the pilot.
+    pub traced: u64,
+    pub pilot_traced: u64,
+    pub pilot_pixels: usize,
+    pub stats: PathStats,
+    pub work_items: u64,
+    pub elapsed: Duration,
+}
+
+impl RenderOutcome {
+    /// Paths traced that the final image does not use.
+    pub fn wasted(&self) -> u64 {
+        self.traced.saturating_sub(self.image.total_samples())
+    }
+}
+
+pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) -> Result<RenderOutcome, EngineError> {
+    let start = Instant::now();
+    let items = |work: Work| -> Vec<WorkItem> {
+        tiles.iter().enumerate().map(|(i, &rect)| WorkItem { tile: i as u32, rect, work }).collect()
+    };
+    let mut stats = PathStats::default();
+    let mut traced = 0u64;
+    let mut work_items = 0u64;
+    let mut image = Image::new(job.width, job.height);
+    let fold = |outputs: Vec<WorkOutput>, image: &mut Image, stats: &mut PathStats, traced: &mut u64| -> Result<u64, EngineError> {
+        let mut t = 0;
+        for o in outputs {
+            match o {
+                WorkOutput::Tile(r) => {
+                    image.place(&r);
+                    stats.add(&r.stats);
+                    t += r.traced;
+                }
+                WorkOutput::Pilot(p) => return Err(EngineError::WrongOutput { tile: p.tile }),
+            }
+        }
+        *traced += t;
+        Ok(t)
+    };
+
+    if !job.sampler.is_adaptive() {
+        let out = exec.run("render", items(Work::Uniform))?;
+        work_items += tiles.len() as u64;
+        fold(out, &mut image, &mut stats, &mut traced)?;
+        return Ok(RenderOutcome {
+            image,
+            delta: None,
+            means: None,
+            passes: Vec::new(),
+            traced,
+            pilot_traced: 0,
+            pilot_pixels: 0,
+            stats,
+            work_items,
+            elapsed: start.elapsed(),
+        });
+    }
+
+    // pilot: the fixed subset of pixels, refined fully
+    let pilot_out = exec.run("pilot", items(Work::Pilot))?;
+    work_items += tiles.len() as u64;
+    let mut values = Vec::new();
+    let mut summaries = Vec::new();
+    let mut pilot_traced = 0;
+    for o in pilot_out {
+        let WorkOutput::Pilot(p) = o else {
+            return Err(EngineError::WrongOutput { tile: u32::MAX });
+        };
+        pilot_traced += p.traced;
+        stats.add(&p.stats);
+        for px in p.pixels {
+            values.push(PixelValue { colour: px.colour, g: px.g, count: px.count });
+            summaries.push(px.nodes);
+        }
+    }
+    traced += pilot_traced;
+    let means = image_means(&values);
+    let mut thresholds = Vec::new();
+    for s in &summaries {
+        split_thresholds(s, &job.tree, &means, &mut thresholds);
+    }
+    let curve = DeltaCurve::new(thresholds, values.len() as u64, &job.tree);
+
+    let mut passes = Vec::new();
+    let (mut delta, mut search) = match job.budget {
+        Budget::Threshold(d) => (d, None),
+        Budget::Spp(n) => {
+            let s = DeltaSearch::new(curve, n as f64, job.tree.node_samples);
+            (s.first(), Some(s))
+        }
+    };
+    loop {
+        let out = exec.run("pass", items(Work::Pass { delta, means }))?;
+        work_items += tiles.len() as u64;
+        let t = fold(out, &mut image, &mut stats, &mut traced)?;
+        let spp = image.mean_spp();
+        passes.push(PassRecord { delta, spp, traced: t });
+        tracing::info!(pass = passes.len(), delta, spp, "tree pass done");
+        match search.as_mut().and_then(|s| s.next(delta, spp)) {
+            Some(next) => delta = next,
+            None => break,
+        }
+    }
+    Ok(RenderOutcome {
+        image,
+        delta: Some(delta),
+        means: Some(means),
+        passes,
+        traced,
+        pilot_traced,
+        pilot_pixels: values.len(),
+        stats,
+        work_items,
+        elapsed: start.elapsed(),
+    })
+}

@@ -1,0 +1,19 @@
+//! # coordinator: tiles, passes, assembly and output
+//!
+//! Cuts the image into tiles ([`tiling`]), drives a job through its phases
+//! ([`engine`]: pilot and δ passes for the tree samplers, with the budget
+//! search in [`budget`]), places results ([`assemble`]) and writes the EXR
+//! ([`output`]), previews and heat maps ([`preview`]). [`render`] is the
+//! `render` command end to end; [`local`] renders work items in-process.
+
+pub mod assemble;
+pub mod budget;
+pub mod cli;
+pub mod engine;
+pub mod local;
+pub mod metrics;
+pub mod output;
+pub mod preview;
+pub mod progress;
+pub mod render;
+pub mod tiling;

@@ -1,0 +1,103 @@
+//! OpenEXR output: float32 R, G, B and the per-pixel `samples` count, with
+//! the render's settings as header attributes. Written to a temporary file
+//! beside the target and renamed, so a reader never sees half a file.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use exr::prelude::{
+    read_first_flat_layer_from_file, AnyChannel, AnyChannels, AttributeValue, Blocks, Compression, Encoding, FlatSamples,
+    Layer, LayerAttributes, LineOrder, Text, WritableImage,
+};
+
+use crate::assemble::Image;
+
+/// A header attribute value.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Attr {
+    Text(String),
+    F64(f64),
+    I32(i32),
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("cannot write {path}: {message}")]
+    Write { path: String, message: String },
+    #[error("cannot read {path}: {message}")]
+    Read { path: String, message: String },
+}
+
+/// Writes `path` atomically (temporary file + rename).
+pub fn write_exr(path: &Path, image: &Image, attributes: &BTreeMap<String, Attr>) -> Result<(), OutputError> {
+    let err = |message: String| OutputError::Write { path: path.display().to_string(), message };
+    let size = (image.width as usize, image.height as usize);
+    let channel = |name: &str, f: &dyn Fn(usize) -> f32| {
+        AnyChannel::new(name, FlatSamples::F32((0..image.rgb.len()).map(f).collect()))
+    };
+    // No NaN or Inf reaches the file: the integrator guarantees it and this
+    // is the last line of defence.
+    let finite = |v: f32| if v.is_finite() { v.max(0.0) } else { 0.0 };
+    let channels = AnyChannels::sort(smallvec::smallvec![
+        channel("R", &|i| finite(image.rgb[i][0])),
+        channel("G", &|i| finite(image.rgb[i][1])),
+        channel("B", &|i| finite(image.rgb[i][2])),
+        channel("samples", &|i| image.samples[i] as f32),
+    ]);
+    let mut layer_attributes = LayerAttributes::default();
+    for (k, v) in attributes {
+        let value = match v {
+            Attr::Text(s) => AttributeValue::Text(Text::new_or_none(s).unwrap_or_else(|| Text::from("?"))),
+            Attr::F64(x) => AttributeValue::F64(*x),
+            Attr::I32(x) => AttributeValue::I32(*x),
+        };
+        if let Some(key) = Text::new_or_none(k) {
+            layer_attributes.other.insert(key, value);
+        }
+    }
+    let encoding = Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let layer = Layer::new(size, layer_attributes, encoding, channels);
+    let tmp = temp_path(path);
+    exr::image::Image::from_layer(layer).write().to_file(&tmp).map_err(|e| err(e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(e.to_string())
+    })
+}
+
+/// `dir/.name.tmp-<pid>`: same directory, so the rename is atomic.
+pub fn temp_path(path: &Path) -> std::path::PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "out".into());
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Reads an EXR's R, G, B (and `samples`, if present) — for `compare` and tests.
+pub fn read_exr(path: &Path) -> Result<(Image, BTreeMap<String, String>), OutputError> {
+    let err = |message: String| OutputError::Read { path: path.display().to_string(), message };
+    let img = read_first_flat_layer_from_file(path).map_err(|e| err(e.to_string()))?;
+    let layer = &img.layer_data;
+    let (w, h) = (layer.size.width(), layer.size.height());
+    let find = |name: &str| layer.channel_data.list.iter().find(|c| c.name.to_string() == name);
+    let get = |name: &str| -> Result<Vec<f32>, OutputError> {
+        let c = find(name).ok_or_else(|| err(format!("no channel {name}")))?;
+        Ok(c.sample_data.values_as_f32().collect())
+    };
+    let (r, g, b) = (get("R")?, get("G")?, get("B")?);
+    let samples = match find("samples") {
+        Some(c) => c.sample_data.values_as_f32().map(|v| v as u32).collect(),
+        None => vec![0; w * h],
+    };
+    let mut attrs = BTreeMap::new();
+    for (k, v) in &layer.attributes.other {
+        let s = match v {
+            AttributeValue::Text(t) => t.to_string(),
+            AttributeValue::F64(x) => x.to_string(),
+            AttributeValue::F32(x) => x.to_string(),
+            AttributeValue::I32(x) => x.to_string(),
+            other => format!("{other:?}"),
+        };
+        attrs.insert(k.to_string(), s);
+    }
+    let rgb = (0..w * h).map(|i| [r[i], g[i], b[i]]).collect();
+    Ok((Image { width: w as u32, height: h as u32, rgb, samples }, attrs))
+}

@@ -1,0 +1,131 @@
+//! Units of work a worker executes, and the renderer that executes them.
+//!
+//! A job is rendered as tiles. The uniform sampler needs one pass. The tree
+//! samplers need a pilot (the pilot pixels inside each tile, refined fully)
+//! and then one or more passes at a threshold δ chosen by the coordinator.
+//! The renderer keeps each tile's trees between those steps, so a later pass
+//! only traces the nodes the earlier ones did not build; a tile rendered on a
+//! machine without that cache gives the same bits, at more cost.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use crate::integrator::{PathStats, World};
+use crate::job::{JobSettings, Rect};
+use crate::pilot::pilot_pixels;
+use crate::refine::{ImageMeans, NodeSummary, SplitRule};
+use crate::tile::{render_tile, tree_pixel, TileResult, TileTrees};
+
+/// What to do with a tile.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Work {
+    /// Render the tile with the job's non-adaptive sampler.
+    Uniform,
+    /// Refine the tile's pilot pixels fully and summarise their trees.
+    Pilot,
+    /// Render every pixel of the tile with threshold δ under the image means.
+    Pass { delta: f64, means: ImageMeans },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorkItem {
+    pub tile: u32,
+    pub rect: Rect,
+    pub work: Work,
+}
+
+/// One pilot pixel: its fully refined value and its tree's summary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PilotPixel {
+    pub x: u32,
+    pub y: u32,
+    pub colour: [f64; 3],
+    pub g: f64,
+    pub count: u32,
+    pub nodes: Vec<NodeSummary>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PilotResult {
+    pub tile: u32,
+    pub pixels: Vec<PilotPixel>,
+    pub traced: u64,
+    pub stats: PathStats,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum WorkOutput {
+    Tile(TileResult),
+    Pilot(PilotResult),
+}
+
+/// Renders work items of one job; safe to share between threads.
+pub struct Renderer {
+    pub world: Arc<World>,
+    pub job: JobSettings,
+    pilot: Vec<(u32, u32)>,
+    caches: Mutex<HashMap<u32, TileTrees>>,
+}
+
+impl Renderer {
+    pub fn new(world: Arc<World>, job: JobSettings) -> Self {
+        let pilot = pilot_pixels(job.width, job.height);
+        Self { world, job, pilot, caches: Mutex::new(HashMap::new()) }
+    }
+
+    /// The pilot pixels of the job (a fixed function of the image size).
+    pub fn pilot_pixels(&self) -> &[(u32, u32)] {
+        &self.pilot
+    }
+
+    fn take_cache(&self, tile: u32) -> TileTrees {
+        self.caches.lock().map(|mut c| c.remove(&tile).unwrap_or_default()).unwrap_or_default()
+    }
+
+    fn put_cache(&self, tile: u32, trees: TileTrees) {
+        if let Ok(mut c) = self.caches.lock() {
+            c.insert(tile, trees);
+        }
+    }
+
+    /// Drops every cached tree (e.g. once the job is done).
+    pub fn clear_caches(&self) {
+        if let Ok(mut c) = self.caches.lock() {
+            c.clear();
+        }
+    }
+
+    pub fn run(&self, item: &WorkItem) -> WorkOutput {
+        let rect = item.rect;
+        match item.work {
+            Work::Uniform => WorkOutput::Tile(render_tile(&self.world, &self.job, rect, None, &mut TileTrees::default())),
+            Work::Pass { delta, means } => {
+                let mut cache = self.take_cache(item.tile);
+                let r = render_tile(&self.world, &self.job, rect, Some(SplitRule::Threshold { delta, means }), &mut cache);
+                self.put_cache(item.tile, cache);
+                WorkOutput::Tile(r)
+            }
+            Work::Pilot => {
+                let mut cache = self.take_cache(item.tile);
+                if cache.trees.len() != rect.pixels() {
+                    cache.trees = vec![None; rect.pixels()];
+                }
+                let before = cache.traced();
+                let mut stats = PathStats::default();
+                let mut pixels = Vec::new();
+                for &(x, y) in &self.pilot {
+                    if x < rect.x0 || y < rect.y0 || x >= rect.x0 + rect.width || y >= rect.y0 + rect.height {
+                        continue;
+                    }
+                    let slot = &mut cache.trees[((y - rect.y0) * rect.width + (x - rect.x0)) as usize];
+                    let v = tree_pixel(&self.world, &self.job, &self.job.tree, slot, x, y, SplitRule::Full, &mut stats);
+                    let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
+                    pixels.push(PilotPixel { x, y, colour: v.colour, g: v.g, count: v.count, nodes });
+                }
+                let traced = cache.traced() - before;
+                self.put_cache(item.tile, cache);
+                WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats })
+            }
+        }
+    }
+}
