@@ -65,7 +65,13 @@ impl DeltaSearch {
             proposal = match (self.over, self.under) {
                 (Some(o), Some(u)) if o > 0.0 => (o * u).sqrt(),
                 (Some(o), Some(u)) => 0.5 * (o + u),
-                (Some(o), None) => if o > 0.0 { o * 4.0 } else { f64::MIN_POSITIVE },
+                (Some(o), None) => {
+                    if o > 0.0 {
+                        o * 4.0
+                    } else {
+                        f64::MIN_POSITIVE
+                    }
+                }
                 (None, Some(u)) => u * 0.25,
                 (None, None) => return None,
             };

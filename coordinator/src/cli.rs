@@ -6,7 +6,11 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 #[derive(Parser, Debug)]
-#[command(name = "coordinator", version, about = "Entropy-based adaptive supersampling path tracer: render glTF scenes to OpenEXR")]
+#[command(
+    name = "coordinator",
+    version,
+    about = "Entropy-based adaptive supersampling path tracer: render glTF scenes to OpenEXR"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -38,7 +42,7 @@ pub struct RenderArgs {
     #[arg(long, conflicts_with = "threshold")]
     pub spp: Option<u32>,
     /// The tree samplers' split threshold δ, set directly instead of --spp.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub threshold: Option<f64>,
     /// Longest path in segments (Mitsuba's max_depth): 1 = emitters only, 2 = direct light; -1 = unbounded with roulette.
     #[arg(long, default_value_t = -1, allow_negative_numbers = true)]
@@ -67,7 +71,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 4)]
     pub node_samples: u32,
     /// α, the weight of colour against geometry in a node's contrast.
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
     pub alpha: f64,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]

@@ -69,7 +69,11 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
     let mut traced = 0u64;
     let mut work_items = 0u64;
     let mut image = Image::new(job.width, job.height);
-    let fold = |outputs: Vec<WorkOutput>, image: &mut Image, stats: &mut PathStats, traced: &mut u64| -> Result<u64, EngineError> {
+    let fold = |outputs: Vec<WorkOutput>,
+                image: &mut Image,
+                stats: &mut PathStats,
+                traced: &mut u64|
+     -> Result<u64, EngineError> {
         let mut t = 0;
         for o in outputs {
             match o {
@@ -106,8 +110,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
     // pilot: the fixed subset of pixels, refined fully
     let pilot_out = exec.run("pilot", items(Work::Pilot))?;
     work_items += tiles.len() as u64;
-    let mut values = Vec::new();
-    let mut summaries = Vec::new();
+    let mut pilot_pixels = Vec::new();
     let mut pilot_traced = 0;
     for o in pilot_out {
         let WorkOutput::Pilot(p) = o else {
@@ -115,11 +118,14 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         };
         pilot_traced += p.traced;
         stats.add(&p.stats);
-        for px in p.pixels {
-            values.push(PixelValue { colour: px.colour, g: px.g, count: px.count });
-            summaries.push(px.nodes);
-        }
+        pilot_pixels.extend(p.pixels);
     }
+    // image order, not tile order: m and m_g are sums whose rounding must
+    // not depend on how the image was cut
+    pilot_pixels.sort_by_key(|p| (p.y, p.x));
+    let values: Vec<PixelValue> =
+        pilot_pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
+    let summaries: Vec<_> = pilot_pixels.into_iter().map(|p| p.nodes).collect();
     traced += pilot_traced;
     let means = image_means(&values);
     let mut thresholds = Vec::new();

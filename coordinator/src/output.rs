@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use exr::prelude::{
-    read_first_flat_layer_from_file, AnyChannel, AnyChannels, AttributeValue, Blocks, Compression, Encoding, FlatSamples,
-    Layer, LayerAttributes, LineOrder, Text, WritableImage,
+    read_first_flat_layer_from_file, AnyChannel, AnyChannels, AttributeValue, Blocks, Compression, Encoding,
+    FlatSamples, Layer, LayerAttributes, LineOrder, Text, WritableImage,
 };
 
 use crate::assemble::Image;
@@ -55,7 +55,8 @@ pub fn write_exr(path: &Path, image: &Image, attributes: &BTreeMap<String, Attr>
             layer_attributes.other.insert(key, value);
         }
     }
-    let encoding = Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
+    let encoding =
+        Encoding { compression: Compression::ZIP16, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing };
     let layer = Layer::new(size, layer_attributes, encoding, channels);
     let tmp = temp_path(path);
     exr::image::Image::from_layer(layer).write().to_file(&tmp).map_err(|e| err(e.to_string()))?;

@@ -71,7 +71,10 @@ pub fn write_heatmap(path: &Path, image: &Image, lo: u32, hi: u32) -> Result<(),
     }
     let text = [
         ("Description", "sample-density heat map: blue = fewest, red = most samples per pixel".to_string()),
-        ("Scale", format!("logarithmic; blue = {lo}, red = {hi} samples; bottom rows: colour bar, left = {lo}, right = {hi}")),
+        (
+            "Scale",
+            format!("logarithmic; blue = {lo}, red = {hi} samples; bottom rows: colour bar, left = {lo}, right = {hi}"),
+        ),
     ];
     write_png(path, w, h + bar, &data, &text)
 }
@@ -85,7 +88,7 @@ mod tests {
         assert_eq!(srgb8(0.0), 0);
         assert_eq!(srgb8(1.0), 255);
         assert_eq!(srgb8(f32::NAN), 0);
-        assert_eq!(srgb8(0.214), 128); // mid-grey
+        assert_eq!(srgb8(0.5), 188); // 1.055·0.5^(1/2.4) − 0.055 = 0.7354
     }
 
     #[test]

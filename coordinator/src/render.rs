@@ -91,7 +91,12 @@ pub fn hex(bytes: &[u8]) -> String {
 }
 
 /// Header attributes of the EXR (DESIGN §7).
-pub fn exr_attributes(job: &JobSettings, scene: &Path, digest: &str, outcome: &RenderOutcome) -> BTreeMap<String, Attr> {
+pub fn exr_attributes(
+    job: &JobSettings,
+    scene: &Path,
+    digest: &str,
+    outcome: &RenderOutcome,
+) -> BTreeMap<String, Attr> {
     let mut a = BTreeMap::new();
     let t = |s: &str| Attr::Text(s.to_string());
     a.insert("renderer".into(), t(&format!("entropy-tree coordinator {}", worker::VERSION)));
@@ -204,7 +209,12 @@ pub fn summary_line(r: &Report) -> String {
 }
 
 /// Writes the EXR and whatever else was asked for; returns the report.
-pub fn write_outputs(args: &RenderArgs, job: &JobSettings, digest: &str, outcome: &RenderOutcome) -> anyhow::Result<Report> {
+pub fn write_outputs(
+    args: &RenderArgs,
+    job: &JobSettings,
+    digest: &str,
+    outcome: &RenderOutcome,
+) -> anyhow::Result<Report> {
     let out = output_path(args);
     write_exr(&out, &outcome.image, &exr_attributes(job, &args.scene, digest, outcome))?;
     if args.png {

@@ -32,14 +32,7 @@ pub struct Bvh {
 
 impl Bvh {
     pub fn build(triangles: &[Triangle]) -> Self {
-        let input: Vec<BvhTriangle> = triangles
-            .iter()
-            .map(|t| BvhTriangle {
-                v0: t.v0,
-                v1: t.v1,
-                v2: t.v2,
-            })
-            .collect();
+        let input: Vec<BvhTriangle> = triangles.iter().map(|t| BvhTriangle { v0: t.v0, v1: t.v1, v2: t.v2 }).collect();
         let mut build_time = std::time::Duration::ZERO;
         let cwbvh = build_cwbvh_from_tris(&input, BvhBuildParams::medium_build(), &mut build_time);
         let original: Vec<u32> = cwbvh.primitive_indices.clone();
@@ -50,11 +43,7 @@ impl Bvh {
                 RtTriangle::new(t.v0, t.v1, t.v2)
             })
             .collect();
-        Self {
-            cwbvh,
-            tris,
-            original,
-        }
+        Self { cwbvh, tris, original }
     }
 
     /// Closest hit with t in [tmin, tmax].
@@ -63,14 +52,8 @@ impl Bvh {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let mut hit = RayHit::none();
         let tris = &self.tris;
-        if self
-            .cwbvh
-            .ray_traverse(ray, &mut hit, |r, id| tris[id].intersect(r))
-        {
-            Some(Hit {
-                t: hit.t,
-                triangle: self.original[hit.primitive_id as usize],
-            })
+        if self.cwbvh.ray_traverse(ray, &mut hit, |r, id| tris[id].intersect(r)) {
+            Some(Hit { t: hit.t, triangle: self.original[hit.primitive_id as usize] })
         } else {
             None
         }
@@ -81,9 +64,7 @@ impl Bvh {
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let tris = &self.tris;
-        !self
-            .cwbvh
-            .ray_traverse_miss(ray, |r, id| tris[id].intersect(r))
+        !self.cwbvh.ray_traverse_miss(ray, |r, id| tris[id].intersect(r))
     }
 }
 
@@ -94,18 +75,8 @@ mod tests {
     fn quad(z: f32) -> Vec<Triangle> {
         let v = |x, y| Vec3A::new(x, y, z);
         vec![
-            Triangle {
-                v0: v(-1.0, -1.0),
-                v1: v(1.0, -1.0),
-                v2: v(1.0, 1.0),
-                material: 0,
-            },
-            Triangle {
-                v0: v(-1.0, -1.0),
-                v1: v(1.0, 1.0),
-                v2: v(-1.0, 1.0),
-                material: 0,
-            },
+            Triangle { v0: v(-1.0, -1.0), v1: v(1.0, -1.0), v2: v(1.0, 1.0), material: 0 },
+            Triangle { v0: v(-1.0, -1.0), v1: v(1.0, 1.0), v2: v(-1.0, 1.0), material: 0 },
         ]
     }
 
@@ -117,20 +88,14 @@ mod tests {
             t
         }));
         let bvh = Bvh::build(&tris);
-        let h = bvh
-            .intersect(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, f32::INFINITY)
-            .unwrap();
+        let h = bvh.intersect(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, f32::INFINITY).unwrap();
         assert!((h.t - 2.0).abs() < 1e-6);
         assert_eq!(tris[h.triangle as usize].material, 0);
         // from behind the first quad, the second is hit
-        let h = bvh
-            .intersect(Vec3A::new(0.1, 0.2, -3.0), Vec3A::NEG_Z, 0.0, f32::INFINITY)
-            .unwrap();
+        let h = bvh.intersect(Vec3A::new(0.1, 0.2, -3.0), Vec3A::NEG_Z, 0.0, f32::INFINITY).unwrap();
         assert_eq!(tris[h.triangle as usize].material, 1);
         assert!(bvh.occluded(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, 10.0));
         assert!(!bvh.occluded(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, 1.5));
-        assert!(bvh
-            .intersect(Vec3A::ZERO, Vec3A::Z, 0.0, f32::INFINITY)
-            .is_none());
+        assert!(bvh.intersect(Vec3A::ZERO, Vec3A::Z, 0.0, f32::INFINITY).is_none());
     }
 }

@@ -51,9 +51,7 @@ impl Camera {
         let right = forward.cross(up);
         let v = |d: DVec3| Vec3A::new(d.x as f32, d.y as f32, d.z as f32);
         if !(znear.is_finite() && znear >= 0.0) {
-            return Err(format!(
-                "znear {znear} must be a finite non-negative distance"
-            ));
+            return Err(format!("znear {znear} must be a finite non-negative distance"));
         }
         let zfar = zfar.unwrap_or(f32::INFINITY);
         if !(zfar > znear) {
@@ -85,12 +83,7 @@ impl Camera {
         let len = d.length();
         // `d` has unit depth along the view axis, so a clip plane at depth z
         // lies at distance z·|d| along the normalised ray.
-        Ray {
-            origin: self.origin,
-            dir: d / len,
-            tmin: self.znear * len,
-            tmax: self.zfar * len,
-        }
+        Ray { origin: self.origin, dir: d / len, tmin: self.znear * len, tmax: self.zfar * len }
     }
 }
 
@@ -99,14 +92,7 @@ mod tests {
     use super::*;
 
     fn cam() -> Camera {
-        Camera::from_world(
-            DMat4::IDENTITY,
-            std::f32::consts::FRAC_PI_2,
-            0.0,
-            None,
-            None,
-        )
-        .unwrap()
+        Camera::from_world(DMat4::IDENTITY, std::f32::consts::FRAC_PI_2, 0.0, None, None).unwrap()
     }
 
     #[test]

@@ -15,9 +15,7 @@ use crate::camera::Ray;
 use crate::light::Lights;
 use crate::material::{reflect, BsdfKind};
 use crate::rng::SampleRng;
-use crate::sampling::{
-    cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere,
-};
+use crate::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
 use crate::scene::Scene;
 
 /// Paths never have more segments than this, whatever `max_depth` says.
@@ -44,26 +42,10 @@ impl World {
     pub fn new(scene: Scene) -> Self {
         let bvh = Bvh::build(&scene.triangles);
         let lights = Lights::new(&scene);
-        let normals = scene
-            .triangles
-            .iter()
-            .map(|t| t.cross().normalize())
-            .collect();
+        let normals = scene.triangles.iter().map(|t| t.cross().normalize()).collect();
         let diag = scene.diagonal().max(f32::MIN_POSITIVE);
-        let extent = scene
-            .bounds_min
-            .abs()
-            .max(scene.bounds_max.abs())
-            .max_element()
-            .max(diag);
-        Self {
-            min_distance: 1e-6 * diag,
-            ray_epsilon: 1e-5 * extent,
-            scene,
-            bvh,
-            lights,
-            normals,
-        }
+        let extent = scene.bounds_min.abs().max(scene.bounds_max.abs()).max_element().max(diag);
+        Self { min_distance: 1e-6 * diag, ray_epsilon: 1e-5 * extent, scene, bvh, lights, normals }
     }
 }
 
@@ -112,11 +94,8 @@ pub fn trace_path(
     rng: &mut SampleRng,
     stats: &mut PathStats,
 ) -> PathSample {
-    let max_segments = if settings.max_depth < 0 {
-        HARD_MAX_DEPTH
-    } else {
-        (settings.max_depth as u32).min(HARD_MAX_DEPTH)
-    };
+    let max_segments =
+        if settings.max_depth < 0 { HARD_MAX_DEPTH } else { (settings.max_depth as u32).min(HARD_MAX_DEPTH) };
     let roulette = settings.max_depth < 0;
     let mut radiance = Vec3A::ZERO;
     let mut beta = Vec3A::ONE;
@@ -135,8 +114,7 @@ pub fn trace_path(
             break;
         };
         let n = world.normals[hit.triangle as usize];
-        let material =
-            &world.scene.materials[world.scene.triangles[hit.triangle as usize].material as usize];
+        let material = &world.scene.materials[world.scene.triangles[hit.triangle as usize].material as usize];
         let cos_front = -ray.dir.dot(n);
         if segments == 1 {
             let d = hit.t.max(world.min_distance);
@@ -148,9 +126,7 @@ pub fn trace_path(
         if cos_front > 0.0 && material.is_emissive() {
             let w = match prev_bsdf_pdf {
                 None => 1.0,
-                Some(bsdf_pdf) => {
-                    power_heuristic(bsdf_pdf, world.lights.pdf(hit.triangle, hit.t, cos_front))
-                }
+                Some(bsdf_pdf) => power_heuristic(bsdf_pdf, world.lights.pdf(hit.triangle, hit.t, cos_front)),
             };
             radiance += beta * material.emission * w;
         }
@@ -174,16 +150,10 @@ pub fn trace_path(
                     let cos_surf = ls.wi.dot(ns);
                     if cos_surf > 0.0 {
                         stats.shadow_rays += 1;
-                        if !world
-                            .bvh
-                            .occluded(origin, ls.wi, 0.0, ls.distance * (1.0 - 1e-4))
-                        {
+                        if !world.bvh.occluded(origin, ls.wi, 0.0, ls.distance * (1.0 - 1e-4)) {
                             let bsdf_pdf = cosine_hemisphere_pdf(cos_surf);
                             let w = power_heuristic(ls.pdf, bsdf_pdf);
-                            radiance += beta
-                                * material.eval_diffuse()
-                                * ls.radiance
-                                * (cos_surf * w / ls.pdf);
+                            radiance += beta * material.eval_diffuse() * ls.radiance * (cos_surf * w / ls.pdf);
                         }
                     }
                 }
@@ -219,21 +189,12 @@ pub fn trace_path(
             }
             beta /= q;
         }
-        ray = Ray {
-            origin,
-            dir: wi,
-            tmin: 0.0,
-            tmax: f32::INFINITY,
-        };
+        ray = Ray { origin, dir: wi, tmin: 0.0, tmax: f32::INFINITY };
     }
     let ok = radiance.is_finite() && radiance.min_element() >= 0.0;
     if !ok {
         stats.discarded += 1;
         radiance = Vec3A::ZERO;
     }
-    PathSample {
-        radiance: radiance.to_array(),
-        g,
-        depth,
-    }
+    PathSample { radiance: radiance.to_array(), g, depth }
 }

@@ -95,22 +95,13 @@ impl JobSettings {
             ));
         }
         if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
-            return Err(format!(
-                "image size {}x{} exceeds the maximum side {MAX_IMAGE_SIDE}",
-                self.width, self.height
-            ));
+            return Err(format!("image size {}x{} exceeds the maximum side {MAX_IMAGE_SIDE}", self.width, self.height));
         }
         if self.max_depth == 0 || self.max_depth < -1 {
-            return Err(format!(
-                "--max-depth {} must be -1 (unbounded) or at least 1",
-                self.max_depth
-            ));
+            return Err(format!("--max-depth {} must be -1 (unbounded) or at least 1", self.max_depth));
         }
         if !self.background.iter().all(|c| c.is_finite() && *c >= 0.0) {
-            return Err(format!(
-                "--background {:?} must be three finite non-negative numbers",
-                self.background
-            ));
+            return Err(format!("--background {:?} must be three finite non-negative numbers", self.background));
         }
         match (self.sampler, self.budget) {
             (SamplerKind::Uniform, Budget::Spp(n)) => {
@@ -119,10 +110,7 @@ impl JobSettings {
                 }
             }
             (SamplerKind::Uniform, Budget::Threshold(_)) => {
-                return Err(
-                    "--threshold only applies to the adaptive samplers; use --spp with uniform"
-                        .into(),
-                )
+                return Err("--threshold only applies to the adaptive samplers; use --spp with uniform".into())
             }
             (SamplerKind::Tree(_), budget) => {
                 self.tree.validate()?;
@@ -148,10 +136,7 @@ impl JobSettings {
     }
 
     pub fn trace_settings(&self) -> TraceSettings {
-        TraceSettings {
-            max_depth: self.max_depth,
-            background: Vec3A::from_array(self.background),
-        }
+        TraceSettings { max_depth: self.max_depth, background: Vec3A::from_array(self.background) }
     }
 
     pub fn pixel_count(&self) -> u64 {
@@ -180,10 +165,7 @@ mod tests {
 
     #[test]
     fn validation_names_the_flag() {
-        let mut j = JobSettings {
-            width: 0,
-            ..Default::default()
-        };
+        let mut j = JobSettings { width: 0, ..Default::default() };
         assert!(j.validate().unwrap_err().contains("--width"));
         j.width = 4;
         j.budget = Budget::Spp(0);

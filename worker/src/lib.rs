@@ -19,6 +19,7 @@
 //! - [`refine`]: the quadtree, the homogeneity criteria and the contrast.
 //! - [`job`]: the settings of a render; [`tile`]: one tile → [`TileResult`].
 //! - [`pilot`]: the sparse pilot pass and the choice of δ for a budget.
+//! - [`testing`]: small glTF scenes built in code, for tests and benchmarks.
 //! - [`work`]: the work items a worker executes (pilot, pass) and the
 //!   [`Renderer`] that keeps tile trees between them.
 
@@ -33,6 +34,7 @@ pub mod refine;
 pub mod rng;
 pub mod sampling;
 pub mod scene;
+pub mod testing;
 pub mod tile;
 pub mod work;
 

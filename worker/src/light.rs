@@ -59,10 +59,8 @@ impl Lights {
                 });
             }
         }
-        let weights: Vec<f64> = emitters
-            .iter()
-            .map(|e| e.area as f64 * (e.radiance.x + e.radiance.y + e.radiance.z) as f64)
-            .collect();
+        let weights: Vec<f64> =
+            emitters.iter().map(|e| e.area as f64 * (e.radiance.x + e.radiance.y + e.radiance.z) as f64).collect();
         let total: f64 = weights.iter().sum();
         let mut cdf = Vec::with_capacity(emitters.len());
         let mut acc = 0.0f64;
@@ -75,11 +73,7 @@ impl Lights {
         if let Some(last) = cdf.last_mut() {
             *last = 1.0;
         }
-        Self {
-            emitters,
-            cdf,
-            pdf_area_of_triangle,
-        }
+        Self { emitters, cdf, pdf_area_of_triangle }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -93,10 +87,7 @@ impl Lights {
         if self.emitters.is_empty() {
             return None;
         }
-        let i = self
-            .cdf
-            .partition_point(|&c| c <= u)
-            .min(self.emitters.len() - 1);
+        let i = self.cdf.partition_point(|&c| c <= u).min(self.emitters.len() - 1);
         let e = &self.emitters[i];
         let (b1, b2) = sample_uniform_triangle(v, w);
         let point = e.v0 + e.e1 * b1 + e.e2 * b2;
@@ -115,13 +106,7 @@ impl Lights {
         if !(pdf.is_finite() && pdf > 0.0) {
             return None;
         }
-        Some(LightSample {
-            point,
-            wi,
-            distance,
-            radiance: e.radiance,
-            pdf,
-        })
+        Some(LightSample { point, wi, distance, radiance: e.radiance, pdf })
     }
 
     /// Solid-angle density with which `sample` would produce the point at

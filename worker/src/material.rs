@@ -25,41 +25,23 @@ impl Material {
     /// glTF's default material (no `material` on the primitive): white,
     /// metallic 1, roughness 1, which we render as white diffuse.
     pub fn default_gltf() -> Self {
-        Self {
-            name: "(default)".into(),
-            kind: BsdfKind::Diffuse,
-            albedo: Vec3A::ONE,
-            emission: Vec3A::ZERO,
-        }
+        Self { name: "(default)".into(), kind: BsdfKind::Diffuse, albedo: Vec3A::ONE, emission: Vec3A::ZERO }
     }
 
     /// Maps a glTF material; every feature it cannot model goes to `warn`.
     pub fn from_gltf(m: &gltf::Material<'_>, warn: &mut dyn FnMut(String)) -> Self {
-        let name = m
-            .name()
-            .map(str::to_string)
-            .unwrap_or_else(|| format!("material {}", m.index().unwrap_or(0)));
+        let name = m.name().map(str::to_string).unwrap_or_else(|| format!("material {}", m.index().unwrap_or(0)));
         let pbr = m.pbr_metallic_roughness();
         let base = pbr.base_color_factor();
         let (metallic, roughness) = (pbr.metallic_factor(), pbr.roughness_factor());
         if pbr.base_color_texture().is_some() || pbr.metallic_roughness_texture().is_some() {
-            warn(format!(
-                "material '{name}': textures are not modelled; its factors are used"
-            ));
+            warn(format!("material '{name}': textures are not modelled; its factors are used"));
         }
-        if m.normal_texture().is_some()
-            || m.occlusion_texture().is_some()
-            || m.emissive_texture().is_some()
-        {
-            warn(format!(
-                "material '{name}': normal/occlusion/emissive textures are not modelled"
-            ));
+        if m.normal_texture().is_some() || m.occlusion_texture().is_some() || m.emissive_texture().is_some() {
+            warn(format!("material '{name}': normal/occlusion/emissive textures are not modelled"));
         }
         if m.alpha_mode() != gltf::material::AlphaMode::Opaque {
-            warn(format!(
-                "material '{name}': alphaMode {:?} is not modelled; rendered opaque",
-                m.alpha_mode()
-            ));
+            warn(format!("material '{name}': alphaMode {:?} is not modelled; rendered opaque", m.alpha_mode()));
         }
         let kind = if metallic == 1.0 && roughness == 0.0 {
             BsdfKind::Mirror
@@ -74,17 +56,8 @@ impl Material {
         let clamp = |c: f32| if c.is_finite() { c.max(0.0) } else { 0.0 };
         let strength = m.emissive_strength().unwrap_or(1.0);
         let e = m.emissive_factor();
-        let emission = Vec3A::new(
-            clamp(e[0] * strength),
-            clamp(e[1] * strength),
-            clamp(e[2] * strength),
-        );
-        Self {
-            name,
-            kind,
-            albedo: Vec3A::new(clamp(base[0]), clamp(base[1]), clamp(base[2])),
-            emission,
-        }
+        let emission = Vec3A::new(clamp(e[0] * strength), clamp(e[1] * strength), clamp(e[2] * strength));
+        Self { name, kind, albedo: Vec3A::new(clamp(base[0]), clamp(base[1]), clamp(base[2])), emission }
     }
 
     pub fn is_emissive(&self) -> bool {

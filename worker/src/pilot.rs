@@ -21,35 +21,21 @@ pub const PILOT_MIN_PIXELS: u64 = 64;
 pub fn pilot_pixels(width: u32, height: u32) -> Vec<(u32, u32)> {
     let total = width as u64 * height as u64;
     let mut stride = PILOT_MAX_STRIDE;
-    while stride > 1
-        && (width.div_ceil(stride) as u64) * (height.div_ceil(stride) as u64)
-            < PILOT_MIN_PIXELS.min(total)
+    while stride > 1 && (width.div_ceil(stride) as u64) * (height.div_ceil(stride) as u64) < PILOT_MIN_PIXELS.min(total)
     {
         stride -= 1;
     }
-    let axis = |n: u32| -> Vec<u32> {
-        (0..n.div_ceil(stride))
-            .map(|i| (i * stride + stride / 2).min(n - 1))
-            .collect()
-    };
+    let axis = |n: u32| -> Vec<u32> { (0..n.div_ceil(stride)).map(|i| (i * stride + stride / 2).min(n - 1)).collect() };
     let (xs, ys) = (axis(width), axis(height));
-    ys.iter()
-        .flat_map(|&y| xs.iter().map(move |&x| (x, y)))
-        .collect()
+    ys.iter().flat_map(|&y| xs.iter().map(move |&x| (x, y))).collect()
 }
 
 /// m and m_g from the pilot's pixel values, summed in pilot order.
 pub fn image_means(values: &[PixelValue]) -> ImageMeans {
     let n = values.len().max(1) as f64;
-    let lum: f64 = values
-        .iter()
-        .map(|v| crate::refine::contrast::luminance(v.colour))
-        .sum();
+    let lum: f64 = values.iter().map(|v| crate::refine::contrast::luminance(v.colour)).sum();
     let g: f64 = values.iter().map(|v| v.g).sum();
-    ImageMeans {
-        luminance: lum / n,
-        g: g / n,
-    }
+    ImageMeans { luminance: lum / n, g: g / n }
 }
 
 /// spp(δ) over the pilot pixels, exact for every δ ≥ 0.
@@ -64,11 +50,7 @@ pub struct DeltaCurve {
 impl DeltaCurve {
     pub fn new(mut thresholds: Vec<f64>, pixels: u64, params: &TreeParams) -> Self {
         thresholds.sort_by(|a, b| b.total_cmp(a));
-        Self {
-            thresholds,
-            pixels: pixels.max(1),
-            node_samples: params.node_samples,
-        }
+        Self { thresholds, pixels: pixels.max(1), node_samples: params.node_samples }
     }
 
     /// Mean paths per pilot pixel at threshold δ.
@@ -83,9 +65,7 @@ impl DeltaCurve {
     /// required number of splits, so that it is stable under rounding.
     pub fn delta_for_spp(&self, target: f64) -> f64 {
         let ns = self.node_samples as f64;
-        let splits = ((target - ns) / (3.0 * ns) * self.pixels as f64)
-            .round()
-            .max(0.0) as usize;
+        let splits = ((target - ns) / (3.0 * ns) * self.pixels as f64).round().max(0.0) as usize;
         if self.thresholds.is_empty() {
             return 0.0;
         }

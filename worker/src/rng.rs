@@ -44,12 +44,7 @@ impl SampleKey {
     /// The 64-bit name of this sample, from which all its dimensions derive.
     #[inline]
     pub fn hash(&self) -> u64 {
-        hash_words(&[
-            self.seed,
-            ((self.x as u64) << 32) | self.y as u64,
-            self.node,
-            self.stratum as u64,
-        ])
+        hash_words(&[self.seed, ((self.x as u64) << 32) | self.y as u64, self.node, self.stratum as u64])
     }
 }
 
@@ -64,10 +59,7 @@ pub struct SampleRng {
 
 impl SampleRng {
     pub fn new(key: &SampleKey) -> Self {
-        Self {
-            key: key.hash(),
-            dim: 0,
-        }
+        Self { key: key.hash(), dim: 0 }
     }
 
     /// A generator for an arbitrary 64-bit name (used for per-pixel decisions
@@ -109,13 +101,7 @@ mod tests {
     use super::*;
 
     fn key(stratum: u32) -> SampleKey {
-        SampleKey {
-            seed: 7,
-            x: 3,
-            y: 5,
-            node: 1,
-            stratum,
-        }
+        SampleKey { seed: 7, x: 3, y: 5, node: 1, stratum }
     }
 
     #[test]
@@ -134,20 +120,8 @@ mod tests {
         let same = (0..100).filter(|_| a.next_u64() == b.next_u64()).count();
         assert_eq!(same, 0);
         // swapping x and y must give another key
-        let k1 = SampleKey {
-            seed: 0,
-            x: 1,
-            y: 2,
-            node: 0,
-            stratum: 0,
-        };
-        let k2 = SampleKey {
-            seed: 0,
-            x: 2,
-            y: 1,
-            node: 0,
-            stratum: 0,
-        };
+        let k1 = SampleKey { seed: 0, x: 1, y: 2, node: 0, stratum: 0 };
+        let k2 = SampleKey { seed: 0, x: 2, y: 1, node: 0, stratum: 0 };
         assert_ne!(k1.hash(), k2.hash());
     }
 
@@ -166,10 +140,7 @@ mod tests {
         let mean = sum / n as f64;
         assert!((mean - 0.5).abs() < 0.01, "mean {mean}");
         let bit_balance = ones as f64 / (64.0 * n as f64);
-        assert!(
-            (0.48..0.52).contains(&bit_balance),
-            "bit balance {bit_balance}"
-        );
+        assert!((0.48..0.52).contains(&bit_balance), "bit balance {bit_balance}");
     }
 
     #[test]

@@ -30,10 +30,7 @@ pub fn sample_concentric_disk(u: f32, v: f32) -> (f32, f32) {
     let (r, theta) = if a.abs() > b.abs() {
         (a, std::f32::consts::FRAC_PI_4 * (b / a))
     } else {
-        (
-            b,
-            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b),
-        )
+        (b, std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b))
     };
     (r * libm::cosf(theta), r * libm::sinf(theta))
 }
@@ -136,12 +133,7 @@ mod tests {
 
     #[test]
     fn frame_is_orthonormal() {
-        for n in [
-            Vec3A::Z,
-            -Vec3A::Z,
-            Vec3A::X,
-            Vec3A::new(0.3, -0.5, 0.8).normalize(),
-        ] {
+        for n in [Vec3A::Z, -Vec3A::Z, Vec3A::X, Vec3A::new(0.3, -0.5, 0.8).normalize()] {
             let (t, b) = frame_from_normal(n);
             assert!(t.dot(n).abs() < 1e-5 && b.dot(n).abs() < 1e-5 && t.dot(b).abs() < 1e-5);
             assert!((t.length() - 1.0).abs() < 1e-5 && (b.length() - 1.0).abs() < 1e-5);

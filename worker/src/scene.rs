@@ -77,28 +77,27 @@ impl std::str::FromStr for CameraChoice {
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     #[error("cannot read scene {path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is not valid glTF 2.0: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("{path}: {element}: {problem}")]
-    Invalid {
-        path: PathBuf,
-        element: String,
-        problem: String,
-    },
+    Invalid { path: PathBuf, element: String, problem: String },
     #[error("{path}: no perspective camera in the default scene's node tree (add one, or pick one with --camera)")]
     NoCamera { path: PathBuf },
     #[error("{path}: camera {choice} not found; cameras in the scene: {available}")]
-    CameraNotFound {
-        path: PathBuf,
-        choice: String,
-        available: String,
-    },
+    CameraNotFound { path: PathBuf, choice: String, available: String },
     #[error("{path}: the scene has no triangles to render")]
     NoGeometry { path: PathBuf },
+}
+
+/// A camera found in the node walk: node index, node name, camera name,
+/// world transform and the glTF camera.
+struct CameraNode<'a> {
+    node: usize,
+    node_name: Option<String>,
+    camera_name: Option<String>,
+    world: DMat4,
+    camera: gltf::Camera<'a>,
 }
 
 struct Loader<'a> {
@@ -110,22 +109,12 @@ struct Loader<'a> {
     /// glTF material index → our material index (the default material last).
     material_of: Vec<u32>,
     materials: Vec<Material>,
-    cameras: Vec<(
-        usize,
-        Option<String>,
-        Option<String>,
-        DMat4,
-        gltf::Camera<'a>,
-    )>,
+    cameras: Vec<CameraNode<'a>>,
 }
 
 impl<'a> Loader<'a> {
     fn invalid(&self, element: impl Into<String>, problem: impl Into<String>) -> SceneError {
-        SceneError::Invalid {
-            path: self.path.to_path_buf(),
-            element: element.into(),
-            problem: problem.into(),
-        }
+        SceneError::Invalid { path: self.path.to_path_buf(), element: element.into(), problem: problem.into() }
     }
 
     fn warn(&mut self, msg: String) {
@@ -150,11 +139,7 @@ impl<'a> Loader<'a> {
         let name = node.name().map(str::to_string);
         if !world.is_finite() {
             return Err(self.invalid(
-                format!(
-                    "node {} ({})",
-                    node.index(),
-                    name.as_deref().unwrap_or("unnamed")
-                ),
+                format!("node {} ({})", node.index(), name.as_deref().unwrap_or("unnamed")),
                 "transform has NaN or infinite entries",
             ));
         }
@@ -162,13 +147,13 @@ impl<'a> Loader<'a> {
             self.warn("skins are not modelled: skinned meshes are drawn in their bind pose".into());
         }
         if let Some(cam) = node.camera() {
-            self.cameras.push((
-                node.index(),
-                name.clone(),
-                cam.name().map(str::to_string),
+            self.cameras.push(CameraNode {
+                node: node.index(),
+                node_name: name.clone(),
+                camera_name: cam.name().map(str::to_string),
                 world,
-                cam,
-            ));
+                camera: cam,
+            });
         }
         if let Some(mesh) = node.mesh() {
             self.load_mesh(&mesh, world)?;
@@ -181,11 +166,7 @@ impl<'a> Loader<'a> {
 
     fn load_mesh(&mut self, mesh: &gltf::Mesh<'a>, world: DMat4) -> Result<(), SceneError> {
         let flip = world.determinant() < 0.0;
-        let mesh_name = format!(
-            "mesh {} ({})",
-            mesh.index(),
-            mesh.name().unwrap_or("unnamed")
-        );
+        let mesh_name = format!("mesh {} ({})", mesh.index(), mesh.name().unwrap_or("unnamed"));
         if mesh.weights().is_some() {
             self.warn("morph targets are not modelled: meshes use their base shape".into());
         }
@@ -193,22 +174,17 @@ impl<'a> Loader<'a> {
             let element = format!("{mesh_name}, primitive {pi}");
             use gltf::mesh::Mode;
             let mode = prim.mode();
-            if matches!(
-                mode,
-                Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip
-            ) {
-                self.warn(format!(
-                    "{mode:?} primitives are not modelled and were skipped"
-                ));
+            if matches!(mode, Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip) {
+                self.warn(format!("{mode:?} primitives are not modelled and were skipped"));
                 continue;
             }
             for (sem, _) in prim.attributes() {
                 use gltf::Semantic;
                 match sem {
                     Semantic::Positions | Semantic::TexCoords(_) => {}
-                    Semantic::Normals => self.warn(
-                        "NORMAL attributes are not modelled: flat face normals are used".into(),
-                    ),
+                    Semantic::Normals => {
+                        self.warn("NORMAL attributes are not modelled: flat face normals are used".into())
+                    }
                     Semantic::Colors(_) => self.warn("vertex colours are not modelled".into()),
                     _ => {}
                 }
@@ -235,19 +211,10 @@ impl<'a> Loader<'a> {
             }
             let buffers = self.buffers;
             let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-            let positions: Vec<[f32; 3]> = reader
-                .read_positions()
-                .ok_or_else(|| self.invalid(&element, "POSITION data is missing"))?
-                .collect();
-            if let Some((i, _)) = positions
-                .iter()
-                .enumerate()
-                .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
-            {
-                return Err(self.invalid(
-                    &element,
-                    format!("vertex {i} has a NaN or infinite position"),
-                ));
+            let positions: Vec<[f32; 3]> =
+                reader.read_positions().ok_or_else(|| self.invalid(&element, "POSITION data is missing"))?.collect();
+            if let Some((i, _)) = positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
+                return Err(self.invalid(&element, format!("vertex {i} has a NaN or infinite position")));
             }
             let indices: Vec<u32> = match prim.indices() {
                 Some(acc) => {
@@ -262,10 +229,7 @@ impl<'a> Loader<'a> {
                     {
                         return Err(self.invalid(
                             &element,
-                            format!(
-                                "indices accessor {} must be SCALAR unsigned integers",
-                                acc.index()
-                            ),
+                            format!("indices accessor {} must be SCALAR unsigned integers", acc.index()),
                         ));
                     }
                     reader
@@ -279,10 +243,7 @@ impl<'a> Loader<'a> {
             if let Some(bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
                 return Err(self.invalid(
                     &element,
-                    format!(
-                        "index {bad} is out of range: the primitive has {} vertices",
-                        positions.len()
-                    ),
+                    format!("index {bad} is out of range: the primitive has {} vertices", positions.len()),
                 ));
             }
             let tris = assemble_triangles(mode, &indices);
@@ -297,16 +258,9 @@ impl<'a> Loader<'a> {
             };
             for [a, b, c] in tris {
                 let (a, b) = if flip { (b, a) } else { (a, b) };
-                let t = Triangle {
-                    v0: to_world(a),
-                    v1: to_world(b),
-                    v2: to_world(c),
-                    material,
-                };
+                let t = Triangle { v0: to_world(a), v1: to_world(b), v2: to_world(c), material };
                 if !(t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite()) {
-                    return Err(
-                        self.invalid(&element, "a vertex is not finite after the node transform")
-                    );
+                    return Err(self.invalid(&element, "a vertex is not finite after the node transform"));
                 }
                 // Degenerate triangles have no area: they can never be hit or
                 // sampled, so dropping them keeps NaN out of normals and pdfs.
@@ -324,52 +278,25 @@ fn assemble_triangles(mode: gltf::mesh::Mode, idx: &[u32]) -> Vec<[u32; 3]> {
     use gltf::mesh::Mode;
     match mode {
         Mode::TriangleStrip => (2..idx.len())
-            .map(|i| {
-                if i % 2 == 0 {
-                    [idx[i - 2], idx[i - 1], idx[i]]
-                } else {
-                    [idx[i - 1], idx[i - 2], idx[i]]
-                }
-            })
+            .map(|i| if i % 2 == 0 { [idx[i - 2], idx[i - 1], idx[i]] } else { [idx[i - 1], idx[i - 2], idx[i]] })
             .collect(),
-        Mode::TriangleFan => (2..idx.len())
-            .map(|i| [idx[0], idx[i - 1], idx[i]])
-            .collect(),
+        Mode::TriangleFan => (2..idx.len()).map(|i| [idx[0], idx[i - 1], idx[i]]).collect(),
         _ => idx.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
     }
 }
 
 /// Checks that an accessor's bytes lie inside its buffer view and buffer,
 /// so that reading it can neither panic nor read garbage.
-fn check_accessor(
-    l: &Loader<'_>,
-    acc: &gltf::Accessor<'_>,
-    element: &str,
-    what: &str,
-) -> Result<(), SceneError> {
+fn check_accessor(l: &Loader<'_>, acc: &gltf::Accessor<'_>, element: &str, what: &str) -> Result<(), SceneError> {
     if acc.sparse().is_some() {
-        return Err(l.invalid(
-            element,
-            format!(
-                "{what} accessor {} is sparse, which is not supported",
-                acc.index()
-            ),
-        ));
+        return Err(l.invalid(element, format!("{what} accessor {} is sparse, which is not supported", acc.index())));
     }
-    let view = acc.view().ok_or_else(|| {
-        l.invalid(
-            element,
-            format!("{what} accessor {} has no bufferView", acc.index()),
-        )
-    })?;
+    let view =
+        acc.view().ok_or_else(|| l.invalid(element, format!("{what} accessor {} has no bufferView", acc.index())))?;
     let elem = acc.size();
     let stride = view.stride().unwrap_or(elem);
     let count = acc.count();
-    let need = if count == 0 {
-        0
-    } else {
-        acc.offset() + stride * (count - 1) + elem
-    };
+    let need = if count == 0 { 0 } else { acc.offset() + stride * (count - 1) + elem };
     if need > view.length() {
         return Err(l.invalid(
             element,
@@ -398,27 +325,15 @@ fn check_accessor(
 
 /// Loads a `.gltf` (with `data:` URIs or files beside it) or `.glb` file.
 pub fn load(path: &Path, choice: &CameraChoice) -> Result<Scene, SceneError> {
-    let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = std::fs::read(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
     load_bytes(&bytes, path.parent(), path, choice)
 }
 
 /// Loads a scene from memory; `base` is where relative buffer URIs resolve
 /// (None for self-contained files). `path` is only used in messages.
-pub fn load_bytes(
-    bytes: &[u8],
-    base: Option<&Path>,
-    path: &Path,
-    choice: &CameraChoice,
-) -> Result<Scene, SceneError> {
-    let parse = |message: String| SceneError::Parse {
-        path: path.to_path_buf(),
-        message,
-    };
-    let gltf::Gltf { document, blob } =
-        gltf::Gltf::from_slice(bytes).map_err(|e| parse(e.to_string()))?;
+pub fn load_bytes(bytes: &[u8], base: Option<&Path>, path: &Path, choice: &CameraChoice) -> Result<Scene, SceneError> {
+    let parse = |message: String| SceneError::Parse { path: path.to_path_buf(), message };
+    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice(bytes).map_err(|e| parse(e.to_string()))?;
     let buffers = gltf::import_buffers(&document, base, blob).map_err(|e| match e {
         gltf::Error::Io(err) => parse(format!("a buffer could not be read: {err}")),
         other => parse(format!("a buffer could not be loaded: {other}")),
@@ -445,16 +360,12 @@ pub fn load_bytes(
     let scene = document
         .default_scene()
         .or_else(|| document.scenes().next())
-        .ok_or_else(|| SceneError::NoGeometry {
-            path: path.to_path_buf(),
-        })?;
+        .ok_or_else(|| SceneError::NoGeometry { path: path.to_path_buf() })?;
     for node in scene.nodes() {
         l.walk(node, DMat4::IDENTITY)?;
     }
     if l.triangles.is_empty() {
-        return Err(SceneError::NoGeometry {
-            path: path.to_path_buf(),
-        });
+        return Err(SceneError::NoGeometry { path: path.to_path_buf() });
     }
     let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
     for t in &l.triangles {
@@ -465,71 +376,42 @@ pub fn load_bytes(
     }
     let camera = pick_camera(&mut l, choice)?;
     let warnings: Vec<String> = l.warnings.into_iter().collect();
-    Ok(Scene {
-        triangles: l.triangles,
-        materials: l.materials,
-        camera,
-        bounds_min: lo,
-        bounds_max: hi,
-        warnings,
-    })
+    Ok(Scene { triangles: l.triangles, materials: l.materials, camera, bounds_min: lo, bounds_max: hi, warnings })
 }
 
 fn pick_camera(l: &mut Loader<'_>, choice: &CameraChoice) -> Result<Camera, SceneError> {
     let path = l.path.to_path_buf();
-    let describe = |c: &(
-        usize,
-        Option<String>,
-        Option<String>,
-        DMat4,
-        gltf::Camera<'_>,
-    ),
-                    i: usize| {
+    let describe = |c: &CameraNode<'_>, i: usize| {
         format!(
             "{i} (node {} {:?}, camera {:?})",
-            c.0,
-            c.1.as_deref().unwrap_or(""),
-            c.2.as_deref().unwrap_or("")
+            c.node,
+            c.node_name.as_deref().unwrap_or(""),
+            c.camera_name.as_deref().unwrap_or("")
         )
     };
-    let available = l
-        .cameras
-        .iter()
-        .enumerate()
-        .map(|(i, c)| describe(c, i))
-        .collect::<Vec<_>>()
-        .join(", ");
+    let available = l.cameras.iter().enumerate().map(|(i, c)| describe(c, i)).collect::<Vec<_>>().join(", ");
     let found = match choice {
-        CameraChoice::First => l
-            .cameras
-            .iter()
-            .find(|c| matches!(c.4.projection(), gltf::camera::Projection::Perspective(_))),
+        CameraChoice::First => {
+            l.cameras.iter().find(|c| matches!(c.camera.projection(), gltf::camera::Projection::Perspective(_)))
+        }
         CameraChoice::Index(i) => l.cameras.get(*i),
         CameraChoice::Name(n) => l
             .cameras
             .iter()
-            .find(|c| c.1.as_deref() == Some(n.as_str()) || c.2.as_deref() == Some(n.as_str())),
+            .find(|c| c.node_name.as_deref() == Some(n.as_str()) || c.camera_name.as_deref() == Some(n.as_str())),
     };
-    let Some((node, _, _, world, cam)) = found else {
+    let Some(CameraNode { node, world, camera: cam, .. }) = found else {
         return Err(match choice {
             CameraChoice::First => SceneError::NoCamera { path },
             CameraChoice::Index(i) => SceneError::CameraNotFound {
                 path,
                 choice: i.to_string(),
-                available: if available.is_empty() {
-                    "none".into()
-                } else {
-                    available
-                },
+                available: if available.is_empty() { "none".into() } else { available },
             },
             CameraChoice::Name(n) => SceneError::CameraNotFound {
                 path,
                 choice: format!("{n:?}"),
-                available: if available.is_empty() {
-                    "none".into()
-                } else {
-                    available
-                },
+                available: if available.is_empty() { "none".into() } else { available },
             },
         });
     };
@@ -537,9 +419,7 @@ fn pick_camera(l: &mut Loader<'_>, choice: &CameraChoice) -> Result<Camera, Scen
         return Err(SceneError::Invalid {
             path,
             element: format!("camera node {node}"),
-            problem:
-                "orthographic cameras are not modelled; choose a perspective camera with --camera"
-                    .into(),
+            problem: "orthographic cameras are not modelled; choose a perspective camera with --camera".into(),
         });
     };
     let yfov = p.yfov();
@@ -550,11 +430,9 @@ fn pick_camera(l: &mut Loader<'_>, choice: &CameraChoice) -> Result<Camera, Scen
             problem: format!("yfov {yfov} must be in (0, π) radians"),
         });
     }
-    Camera::from_world(*world, yfov, p.znear(), p.zfar(), p.aspect_ratio()).map_err(|problem| {
-        SceneError::Invalid {
-            path,
-            element: format!("camera node {node}"),
-            problem,
-        }
+    Camera::from_world(*world, yfov, p.znear(), p.zfar(), p.aspect_ratio()).map_err(|problem| SceneError::Invalid {
+        path,
+        element: format!("camera node {node}"),
+        problem,
     })
 }

@@ -4,7 +4,7 @@
 
 use crate::integrator::{trace_path, PathSample, PathStats, World};
 use crate::job::{JobSettings, Rect, SamplerKind};
-use crate::refine::{PixelTree, PixelValue, SplitRule, TreeParams};
+use crate::refine::{PixelTree, PixelValue, SplitRule};
 use crate::rng::{SampleKey, SampleRng};
 
 /// Pixels of one tile, row-major within the rectangle.
@@ -22,22 +22,10 @@ pub struct TileResult {
 
 /// Traces the path named by `key` through pixel point (x + fx, y + fy).
 #[inline]
-fn trace_key(
-    world: &World,
-    job: &JobSettings,
-    key: &SampleKey,
-    fx: f64,
-    fy: f64,
-    stats: &mut PathStats,
-) -> PathSample {
+fn trace_key(world: &World, job: &JobSettings, key: &SampleKey, fx: f64, fy: f64, stats: &mut PathStats) -> PathSample {
     let mut rng = SampleRng::new(key);
     rng.set_dimension(2);
-    let ray = world.scene.camera.generate_ray(
-        job.width,
-        job.height,
-        key.x as f64 + fx,
-        key.y as f64 + fy,
-    );
+    let ray = world.scene.camera.generate_ray(job.width, job.height, key.x as f64 + fx, key.y as f64 + fy);
     trace_path(world, &job.trace_settings(), ray, &mut rng, stats)
 }
 
@@ -49,31 +37,15 @@ fn jitter(key: &SampleKey) -> (f32, f32) {
 }
 
 /// The uniform sampler for one pixel: N paths, stratified k×k if N = k².
-pub fn uniform_pixel(
-    world: &World,
-    job: &JobSettings,
-    spp: u32,
-    x: u32,
-    y: u32,
-    stats: &mut PathStats,
-) -> [f64; 3] {
+pub fn uniform_pixel(world: &World, job: &JobSettings, spp: u32, x: u32, y: u32, stats: &mut PathStats) -> [f64; 3] {
     let k = (spp as f64).sqrt().round() as u32;
     let stratified = k * k == spp;
     let mut sum = [0.0f64; 3];
     for s in 0..spp {
-        let key = SampleKey {
-            seed: job.seed,
-            x,
-            y,
-            node: 0,
-            stratum: s,
-        };
+        let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: s };
         let (u, v) = jitter(&key);
         let (fx, fy) = if stratified {
-            (
-                ((s % k) as f64 + u as f64) / k as f64,
-                ((s / k) as f64 + v as f64) / k as f64,
-            )
+            (((s % k) as f64 + u as f64) / k as f64, ((s / k) as f64 + v as f64) / k as f64)
         } else {
             (u as f64, v as f64)
         };
@@ -89,24 +61,16 @@ pub fn uniform_pixel(
 pub fn tree_pixel(
     world: &World,
     job: &JobSettings,
-    params: &TreeParams,
     tree: &mut Option<PixelTree>,
     x: u32,
     y: u32,
     rule: SplitRule,
     stats: &mut PathStats,
 ) -> PixelValue {
-    let key = |node, cell| SampleKey {
-        seed: job.seed,
-        x,
-        y,
-        node,
-        stratum: cell,
-    };
+    let key = |node, cell| SampleKey { seed: job.seed, x, y, node, stratum: cell };
     let mut jit = |node, cell| jitter(&key(node, cell));
-    let mut trace = |r: &crate::refine::SampleRequest| {
-        trace_key(world, job, &key(r.node, r.cell), r.x, r.y, stats)
-    };
+    let mut trace = |r: &crate::refine::SampleRequest| trace_key(world, job, &key(r.node, r.cell), r.x, r.y, stats);
+    let params = &job.tree;
     let t = tree.get_or_insert_with(|| PixelTree::new(params, &mut jit, &mut trace));
     t.evaluate(params, rule, &mut jit, &mut trace)
 }
@@ -155,7 +119,7 @@ pub fn render_tile(
                 (SamplerKind::Tree(_), _) => {
                     let rule = rule.unwrap_or(SplitRule::Full);
                     let slot = &mut cache.trees[(py * rect.width + px) as usize];
-                    let v = tree_pixel(world, job, &job.tree, slot, x, y, rule, &mut stats);
+                    let v = tree_pixel(world, job, slot, x, y, rule, &mut stats);
                     radiance.push(v.colour.map(|c| c as f32));
                     samples.push(v.count);
                 }
@@ -165,11 +129,5 @@ pub fn render_tile(
     if job.sampler.is_adaptive() {
         traced = cache.traced() - traced_before;
     }
-    TileResult {
-        rect,
-        radiance,
-        samples,
-        traced,
-        stats,
-    }
+    TileResult { rect, radiance, samples, traced, stats }
 }

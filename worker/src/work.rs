@@ -98,10 +98,13 @@ impl Renderer {
     pub fn run(&self, item: &WorkItem) -> WorkOutput {
         let rect = item.rect;
         match item.work {
-            Work::Uniform => WorkOutput::Tile(render_tile(&self.world, &self.job, rect, None, &mut TileTrees::default())),
+            Work::Uniform => {
+                WorkOutput::Tile(render_tile(&self.world, &self.job, rect, None, &mut TileTrees::default()))
+            }
             Work::Pass { delta, means } => {
                 let mut cache = self.take_cache(item.tile);
-                let r = render_tile(&self.world, &self.job, rect, Some(SplitRule::Threshold { delta, means }), &mut cache);
+                let r =
+                    render_tile(&self.world, &self.job, rect, Some(SplitRule::Threshold { delta, means }), &mut cache);
                 self.put_cache(item.tile, cache);
                 WorkOutput::Tile(r)
             }
@@ -118,7 +121,7 @@ impl Renderer {
                         continue;
                     }
                     let slot = &mut cache.trees[((y - rect.y0) * rect.width + (x - rect.x0)) as usize];
-                    let v = tree_pixel(&self.world, &self.job, &self.job.tree, slot, x, y, SplitRule::Full, &mut stats);
+                    let v = tree_pixel(&self.world, &self.job, slot, x, y, SplitRule::Full, &mut stats);
                     let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
                     pixels.push(PilotPixel { x, y, colour: v.colour, g: v.g, count: v.count, nodes });
                 }

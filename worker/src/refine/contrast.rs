@@ -47,10 +47,7 @@ impl ContrastParts {
         let area = 0.25f64.powi(level as i32); // 1 / nrⁿ with nr = 4
         let wsum = LUMINANCE.iter().sum::<f64>();
         let colour = (0..3).map(|i| LUMINANCE[i] * h[i] * mean[i]).sum::<f64>() * area / wsum;
-        Self {
-            colour: alpha * colour,
-            geometry: (1.0 - alpha) * h_g * mean_g * area,
-        }
+        Self { colour: alpha * colour, geometry: (1.0 - alpha) * h_g * mean_g * area }
     }
 
     /// True if the node could split for some δ ≥ 0.
@@ -66,11 +63,7 @@ impl ContrastParts {
             return 0.0;
         }
         let c = self.colour / means.luminance;
-        let g = if means.g > 0.0 {
-            self.geometry / means.g
-        } else {
-            0.0
-        };
+        let g = if means.g > 0.0 { self.geometry / means.g } else { 0.0 };
         c + g
     }
 }
@@ -92,10 +85,7 @@ mod tests {
     fn worked_contrast_of_design() {
         // level 1, samples (1,1,1),(1,1,1),(0,0,0),(0,0,0), equal g, m = 0.25
         let parts = ContrastParts::new([0.5; 3], [0.5; 3], 0.0, 1.0, 1, 0.9);
-        let c = parts.contrast(&ImageMeans {
-            luminance: 0.25,
-            g: 1.0,
-        });
+        let c = parts.contrast(&ImageMeans { luminance: 0.25, g: 1.0 });
         assert!((c - 0.225).abs() < 1e-12, "{c}");
     }
 
@@ -110,40 +100,18 @@ mod tests {
     #[test]
     fn black_image_never_refines() {
         let parts = ContrastParts::new([1.0; 3], [1.0; 3], 1.0, 1.0, 0, 0.9);
-        assert_eq!(
-            parts.contrast(&ImageMeans {
-                luminance: 0.0,
-                g: 1.0
-            }),
-            0.0
-        );
+        assert_eq!(parts.contrast(&ImageMeans { luminance: 0.0, g: 1.0 }), 0.0);
         // geometry alone still counts in a lit image
         let geo = ContrastParts::new([0.0; 3], [1.0; 3], 1.0, 2.0, 0, 0.9);
-        assert!(
-            (geo.contrast(&ImageMeans {
-                luminance: 1.0,
-                g: 2.0
-            }) - 0.1)
-                .abs()
-                < 1e-12
-        );
-        assert_eq!(
-            geo.contrast(&ImageMeans {
-                luminance: 1.0,
-                g: 0.0
-            }),
-            0.0
-        );
+        assert!((geo.contrast(&ImageMeans { luminance: 1.0, g: 2.0 }) - 0.1).abs() < 1e-12);
+        assert_eq!(geo.contrast(&ImageMeans { luminance: 1.0, g: 0.0 }), 0.0);
     }
 
     #[test]
     fn contrast_combines_channels_by_luminance_weights() {
         // only the green channel varies: C = α·w_g·h·q / Σw
         let parts = ContrastParts::new([0.0, 1.0, 0.0], [1.0; 3], 0.0, 0.0, 0, 1.0);
-        let c = parts.contrast(&ImageMeans {
-            luminance: 1.0,
-            g: 0.0,
-        });
+        let c = parts.contrast(&ImageMeans { luminance: 1.0, g: 0.0 });
         assert!((c - 0.587).abs() < 1e-12);
     }
 }

@@ -104,10 +104,7 @@ pub fn classic_geometry_defect(depths: &[f32]) -> f64 {
 }
 
 fn min_max(xs: &[f32]) -> (f64, f64) {
-    xs.iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
-            (lo.min(x as f64), hi.max(x as f64))
-        })
+    xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x as f64), hi.max(x as f64)))
 }
 
 /// The colour defect of `criterion` over one channel's values.
@@ -152,21 +149,9 @@ mod tests {
             ([0.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0),
         ];
         for (xs, e, b, c) in rows {
-            assert!(
-                close(entropy_defect(&xs), e),
-                "entropy {xs:?}: {}",
-                entropy_defect(&xs)
-            );
-            assert!(
-                close(binary_entropy_defect(&xs), b),
-                "binary {xs:?}: {}",
-                binary_entropy_defect(&xs)
-            );
-            assert!(
-                close(classic_defect(&xs), c),
-                "classic {xs:?}: {}",
-                classic_defect(&xs)
-            );
+            assert!(close(entropy_defect(&xs), e), "entropy {xs:?}: {}", entropy_defect(&xs));
+            assert!(close(binary_entropy_defect(&xs), b), "binary {xs:?}: {}", binary_entropy_defect(&xs));
+            assert!(close(classic_defect(&xs), c), "classic {xs:?}: {}", classic_defect(&xs));
         }
     }
 
@@ -190,10 +175,7 @@ mod tests {
         assert_eq!(classic_geometry_defect(&[inf; 4]), 0.0);
         assert!(close(classic_geometry_defect(&[1.0, 2.0, 2.0, 4.0]), 0.75));
         // the entropy measures see a miss as g = 0
-        assert!(close(
-            geometry_defect(Criterion::Entropy, &[1.0, 1.0, 0.0, 0.0], &[]),
-            0.5
-        ));
+        assert!(close(geometry_defect(Criterion::Entropy, &[1.0, 1.0, 0.0, 0.0], &[]), 0.5));
     }
 
     proptest! {

@@ -6,7 +6,7 @@ use super::*;
 use crate::integrator::PathSample;
 
 /// A synthetic "scene": radiance is a function of the position in the pixel.
-fn field(kind: u8, x: f64, y: f64, key_noise: u64) -> PathSample {
+fn field(kind: u8, x: f64, _y: f64, key_noise: u64) -> PathSample {
     let v = match kind {
         0 => 0.0, // black
         1 => 1.0, // flat
@@ -19,33 +19,17 @@ fn field(kind: u8, x: f64, y: f64, key_noise: u64) -> PathSample {
         } // an edge
         _ => (crate::rng::mix64(key_noise) >> 40) as f64 / (1u64 << 24) as f64, // noise
     } as f32;
-    PathSample {
-        radiance: [v, 0.5 * v, 0.25 * v],
-        g: 1.0,
-        depth: 1.0,
-    }
+    PathSample { radiance: [v, 0.5 * v, 0.25 * v], g: 1.0, depth: 1.0 }
 }
 
-fn build(
-    kind: u8,
-    params: &TreeParams,
-    rule: SplitRule,
-) -> (PixelTree, PixelValue, Vec<(f64, f64, PathSample)>) {
+fn build(kind: u8, params: &TreeParams, rule: SplitRule) -> (PixelTree, PixelValue, Vec<(f64, f64, PathSample)>) {
     let mut taken = Vec::new();
     let mut jit = |node: u64, cell: u32| {
         let h = crate::rng::hash_words(&[node, cell as u64]);
-        (
-            (h >> 40) as f32 / (1u64 << 24) as f32,
-            ((h >> 16) & 0xff_ffff) as f32 / (1u64 << 24) as f32,
-        )
+        ((h >> 40) as f32 / (1u64 << 24) as f32, ((h >> 16) & 0xff_ffff) as f32 / (1u64 << 24) as f32)
     };
     let mut trace = |r: &SampleRequest| {
-        let s = field(
-            kind,
-            r.x,
-            r.y,
-            crate::rng::hash_words(&[r.node, r.cell as u64, 99]),
-        );
+        let s = field(kind, r.x, r.y, crate::rng::hash_words(&[r.node, r.cell as u64, 99]));
         taken.push((r.x, r.y, s));
         s
     };
@@ -55,13 +39,7 @@ fn build(
 }
 
 fn threshold(delta: f64) -> SplitRule {
-    SplitRule::Threshold {
-        delta,
-        means: ImageMeans {
-            luminance: 0.5,
-            g: 1.0,
-        },
-    }
+    SplitRule::Threshold { delta, means: ImageMeans { luminance: 0.5, g: 1.0 } }
 }
 
 #[test]
@@ -75,11 +53,7 @@ fn black_pixel_never_splits_even_at_zero() {
 #[test]
 fn noisy_pixel_at_zero_delta_reaches_the_maximum() {
     for (ns, l) in [(4, 4), (16, 2), (4, 0)] {
-        let p = TreeParams {
-            node_samples: ns,
-            max_level: l,
-            ..Default::default()
-        };
+        let p = TreeParams { node_samples: ns, max_level: l, ..Default::default() };
         let (_, v, taken) = build(3, &p, threshold(0.0));
         assert_eq!(v.count as u64, p.max_count());
         assert_eq!(taken.len() as u64, p.max_count(), "every path traced once");
@@ -97,14 +71,9 @@ fn huge_delta_keeps_the_root() {
 fn samples_stay_in_their_cells_and_are_reused() {
     let p = TreeParams::default();
     let (_, v, taken) = build(2, &p, threshold(0.0));
-    assert!(taken
-        .iter()
-        .all(|(x, y, _)| (0.0..1.0).contains(x) && (0.0..1.0).contains(y)));
+    assert!(taken.iter().all(|(x, y, _)| (0.0..1.0).contains(x) && (0.0..1.0).contains(y)));
     // no sample traced twice: the count equals the distinct positions
-    let mut pos: Vec<(u64, u64)> = taken
-        .iter()
-        .map(|(x, y, _)| (x.to_bits(), y.to_bits()))
-        .collect();
+    let mut pos: Vec<(u64, u64)> = taken.iter().map(|(x, y, _)| (x.to_bits(), y.to_bits())).collect();
     pos.sort();
     pos.dedup();
     assert_eq!(pos.len(), taken.len());
@@ -117,19 +86,9 @@ fn extending_a_tree_equals_building_it_directly() {
     let (_, direct, _) = build(3, &p, threshold(0.05));
     let mut jit = |node: u64, cell: u32| {
         let h = crate::rng::hash_words(&[node, cell as u64]);
-        (
-            (h >> 40) as f32 / (1u64 << 24) as f32,
-            ((h >> 16) & 0xff_ffff) as f32 / (1u64 << 24) as f32,
-        )
+        ((h >> 40) as f32 / (1u64 << 24) as f32, ((h >> 16) & 0xff_ffff) as f32 / (1u64 << 24) as f32)
     };
-    let mut trace = |r: &SampleRequest| {
-        field(
-            3,
-            r.x,
-            r.y,
-            crate::rng::hash_words(&[r.node, r.cell as u64, 99]),
-        )
-    };
+    let mut trace = |r: &SampleRequest| field(3, r.x, r.y, crate::rng::hash_words(&[r.node, r.cell as u64, 99]));
     let mut t = PixelTree::new(&p, &mut jit, &mut trace);
     t.evaluate(&p, threshold(0.5), &mut jit, &mut trace);
     let before = t.traced();
@@ -145,10 +104,7 @@ fn extending_a_tree_equals_building_it_directly() {
 #[test]
 fn split_thresholds_predict_counts() {
     let p = TreeParams::default();
-    let means = ImageMeans {
-        luminance: 0.5,
-        g: 1.0,
-    };
+    let means = ImageMeans { luminance: 0.5, g: 1.0 };
     let (t, _, _) = build(3, &p, SplitRule::Full);
     let mut th = Vec::new();
     tree::split_thresholds(&t.summary(), &p, &means, &mut th);

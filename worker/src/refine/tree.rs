@@ -33,12 +33,7 @@ pub struct TreeParams {
 
 impl Default for TreeParams {
     fn default() -> Self {
-        Self {
-            node_samples: 4,
-            max_level: 4,
-            alpha: 0.9,
-            criterion: Criterion::Entropy,
-        }
+        Self { node_samples: 4, max_level: 4, alpha: 0.9, criterion: Criterion::Entropy }
     }
 }
 
@@ -51,17 +46,14 @@ impl TreeParams {
     /// Checks ns is an even square, L ≤ cap, α ∈ [0, 1].
     pub fn validate(&self) -> Result<(), String> {
         let k = self.k();
-        if k * k != self.node_samples || k % 2 != 0 || k == 0 {
+        if k * k != self.node_samples || !k.is_multiple_of(2) || k == 0 {
             return Err(format!(
                 "--node-samples {} must be the square of an even number (4, 16, 36, 64, …)",
                 self.node_samples
             ));
         }
         if self.max_level > MAX_LEVEL_CAP {
-            return Err(format!(
-                "--max-level {} is above the supported maximum {MAX_LEVEL_CAP}",
-                self.max_level
-            ));
+            return Err(format!("--max-level {} is above the supported maximum {MAX_LEVEL_CAP}", self.max_level));
         }
         if !(0.0..=1.0).contains(&self.alpha) {
             return Err(format!("--alpha {} must lie in [0, 1]", self.alpha));
@@ -175,19 +167,8 @@ impl PixelTree {
             }
         }
         let parts = node_parts(params, &samples, 0);
-        let root = Node {
-            id: 0,
-            level: 0,
-            ix: 0,
-            iy: 0,
-            samples,
-            parts,
-            children: 0,
-        };
-        Self {
-            nodes: vec![root],
-            traced: params.node_samples as u64,
-        }
+        let root = Node { id: 0, level: 0, ix: 0, iy: 0, samples, parts, children: 0 };
+        Self { nodes: vec![root], traced: params.node_samples as u64 }
     }
 
     /// Paths traced so far.
@@ -196,13 +177,7 @@ impl PixelTree {
     }
 
     /// Evaluates the tree under `rule`, building (tracing) missing nodes.
-    pub fn evaluate<J, T>(
-        &mut self,
-        params: &TreeParams,
-        rule: SplitRule,
-        jitter: &mut J,
-        trace: &mut T,
-    ) -> PixelValue
+    pub fn evaluate<J, T>(&mut self, params: &TreeParams, rule: SplitRule, jitter: &mut J, trace: &mut T) -> PixelValue
     where
         J: FnMut(u64, u32) -> (f32, f32),
         T: FnMut(&SampleRequest) -> PathSample,
@@ -251,20 +226,11 @@ impl PixelTree {
             g += v.g;
             count += v.count;
         }
-        PixelValue {
-            colour: colour.map(|x| x * 0.25),
-            g: g * 0.25,
-            count,
-        }
+        PixelValue { colour: colour.map(|x| x * 0.25), g: g * 0.25, count }
     }
 
-    fn build_children<J, T>(
-        &mut self,
-        idx: usize,
-        params: &TreeParams,
-        jitter: &mut J,
-        trace: &mut T,
-    ) where
+    fn build_children<J, T>(&mut self, idx: usize, params: &TreeParams, jitter: &mut J, trace: &mut T)
+    where
         J: FnMut(u64, u32) -> (f32, f32),
         T: FnMut(&SampleRequest) -> PathSample,
     {
@@ -311,15 +277,7 @@ impl PixelTree {
                 samples.push(held);
             }
             let parts = node_parts(params, &samples, level + 1);
-            self.nodes.push(Node {
-                id: child_id,
-                level: level + 1,
-                ix: cix,
-                iy: ciy,
-                samples,
-                parts,
-                children: 0,
-            });
+            self.nodes.push(Node { id: child_id, level: level + 1, ix: cix, iy: ciy, samples, parts, children: 0 });
         }
         self.nodes[idx].children = first;
     }
@@ -367,13 +325,7 @@ where
     let x = (ix as f64 + (i as f64 + u as f64) / k as f64) * side;
     let y = (iy as f64 + (j as f64 + v as f64) / k as f64) * side;
     let sample = trace(&SampleRequest { node, cell, x, y });
-    Held {
-        sample,
-        i: i as u16,
-        j: j as u16,
-        u,
-        v,
-    }
+    Held { sample, i: i as u16, j: j as u16, u, v }
 }
 
 fn node_parts(params: &TreeParams, samples: &[Held], level: u32) -> ContrastParts {
@@ -386,14 +338,7 @@ fn node_parts(params: &TreeParams, samples: &[Held], level: u32) -> ContrastPart
     let c = params.criterion;
     let h = [0, 1, 2].map(|i| colour_defect(c, &rgb[i]));
     let m = [0, 1, 2].map(|i| mean(&rgb[i]));
-    ContrastParts::new(
-        h,
-        m,
-        geometry_defect(c, &geo, &depth),
-        mean(&geo),
-        level,
-        params.alpha,
-    )
+    ContrastParts::new(h, m, geometry_defect(c, &geo, &depth), mean(&geo), level, params.alpha)
 }
 
 fn leaf_value(samples: &[Held]) -> PixelValue {
@@ -406,9 +351,5 @@ fn leaf_value(samples: &[Held]) -> PixelValue {
         g += h.sample.g as f64;
     }
     let inv = 1.0 / samples.len() as f64;
-    PixelValue {
-        colour: colour.map(|x| x * inv),
-        g: g * inv,
-        count: samples.len() as u32,
-    }
+    PixelValue { colour: colour.map(|x| x * inv), g: g * inv, count: samples.len() as u32 }
 }
