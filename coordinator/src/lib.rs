@@ -10,6 +10,8 @@ pub mod assemble;
 pub mod budget;
 pub mod cli;
 pub mod engine;
+pub mod journal;
+pub mod lease;
 pub mod local;
 pub mod metrics;
 pub mod output;

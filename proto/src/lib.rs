@@ -1,1 +1,22 @@
-pub fn placeholder() {}
+//! The gRPC wire contract between coordinator and workers, generated from
+//! `proto/render.proto` (see that file for every message's meaning). No
+//! domain logic lives here: conversions to and from the renderer's types are
+//! in the crates that own those types.
+
+#![allow(clippy::all, missing_docs)]
+
+pub mod render {
+    tonic::include_proto!("entropytree.render.v1");
+}
+
+pub use render::*;
+
+/// The protocol version this build speaks. Bump it on any incompatible change.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// Largest message either side accepts (bytes). Tile results of a 256×256
+/// tile are ≈ 1 MiB; scenes travel in 1 MiB chunks.
+pub const MAX_MESSAGE_BYTES: usize = 64 << 20;
+
+/// Scene chunk size for FetchScene.
+pub const SCENE_CHUNK_BYTES: usize = 1 << 20;

@@ -34,8 +34,10 @@ pub mod refine;
 pub mod rng;
 pub mod sampling;
 pub mod scene;
+pub mod session;
 pub mod testing;
 pub mod tile;
+pub mod wire;
 pub mod work;
 
 pub use integrator::{PathSample, PathStats, World};

@@ -1,0 +1,198 @@
+//! The journal of accepted results, beside the output (`OUT.exr.journal`),
+//! so that a coordinator that dies can resume the same job without
+//! re-rendering what it had accepted.
+//!
+//! Format: a text line `entropy-tree journal v1`, a JSON line with the job's
+//! settings, then records framed as [u32 length][u32 CRC-32][payload], the
+//! payload a prost-encoded `JournalRecord`. Records are written straight to
+//! the file (so a killed process loses nothing the OS has), and synced to
+//! disk in groups (a machine crash may lose the last unsynced records, which
+//! are then rendered again). A truncated or corrupt tail is ignored and cut
+//! off on resume.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use prost::Message;
+use proto as pb;
+
+const MAGIC: &str = "entropy-tree journal v1";
+/// Sync to disk at least this often while records arrive.
+pub const SYNC_EVERY: Duration = Duration::from_secs(1);
+
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    #[error("journal {path}: {message}")]
+    Io { path: PathBuf, message: String },
+    #[error(
+        "journal {path} belongs to a different job: {setting} is {theirs} there but {ours} here; \
+         use --fresh to discard it, or -o to write elsewhere"
+    )]
+    OtherJob { path: PathBuf, setting: String, theirs: String, ours: String },
+    #[error("{path} is not a journal of this program; remove it or use --fresh")]
+    NotAJournal { path: PathBuf },
+}
+
+/// A record read back on resume.
+#[derive(Clone, Debug)]
+pub struct Entry {
+    pub phase: u32,
+    pub work: pb::Lease,
+    pub result: pb::SubmitRequest,
+}
+
+pub struct Journal {
+    path: PathBuf,
+    file: File,
+    last_sync: Instant,
+    unsynced: usize,
+    pub appended: u64,
+}
+
+/// `OUT.exr` → `OUT.exr.journal`.
+pub fn journal_path(output: &Path) -> PathBuf {
+    let mut s = output.as_os_str().to_owned();
+    s.push(".journal");
+    PathBuf::from(s)
+}
+
+impl Journal {
+    /// Opens the journal for `header`'s job: resumes a matching one (its
+    /// valid records are returned), refuses another job's, or starts afresh.
+    pub fn open(path: &Path, header: &BTreeMap<String, String>, fresh: bool) -> Result<(Self, Vec<Entry>), JournalError> {
+        let io = |e: std::io::Error| JournalError::Io { path: path.to_path_buf(), message: e.to_string() };
+        if fresh || !path.exists() {
+            let mut file = File::create(path).map_err(io)?;
+            let json = serde_json::to_string(header).map_err(|e| JournalError::Io { path: path.to_path_buf(), message: e.to_string() })?;
+            writeln!(file, "{MAGIC}\n{json}").map_err(io)?;
+            file.sync_all().map_err(io)?;
+            return Ok((Self { path: path.to_path_buf(), file, last_sync: Instant::now(), unsynced: 0, appended: 0 }, Vec::new()));
+        }
+        let mut reader = BufReader::new(File::open(path).map_err(io)?);
+        let mut magic = String::new();
+        let mut json = String::new();
+        reader.read_line(&mut magic).map_err(io)?;
+        reader.read_line(&mut json).map_err(io)?;
+        if magic.trim_end() != MAGIC {
+            return Err(JournalError::NotAJournal { path: path.to_path_buf() });
+        }
+        let theirs: BTreeMap<String, String> =
+            serde_json::from_str(json.trim_end()).map_err(|_| JournalError::NotAJournal { path: path.to_path_buf() })?;
+        for (k, ours) in header {
+            let t = theirs.get(k).cloned().unwrap_or_else(|| "(absent)".into());
+            if &t != ours {
+                return Err(JournalError::OtherJob { path: path.to_path_buf(), setting: k.clone(), theirs: t, ours: ours.clone() });
+            }
+        }
+        let mut good_end = (magic.len() + json.len()) as u64;
+        let mut entries = Vec::new();
+        loop {
+            let mut head = [0u8; 8];
+            if reader.read_exact(&mut head).is_err() {
+                break;
+            }
+            let len = u32::from_le_bytes([head[0], head[1], head[2], head[3]]) as usize;
+            let crc = u32::from_le_bytes([head[4], head[5], head[6], head[7]]);
+            if len > pb::MAX_MESSAGE_BYTES {
+                break;
+            }
+            let mut payload = vec![0u8; len];
+            if reader.read_exact(&mut payload).is_err() || crc32fast::hash(&payload) != crc {
+                break;
+            }
+            let Ok(rec) = pb::JournalRecord::decode(payload.as_slice()) else { break };
+            let (Some(work), Some(result)) = (rec.work, rec.result) else { break };
+            entries.push(Entry { phase: rec.phase, work, result });
+            good_end += 8 + len as u64;
+        }
+        let mut file = OpenOptions::new().write(true).open(path).map_err(io)?;
+        // cut off a torn tail so new records follow the last good one
+        file.set_len(good_end).map_err(io)?;
+        file.seek(SeekFrom::End(0)).map_err(io)?;
+        Ok((Self { path: path.to_path_buf(), file, last_sync: Instant::now(), unsynced: 0, appended: 0 }, entries))
+    }
+
+    pub fn append(&mut self, phase: u32, work: pb::Lease, result: pb::SubmitRequest) -> Result<(), JournalError> {
+        let payload = pb::JournalRecord { phase, work: Some(work), result: Some(result) }.encode_to_vec();
+        let mut buf = Vec::with_capacity(payload.len() + 8);
+        buf.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+        buf.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        buf.extend_from_slice(&payload);
+        self.file.write_all(&buf).map_err(|e| JournalError::Io { path: self.path.clone(), message: e.to_string() })?;
+        self.appended += 1;
+        self.unsynced += 1;
+        if self.last_sync.elapsed() >= SYNC_EVERY {
+            self.sync()?;
+        }
+        Ok(())
+    }
+
+    /// Group commit: everything appended so far reaches the disk.
+    pub fn sync(&mut self) -> Result<(), JournalError> {
+        if self.unsynced > 0 {
+            self.file.sync_data().map_err(|e| JournalError::Io { path: self.path.clone(), message: e.to_string() })?;
+            self.unsynced = 0;
+        }
+        self.last_sync = Instant::now();
+        Ok(())
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+/// Journal entries indexed by (phase, tile), for the executor's lookups.
+pub fn index(entries: Vec<Entry>) -> HashMap<(u32, u32), Entry> {
+    entries.into_iter().map(|e| ((e.phase, e.work.tile), e)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(sampler: &str) -> BTreeMap<String, String> {
+        [("sampler".to_string(), sampler.to_string()), ("seed".into(), "0".into())].into_iter().collect()
+    }
+
+    fn rec(tile: u32) -> (pb::Lease, pb::SubmitRequest) {
+        (pb::Lease { tile, ..Default::default() }, pb::SubmitRequest { tile, attempt: 9, ..Default::default() })
+    }
+
+    #[test]
+    fn resume_refuse_and_torn_tail() {
+        let dir = std::env::temp_dir().join(format!("journal-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("out.exr.journal");
+        let (mut j, e) = Journal::open(&path, &header("entropy"), true).unwrap();
+        assert!(e.is_empty());
+        for t in 0..3 {
+            let (w, r) = rec(t);
+            j.append(1, w, r).unwrap();
+        }
+        j.sync().unwrap();
+        drop(j);
+        // a torn last record: append half a frame
+        let mut f = OpenOptions::new().append(true).open(&path).unwrap();
+        f.write_all(&[200, 0, 0, 0, 1, 2]).unwrap();
+        drop(f);
+        let (mut j, e) = Journal::open(&path, &header("entropy"), false).unwrap();
+        assert_eq!(e.len(), 3);
+        assert_eq!(e[2].work.tile, 2);
+        let (w, r) = rec(3);
+        j.append(2, w, r).unwrap();
+        drop(j);
+        let (_, e) = Journal::open(&path, &header("entropy"), false).unwrap();
+        assert_eq!(e.len(), 4, "the record after the cut tail is readable");
+        // another job's journal is refused, naming the setting
+        let err = Journal::open(&path, &header("classic"), false).err().unwrap().to_string();
+        assert!(err.contains("sampler is entropy there but classic here") && err.contains("--fresh"), "{err}");
+        // --fresh discards it
+        let (_, e) = Journal::open(&path, &header("classic"), true).unwrap();
+        assert!(e.is_empty());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

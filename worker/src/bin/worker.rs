@@ -1,0 +1,94 @@
+//! `worker`: joins a coordinator and renders the tiles it leases. Parses the
+//! command line, sets up logging and hands off to `worker::session::run`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use worker::session::{run, SessionConfig};
+
+/// Environment variable holding the shared token, if not given by flag or file.
+const TOKEN_ENV: &str = "ENTROPY_TREE_TOKEN";
+
+#[derive(Parser, Debug)]
+#[command(name = "worker", version, about = "Render tiles for an entropy-tree coordinator")]
+struct Cli {
+    /// The coordinator: http://HOST:PORT, or https://HOST:PORT with TLS.
+    #[arg(long)]
+    coordinator: String,
+    /// Render threads (0 = every core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Shared token [default: $ENTROPY_TREE_TOKEN].
+    #[arg(long, conflicts_with = "token_file")]
+    token: Option<String>,
+    /// File whose first line is the shared token.
+    #[arg(long)]
+    token_file: Option<PathBuf>,
+    /// PEM file of the CA that signed the coordinator's TLS certificate.
+    #[arg(long)]
+    tls_ca: Option<PathBuf>,
+    /// After a job, wait (with backoff) for the next one instead of exiting.
+    #[arg(long)]
+    stay: bool,
+    /// Name shown in the coordinator's report [default: worker-<pid>].
+    #[arg(long)]
+    name: Option<String>,
+    /// Scene cache directory [default: $XDG_CACHE_HOME/entropy-tree or ~/.cache/entropy-tree].
+    #[arg(long)]
+    cache_dir: Option<PathBuf>,
+    /// Give up after the coordinator has been unreachable this many seconds (without --stay).
+    #[arg(long, default_value_t = 60)]
+    give_up_after: u64,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match start(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn start(cli: Cli) -> anyhow::Result<()> {
+    let token = match (&cli.token, &cli.token_file) {
+        (Some(t), _) => Some(t.clone()),
+        (None, Some(f)) => {
+            let s = std::fs::read_to_string(f).map_err(|e| anyhow::anyhow!("cannot read --token-file {}: {e}", f.display()))?;
+            Some(s.lines().next().unwrap_or("").trim().to_string())
+        }
+        (None, None) => std::env::var(TOKEN_ENV).ok().filter(|t| !t.is_empty()),
+    };
+    let cache_dir = cli.cache_dir.or_else(|| {
+        std::env::var_os("XDG_CACHE_HOME")
+            .map(PathBuf::from)
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+            .map(|d| d.join("entropy-tree"))
+    });
+    let cfg = SessionConfig {
+        coordinator: cli.coordinator,
+        threads: cli.threads,
+        token,
+        name: cli.name.unwrap_or_else(|| format!("worker-{}", std::process::id())),
+        stay: cli.stay,
+        cache_dir,
+        tls_ca: cli.tls_ca,
+        give_up_after: Duration::from_secs(cli.give_up_after),
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let summary = rt.block_on(run(cfg, async {
+        let _ = tokio::signal::ctrl_c().await;
+    }))?;
+    tracing::info!(jobs = summary.jobs, submitted = summary.submitted, accepted = summary.accepted, "worker finished");
+    Ok(())
+}

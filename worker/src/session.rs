@@ -1,0 +1,371 @@
+//! The worker's side of the protocol: join a coordinator, fetch the scene
+//! once (cached on disk by its digest), then lease work, render it on a
+//! rayon pool, submit results and renew leases by heartbeats until the job
+//! is done. The only async module of the crate.
+//!
+//! Failures: a refusal (wrong token, protocol or feature mismatch) ends the
+//! session with [`SessionError::Refused`] and the coordinator's reason. A
+//! lost connection is retried with exponential backoff; a result whose
+//! submission failed is simply lost, and its lease expires and is rendered
+//! again elsewhere, with the same bits.
+
+use std::collections::{HashMap, HashSet};
+use std::future::Future;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use proto::render_client::RenderClient;
+use proto::{self as pb, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};
+use sha2::Digest;
+use tokio::sync::mpsc;
+use tonic::metadata::{Ascii, MetadataValue};
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::{Code, Request, Status};
+
+use crate::integrator::World;
+use crate::scene::CameraChoice;
+use crate::wire::{job_from_wire, lease_from_wire, output_to_wire};
+use crate::work::{Renderer, WorkOutput};
+
+/// The features this worker can render (checked by the coordinator on join).
+pub const FEATURES: &[&str] = &["uniform", "tree"];
+
+#[derive(Clone, Debug)]
+pub struct SessionConfig {
+    /// `http://HOST:PORT`, or `https://HOST:PORT` with TLS.
+    pub coordinator: String,
+    /// Render threads (0 = every core).
+    pub threads: usize,
+    pub token: Option<String>,
+    pub name: String,
+    /// Keep waiting for the next job after one is done (a long-lived pool).
+    pub stay: bool,
+    /// Where fetched scenes are cached by digest; None keeps them in memory only.
+    pub cache_dir: Option<PathBuf>,
+    /// PEM file of the CA that signed the coordinator's certificate.
+    pub tls_ca: Option<PathBuf>,
+    /// Give up after failing to reach the coordinator for this long (ignored with `stay`).
+    pub give_up_after: Duration,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error("the coordinator refused this worker: {0}")]
+    Refused(String),
+    #[error("cannot reach the coordinator at {url}: {message}")]
+    Unreachable { url: String, message: String },
+    #[error("bad coordinator URL {url:?}: {message} (expected http://HOST:PORT or https://HOST:PORT)")]
+    BadUrl { url: String, message: String },
+    #[error("TLS setup failed: {0}")]
+    Tls(String),
+    #[error("the job cannot be rendered here: {0}")]
+    Job(String),
+    #[error("render threads could not start: {0}")]
+    Threads(String),
+}
+
+/// What a session did, for logs and tests.
+#[derive(Clone, Debug, Default)]
+pub struct SessionSummary {
+    pub jobs: usize,
+    pub submitted: u64,
+    pub accepted: u64,
+    pub refused: u64,
+    pub scene_downloads: u64,
+}
+
+/// Adds the bearer token to every call.
+#[derive(Clone)]
+pub struct Auth(Option<MetadataValue<Ascii>>);
+
+impl tonic::service::Interceptor for Auth {
+    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
+        if let Some(v) = &self.0 {
+            req.metadata_mut().insert("authorization", v.clone());
+        }
+        Ok(req)
+    }
+}
+
+type Client = RenderClient<InterceptedService<Channel, Auth>>;
+
+async fn connect(cfg: &SessionConfig) -> Result<Client, SessionError> {
+    let url = cfg.coordinator.clone();
+    let bad = |message: String| SessionError::BadUrl { url: url.clone(), message };
+    if !(url.starts_with("http://") || url.starts_with("https://")) {
+        return Err(bad("missing scheme".into()));
+    }
+    let mut ep = Endpoint::from_shared(url.clone()).map_err(|e| bad(e.to_string()))?.connect_timeout(Duration::from_secs(5));
+    if url.starts_with("https://") {
+        let mut tls = ClientTlsConfig::new();
+        if let Some(ca) = &cfg.tls_ca {
+            let pem = std::fs::read(ca).map_err(|e| SessionError::Tls(format!("cannot read {}: {e}", ca.display())))?;
+            tls = tls.ca_certificate(Certificate::from_pem(pem));
+        }
+        ep = ep.tls_config(tls).map_err(|e| SessionError::Tls(e.to_string()))?;
+    }
+    let channel = ep.connect().await.map_err(|e| SessionError::Unreachable { url: url.clone(), message: e.to_string() })?;
+    let auth = match &cfg.token {
+        Some(t) => Some(
+            format!("Bearer {t}").parse().map_err(|_| SessionError::Refused("the token has characters not allowed in a header".into()))?,
+        ),
+        None => None,
+    };
+    Ok(RenderClient::with_interceptor(channel, Auth(auth))
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_MESSAGE_BYTES))
+}
+
+fn refused(s: &Status) -> bool {
+    matches!(s.code(), Code::Unauthenticated | Code::PermissionDenied | Code::FailedPrecondition | Code::InvalidArgument)
+}
+
+/// Runs until the job is done (or, with `stay`, until `shutdown`).
+pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Result<SessionSummary, SessionError> {
+    tokio::pin!(shutdown);
+    let mut summary = SessionSummary::default();
+    let mut finished: HashSet<String> = HashSet::new();
+    let mut memory_scenes: HashMap<String, Arc<Vec<u8>>> = HashMap::new();
+    let pool = Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(cfg.threads)
+            .thread_name(|i| format!("render-{i}"))
+            .build()
+            .map_err(|e| SessionError::Threads(e.to_string()))?,
+    );
+    let mut backoff = Duration::from_millis(100);
+    let mut failing_since: Option<std::time::Instant> = None;
+    loop {
+        let attempt = tokio::select! {
+            r = job_once(&cfg, &pool, &mut finished, &mut memory_scenes, &mut summary) => r,
+            _ = &mut shutdown => return Ok(summary),
+        };
+        match attempt {
+            Ok(JobEnd::Done) => {
+                failing_since = None;
+                backoff = Duration::from_millis(100);
+                if !cfg.stay {
+                    return Ok(summary);
+                }
+            }
+            Ok(JobEnd::AlreadyFinished) => {
+                if !cfg.stay {
+                    return Ok(summary);
+                }
+            }
+            Err(SessionError::Unreachable { url, message }) => {
+                let since = *failing_since.get_or_insert_with(std::time::Instant::now);
+                if !cfg.stay && since.elapsed() > cfg.give_up_after {
+                    return Err(SessionError::Unreachable { url, message });
+                }
+                tracing::warn!("coordinator unreachable ({message}); retrying in {:?}", backoff);
+            }
+            Err(e) => return Err(e),
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(backoff) => {}
+            _ = &mut shutdown => return Ok(summary),
+        }
+        backoff = (backoff * 2).min(Duration::from_secs(10));
+    }
+}
+
+enum JobEnd {
+    Done,
+    AlreadyFinished,
+}
+
+fn unreachable_from(cfg: &SessionConfig, s: &Status) -> SessionError {
+    if refused(s) {
+        SessionError::Refused(s.message().to_string())
+    } else {
+        SessionError::Unreachable { url: cfg.coordinator.clone(), message: format!("{}: {}", s.code(), s.message()) }
+    }
+}
+
+async fn job_once(
+    cfg: &SessionConfig,
+    pool: &Arc<rayon::ThreadPool>,
+    finished: &mut HashSet<String>,
+    memory_scenes: &mut HashMap<String, Arc<Vec<u8>>>,
+    summary: &mut SessionSummary,
+) -> Result<JobEnd, SessionError> {
+    let mut client = connect(cfg).await?;
+    let join = client
+        .join(pb::JoinRequest {
+            protocol_version: PROTOCOL_VERSION,
+            features: FEATURES.iter().map(|s| s.to_string()).collect(),
+            worker_name: cfg.name.clone(),
+            threads: pool.current_num_threads() as u32,
+            worker_version: crate::VERSION.to_string(),
+        })
+        .await
+        .map_err(|s| unreachable_from(cfg, &s))?
+        .into_inner();
+    let spec = join.job.ok_or_else(|| SessionError::Job("join reply has no job".into()))?;
+    if finished.contains(&spec.job_id) {
+        return Ok(JobEnd::AlreadyFinished);
+    }
+    let job = job_from_wire(&spec).map_err(|e| SessionError::Job(e.0))?;
+    let worker_id = join.worker_id;
+    tracing::info!(worker_id, job = %spec.job_id, "joined");
+
+    // the scene: from memory, the disk cache, or the coordinator
+    let bytes = match memory_scenes.get(&join.scene_digest) {
+        Some(b) => b.clone(),
+        None => {
+            let cached = cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest));
+            let b = match cached {
+                Some(b) => b,
+                None => {
+                    let b = fetch_scene(&mut client, worker_id, &join.scene_digest, join.scene_size).await.map_err(|s| unreachable_from(cfg, &s))?;
+                    summary.scene_downloads += 1;
+                    if digest(&b) != join.scene_digest {
+                        return Err(SessionError::Job("the scene's bytes do not match its digest".into()));
+                    }
+                    if let Some(d) = &cfg.cache_dir {
+                        write_cached(d, &join.scene_digest, &b);
+                    }
+                    b
+                }
+            };
+            let b = Arc::new(b);
+            memory_scenes.insert(join.scene_digest.clone(), b.clone());
+            b
+        }
+    };
+    let choice: CameraChoice = if spec.camera.is_empty() { CameraChoice::First } else { spec.camera.parse().unwrap_or_default() };
+    let scene = crate::scene::load_bytes(&bytes, None, Path::new(&format!("scene {}", join.scene_digest)), &choice)
+        .map_err(|e| SessionError::Job(e.to_string()))?;
+    let renderer = Arc::new(Renderer::new(Arc::new(World::new(scene)), job.clone()));
+
+    let max_in_flight = pool.current_num_threads() + 1;
+    let heartbeat_every = Duration::from_millis((join.lease_timeout_ms / 3).max(50));
+    let (tx, mut rx) = mpsc::unbounded_channel::<(u64, u32, WorkOutput)>();
+    let mut in_flight: HashMap<u64, u32> = HashMap::new();
+    let mut done = false;
+    let mut next_lease = tokio::time::Instant::now();
+    let mut heartbeat = tokio::time::interval(heartbeat_every);
+    heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        if done && in_flight.is_empty() {
+            break;
+        }
+        let now = tokio::time::Instant::now();
+        if !done && in_flight.len() < max_in_flight && now >= next_lease {
+            let reply = client
+                .lease(pb::LeaseRequest { worker_id, max_items: (max_in_flight - in_flight.len()) as u32 })
+                .await
+                .map_err(|s| unreachable_from(cfg, &s))?
+                .into_inner();
+            match reply.reply {
+                Some(pb::lease_reply::Reply::Leases(l)) if !l.items.is_empty() => {
+                    for lease in l.items {
+                        let item = match lease_from_wire(&lease, &job) {
+                            Ok(i) => i,
+                            Err(e) => {
+                                tracing::warn!(attempt = lease.attempt, "ignoring a malformed lease: {e}");
+                                continue;
+                            }
+                        };
+                        in_flight.insert(lease.attempt, item.tile);
+                        let (r, tx) = (renderer.clone(), tx.clone());
+                        pool.spawn(move || {
+                            let out = r.run(&item);
+                            let _ = tx.send((lease.attempt, item.tile, out));
+                        });
+                    }
+                    continue;
+                }
+                Some(pb::lease_reply::Reply::Leases(_)) => next_lease = now + Duration::from_millis(50),
+                Some(pb::lease_reply::Reply::RetryAfterMs(ms)) => next_lease = now + Duration::from_millis(ms.clamp(1, 5000)),
+                Some(pb::lease_reply::Reply::Done(_)) | None => done = true,
+            }
+        }
+        let can_lease = !done && in_flight.len() < max_in_flight;
+        tokio::select! {
+            Some((attempt, tile, out)) = rx.recv() => {
+                in_flight.remove(&attempt);
+                let req = pb::SubmitRequest { worker_id, attempt, tile, result: Some(output_to_wire(&out)) };
+                summary.submitted += 1;
+                match client.submit(req).await {
+                    Ok(r) => {
+                        let r = r.into_inner();
+                        if r.accepted || r.duplicate {
+                            summary.accepted += r.accepted as u64;
+                        } else {
+                            summary.refused += 1;
+                            tracing::warn!(attempt, tile, "result refused: {}", r.reason);
+                        }
+                    }
+                    Err(s) => return Err(unreachable_from(cfg, &s)),
+                }
+            }
+            _ = heartbeat.tick() => {
+                let attempts: Vec<u64> = in_flight.keys().copied().collect();
+                match client.heartbeat(pb::HeartbeatRequest { worker_id, attempts }).await {
+                    Ok(r) => {
+                        let r = r.into_inner();
+                        if r.job_done {
+                            done = true;
+                        }
+                        for c in r.cancelled {
+                            tracing::debug!(attempt = c, "lease no longer needed");
+                        }
+                    }
+                    Err(s) => return Err(unreachable_from(cfg, &s)),
+                }
+            }
+            _ = tokio::time::sleep_until(next_lease), if can_lease => {}
+        }
+        // results of cancelled attempts still arrive and are submitted: the
+        // coordinator acknowledges and drops duplicates
+    }
+    renderer.clear_caches();
+    finished.insert(spec.job_id.clone());
+    summary.jobs += 1;
+    tracing::info!(worker_id, job = %spec.job_id, "job done");
+    Ok(JobEnd::Done)
+}
+
+async fn fetch_scene(client: &mut Client, worker_id: u64, digest: &str, size: u64) -> Result<Vec<u8>, Status> {
+    let mut stream = client
+        .fetch_scene(pb::FetchSceneRequest { worker_id, scene_digest: digest.to_string() })
+        .await?
+        .into_inner();
+    let mut bytes = Vec::with_capacity(size.min(1 << 30) as usize);
+    while let Some(chunk) = stream.message().await? {
+        if chunk.offset != bytes.len() as u64 {
+            return Err(Status::data_loss("scene chunks arrived out of order"));
+        }
+        bytes.extend_from_slice(&chunk.data);
+    }
+    Ok(bytes)
+}
+
+/// "sha256:<hex>" of some bytes.
+pub fn digest(bytes: &[u8]) -> String {
+    let d = sha2::Sha256::digest(bytes);
+    format!("sha256:{}", d.iter().map(|b| format!("{b:02x}")).collect::<String>())
+}
+
+fn cache_file(dir: &Path, digest: &str) -> PathBuf {
+    dir.join(format!("{}.scene", digest.replace(':', "-")))
+}
+
+fn read_cached(dir: &Path, d: &str) -> Option<Vec<u8>> {
+    let b = std::fs::read(cache_file(dir, d)).ok()?;
+    (digest(&b) == d).then_some(b)
+}
+
+fn write_cached(dir: &Path, d: &str, bytes: &[u8]) {
+    let path = cache_file(dir, d);
+    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+    let ok = std::fs::create_dir_all(dir).is_ok() && std::fs::write(&tmp, bytes).is_ok() && std::fs::rename(&tmp, &path).is_ok();
+    if !ok {
+        let _ = std::fs::remove_file(&tmp);
+        tracing::warn!("could not cache the scene in {}", dir.display());
+    }
+}

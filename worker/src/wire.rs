@@ -1,0 +1,295 @@
+//! Conversions between the wire types of `proto` and the renderer's own.
+//! Everything that arrives from the network is validated here, once, so the
+//! rest of the code sees only well-formed domain values.
+
+use proto as pb;
+
+use crate::integrator::PathStats;
+use crate::job::{Budget, JobSettings, Rect, SamplerKind};
+use crate::refine::{ContrastParts, ImageMeans, NodeSummary, TreeParams};
+use crate::tile::TileResult;
+use crate::work::{PilotPixel, PilotResult, Work, WorkItem, WorkOutput};
+
+/// A message that does not describe a valid value; the text says why.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("{0}")]
+pub struct WireError(pub String);
+
+fn err<T>(msg: impl Into<String>) -> Result<T, WireError> {
+    Err(WireError(msg.into()))
+}
+
+pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb::JobSpec {
+    pb::JobSpec {
+        job_id: job_id.to_string(),
+        camera: camera.unwrap_or("").to_string(),
+        width: job.width,
+        height: job.height,
+        seed: job.seed,
+        max_depth: job.max_depth,
+        background: job.background.to_vec(),
+        sampler: job.sampler.name().to_string(),
+        spp: match job.budget {
+            Budget::Spp(n) => n,
+            Budget::Threshold(_) => 0,
+        },
+        node_samples: job.tree.node_samples,
+        max_level: job.tree.max_level,
+        alpha: job.tree.alpha,
+    }
+}
+
+/// The job a worker renders. The budget of a tree sampler is the
+/// coordinator's business; workers only see the δ of each pass.
+pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
+    let sampler = SamplerKind::parse(&spec.sampler).map_err(WireError)?;
+    let background: [f32; 3] =
+        spec.background.as_slice().try_into().map_err(|_| WireError("background must have 3 values".into()))?;
+    let criterion = match sampler {
+        SamplerKind::Tree(c) => c,
+        SamplerKind::Uniform => crate::refine::Criterion::Entropy,
+    };
+    let budget = match sampler {
+        SamplerKind::Uniform => Budget::Spp(spec.spp),
+        SamplerKind::Tree(_) => Budget::Threshold(0.0),
+    };
+    let job = JobSettings {
+        width: spec.width,
+        height: spec.height,
+        seed: spec.seed,
+        max_depth: spec.max_depth,
+        background,
+        sampler,
+        budget,
+        tree: TreeParams { node_samples: spec.node_samples, max_level: spec.max_level, alpha: spec.alpha, criterion },
+    };
+    job.validate().map_err(WireError)?;
+    Ok(job)
+}
+
+fn rect_to_wire(r: Rect) -> pb::Rect {
+    pb::Rect { x0: r.x0, y0: r.y0, width: r.width, height: r.height }
+}
+
+fn rect_from_wire(r: Option<&pb::Rect>, job: &JobSettings) -> Result<Rect, WireError> {
+    let Some(r) = r else { return err("lease has no rectangle") };
+    let ok = r.width > 0
+        && r.height > 0
+        && r.x0.checked_add(r.width).is_some_and(|x| x <= job.width)
+        && r.y0.checked_add(r.height).is_some_and(|y| y <= job.height);
+    if !ok {
+        return err(format!("rectangle {r:?} lies outside the {}x{} image", job.width, job.height));
+    }
+    Ok(Rect { x0: r.x0, y0: r.y0, width: r.width, height: r.height })
+}
+
+pub fn lease_to_wire(attempt: u64, item: &WorkItem, expires_in_ms: u64) -> pb::Lease {
+    let work = match item.work {
+        Work::Uniform => pb::lease::Work::Uniform(true),
+        Work::Pilot => pb::lease::Work::Pilot(true),
+        Work::Pass { delta, means } => {
+            pb::lease::Work::Pass(pb::Pass { delta, mean_luminance: means.luminance, mean_g: means.g })
+        }
+    };
+    pb::Lease { attempt, tile: item.tile, rect: Some(rect_to_wire(item.rect)), work: Some(work), expires_in_ms }
+}
+
+pub fn lease_from_wire(l: &pb::Lease, job: &JobSettings) -> Result<WorkItem, WireError> {
+    let rect = rect_from_wire(l.rect.as_ref(), job)?;
+    let work = match &l.work {
+        Some(pb::lease::Work::Uniform(_)) => Work::Uniform,
+        Some(pb::lease::Work::Pilot(_)) => Work::Pilot,
+        Some(pb::lease::Work::Pass(p)) => {
+            if !(p.delta >= 0.0) || !p.mean_luminance.is_finite() || !p.mean_g.is_finite() {
+                return err(format!("pass parameters {p:?} are not finite and non-negative"));
+            }
+            Work::Pass { delta: p.delta, means: ImageMeans { luminance: p.mean_luminance, g: p.mean_g } }
+        }
+        None => return err("lease carries no work"),
+    };
+    Ok(WorkItem { tile: l.tile, rect, work })
+}
+
+fn stats_to_wire(traced: u64, s: &PathStats) -> pb::PathStats {
+    pb::PathStats { traced, closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, discarded: s.discarded }
+}
+
+fn stats_from_wire(s: Option<&pb::PathStats>) -> (u64, PathStats) {
+    let s = s.cloned().unwrap_or_default();
+    (s.traced, PathStats { closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, discarded: s.discarded })
+}
+
+pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
+    match o {
+        WorkOutput::Tile(t) => {
+            let mut radiance = Vec::with_capacity(t.radiance.len() * 12);
+            for p in &t.radiance {
+                for c in p {
+                    radiance.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+            pb::submit_request::Result::TileResult(pb::TileResult {
+                radiance,
+                samples: t.samples.clone(),
+                stats: Some(stats_to_wire(t.traced, &t.stats)),
+            })
+        }
+        WorkOutput::Pilot(p) => pb::submit_request::Result::PilotResult(pb::PilotResult {
+            pixels: p
+                .pixels
+                .iter()
+                .map(|px| pb::PilotPixel {
+                    x: px.x,
+                    y: px.y,
+                    colour: px.colour.to_vec(),
+                    g: px.g,
+                    count: px.count,
+                    parent_plus_one: px.nodes.iter().map(|n| n.parent.map_or(0, |p| p + 1)).collect(),
+                    level: px.nodes.iter().map(|n| n.level).collect(),
+                    colour_part: px.nodes.iter().map(|n| n.parts.colour).collect(),
+                    geometry_part: px.nodes.iter().map(|n| n.parts.geometry).collect(),
+                })
+                .collect(),
+            stats: Some(stats_to_wire(p.traced, &p.stats)),
+        }),
+    }
+}
+
+fn finite_non_negative(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+/// Decodes and validates a submitted result for `item` of `job`: the right
+/// kind, the right size, finite non-negative values, counts the sampler can
+/// produce, and (for the pilot) exactly the tile's pilot pixels.
+pub fn output_from_wire(
+    r: Option<&pb::submit_request::Result>,
+    item: &WorkItem,
+    job: &JobSettings,
+    pilot_pixels: &[(u32, u32)],
+) -> Result<WorkOutput, WireError> {
+    let rect = item.rect;
+    match (r, item.work) {
+        (Some(pb::submit_request::Result::TileResult(t)), Work::Uniform | Work::Pass { .. }) => {
+            let n = rect.pixels();
+            if t.radiance.len() != n * 12 || t.samples.len() != n {
+                return err(format!(
+                    "tile {} is {}x{} = {n} pixels but the result has {} radiance bytes and {} counts",
+                    item.tile,
+                    rect.width,
+                    rect.height,
+                    t.radiance.len(),
+                    t.samples.len()
+                ));
+            }
+            let mut radiance = Vec::with_capacity(n);
+            for p in t.radiance.chunks_exact(12) {
+                let c = [0, 1, 2].map(|i| f32::from_le_bytes([p[4 * i], p[4 * i + 1], p[4 * i + 2], p[4 * i + 3]]));
+                if !c.iter().all(|v| finite_non_negative(*v as f64)) {
+                    return err(format!("tile {} has non-finite or negative radiance {c:?}", item.tile));
+                }
+                radiance.push(c);
+            }
+            let (lo, hi, step) = match (job.sampler, job.budget) {
+                (SamplerKind::Uniform, Budget::Spp(s)) => (s as u64, s as u64, 1),
+                _ => (job.tree.node_samples as u64, job.tree.max_count(), 3 * job.tree.node_samples as u64),
+            };
+            if let Some(bad) = t.samples.iter().find(|&&s| (s as u64) < lo || s as u64 > hi || (s as u64 - lo) % step != 0)
+            {
+                return err(format!("tile {} has a sample count {bad} the sampler cannot produce", item.tile));
+            }
+            let (traced, stats) = stats_from_wire(t.stats.as_ref());
+            Ok(WorkOutput::Tile(TileResult { rect, radiance, samples: t.samples.clone(), traced, stats }))
+        }
+        (Some(pb::submit_request::Result::PilotResult(p)), Work::Pilot) => {
+            let expected: Vec<(u32, u32)> = pilot_pixels
+                .iter()
+                .copied()
+                .filter(|&(x, y)| x >= rect.x0 && y >= rect.y0 && x < rect.x0 + rect.width && y < rect.y0 + rect.height)
+                .collect();
+            let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
+            if got != expected {
+                return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
+            }
+            let mut pixels = Vec::with_capacity(p.pixels.len());
+            for px in &p.pixels {
+                let colour: [f64; 3] =
+                    px.colour.as_slice().try_into().map_err(|_| WireError("pilot colour needs 3 values".into()))?;
+                let n = px.parent_plus_one.len();
+                if px.level.len() != n || px.colour_part.len() != n || px.geometry_part.len() != n || n == 0 {
+                    return err(format!("pilot pixel ({}, {}) has ragged node arrays", px.x, px.y));
+                }
+                if !colour.iter().all(|c| finite_non_negative(*c)) || !finite_non_negative(px.g) {
+                    return err(format!("pilot pixel ({}, {}) has non-finite values", px.x, px.y));
+                }
+                let mut nodes = Vec::with_capacity(n);
+                for i in 0..n {
+                    let parent = px.parent_plus_one[i].checked_sub(1);
+                    let level = px.level[i];
+                    let parts = ContrastParts { colour: px.colour_part[i], geometry: px.geometry_part[i] };
+                    let parent_ok = match parent {
+                        None => i == 0 && level == 0,
+                        Some(p) => (p as usize) < i && px.level[p as usize] + 1 == level,
+                    };
+                    if !parent_ok || level > job.tree.max_level {
+                        return err(format!("pilot pixel ({}, {}) node {i} has a bad parent or level", px.x, px.y));
+                    }
+                    if !finite_non_negative(parts.colour) || !finite_non_negative(parts.geometry) {
+                        return err(format!("pilot pixel ({}, {}) node {i} has non-finite contrast", px.x, px.y));
+                    }
+                    nodes.push(NodeSummary { parent, level, parts });
+                }
+                pixels.push(PilotPixel { x: px.x, y: px.y, colour, g: px.g, count: px.count, nodes });
+            }
+            let (traced, stats) = stats_from_wire(p.stats.as_ref());
+            Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))
+        }
+        (None, _) => err("submission carries no result"),
+        _ => err(format!("tile {}: result kind does not match the leased work", item.tile)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn job_round_trip() {
+        let job = JobSettings {
+            sampler: SamplerKind::Uniform,
+            budget: Budget::Spp(9),
+            background: [0.1, 0.2, 0.3],
+            ..Default::default()
+        };
+        assert_eq!(job_from_wire(&job_to_wire(&job, "j", None)).unwrap(), job);
+        let mut bad = job_to_wire(&job, "j", None);
+        bad.width = 0;
+        assert!(job_from_wire(&bad).unwrap_err().0.contains("--width"));
+    }
+
+    #[test]
+    fn tile_results_are_validated() {
+        let job = JobSettings { width: 4, height: 4, sampler: SamplerKind::Uniform, budget: Budget::Spp(4), ..Default::default() };
+        let item = WorkItem { tile: 0, rect: Rect { x0: 0, y0: 0, width: 2, height: 2 }, work: Work::Uniform };
+        let good = WorkOutput::Tile(TileResult {
+            rect: item.rect,
+            radiance: vec![[0.5; 3]; 4],
+            samples: vec![4; 4],
+            traced: 16,
+            stats: PathStats::default(),
+        });
+        let wire = output_to_wire(&good);
+        assert_eq!(output_from_wire(Some(&wire), &item, &job, &[]).unwrap(), good);
+        let mutate = |f: &dyn Fn(&mut pb::TileResult)| {
+            let mut w = wire.clone();
+            if let pb::submit_request::Result::TileResult(t) = &mut w {
+                f(t);
+            }
+            output_from_wire(Some(&w), &item, &job, &[]).unwrap_err().0
+        };
+        assert!(mutate(&|t| t.samples.pop().map(|_| ()).unwrap_or(())).contains("pixels"));
+        assert!(mutate(&|t| t.radiance[0..4].copy_from_slice(&f32::NAN.to_le_bytes())).contains("non-finite"));
+        assert!(mutate(&|t| t.samples[0] = 5).contains("sample count 5"));
+        assert!(output_from_wire(None, &item, &job, &[]).is_err());
+    }
+}
