@@ -19,7 +19,7 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Render a glTF scene to OpenEXR (R, G, B and a `samples` channel).
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Print error metrics of image A against reference B (relMSE, RMSE, MAE, mean ratios).
     Compare(CompareArgs),
 }
@@ -82,6 +82,39 @@ pub struct RenderArgs {
     /// No progress bar or progress lines.
     #[arg(long, short)]
     pub quiet: bool,
+
+    /// Address to serve workers on. HOST:0 picks a free port; the bound
+    /// address is printed as `listening on http://HOST:PORT`.
+    #[arg(long, default_value = "127.0.0.1:0")]
+    pub listen: String,
+    /// In-process workers (0 = wait for remote ones).
+    #[arg(long, default_value_t = 1)]
+    pub local_workers: usize,
+    /// Shared token workers must present [default: $ENTROPY_TREE_TOKEN]. Required on a non-loopback --listen.
+    #[arg(long, conflicts_with = "token_file")]
+    pub token: Option<String>,
+    /// File whose first line is the shared token.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// Allow a non-loopback --listen without a token.
+    #[arg(long)]
+    pub insecure: bool,
+    /// PEM certificate chain for TLS (with --tls-key); workers then use https://.
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key for TLS.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Seconds a lease lives without a heartbeat before its tile is re-queued.
+    #[arg(long, default_value_t = 30.0)]
+    pub lease_timeout: f64,
+    /// Discard a journal left by an earlier run instead of resuming from it.
+    #[arg(long)]
+    pub fresh: bool,
+    /// Render on this process's threads directly, without the gRPC layer
+    /// (no remote workers, no journal; for measuring the layer's overhead).
+    #[arg(long, conflicts_with_all = ["listen", "local_workers", "token", "token_file", "tls_cert"])]
+    pub direct: bool,
 }
 
 #[derive(Args, Debug, Clone)]

@@ -62,14 +62,22 @@ pub fn journal_path(output: &Path) -> PathBuf {
 impl Journal {
     /// Opens the journal for `header`'s job: resumes a matching one (its
     /// valid records are returned), refuses another job's, or starts afresh.
-    pub fn open(path: &Path, header: &BTreeMap<String, String>, fresh: bool) -> Result<(Self, Vec<Entry>), JournalError> {
+    pub fn open(
+        path: &Path,
+        header: &BTreeMap<String, String>,
+        fresh: bool,
+    ) -> Result<(Self, Vec<Entry>), JournalError> {
         let io = |e: std::io::Error| JournalError::Io { path: path.to_path_buf(), message: e.to_string() };
         if fresh || !path.exists() {
             let mut file = File::create(path).map_err(io)?;
-            let json = serde_json::to_string(header).map_err(|e| JournalError::Io { path: path.to_path_buf(), message: e.to_string() })?;
+            let json = serde_json::to_string(header)
+                .map_err(|e| JournalError::Io { path: path.to_path_buf(), message: e.to_string() })?;
             writeln!(file, "{MAGIC}\n{json}").map_err(io)?;
             file.sync_all().map_err(io)?;
-            return Ok((Self { path: path.to_path_buf(), file, last_sync: Instant::now(), unsynced: 0, appended: 0 }, Vec::new()));
+            return Ok((
+                Self { path: path.to_path_buf(), file, last_sync: Instant::now(), unsynced: 0, appended: 0 },
+                Vec::new(),
+            ));
         }
         let mut reader = BufReader::new(File::open(path).map_err(io)?);
         let mut magic = String::new();
@@ -79,12 +87,17 @@ impl Journal {
         if magic.trim_end() != MAGIC {
             return Err(JournalError::NotAJournal { path: path.to_path_buf() });
         }
-        let theirs: BTreeMap<String, String> =
-            serde_json::from_str(json.trim_end()).map_err(|_| JournalError::NotAJournal { path: path.to_path_buf() })?;
+        let theirs: BTreeMap<String, String> = serde_json::from_str(json.trim_end())
+            .map_err(|_| JournalError::NotAJournal { path: path.to_path_buf() })?;
         for (k, ours) in header {
             let t = theirs.get(k).cloned().unwrap_or_else(|| "(absent)".into());
             if &t != ours {
-                return Err(JournalError::OtherJob { path: path.to_path_buf(), setting: k.clone(), theirs: t, ours: ours.clone() });
+                return Err(JournalError::OtherJob {
+                    path: path.to_path_buf(),
+                    setting: k.clone(),
+                    theirs: t,
+                    ours: ours.clone(),
+                });
             }
         }
         let mut good_end = (magic.len() + json.len()) as u64;

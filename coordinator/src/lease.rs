@@ -41,7 +41,9 @@ pub enum SubmitOutcome {
     Accepted,
     /// The item was already done; the result was dropped. `differs` flags a
     /// result whose bits differ from the accepted one (a determinism bug).
-    Duplicate { differs: bool },
+    Duplicate {
+        differs: bool,
+    },
     Refused(String),
 }
 
@@ -135,12 +137,24 @@ impl LeaseTable {
         self.items.is_empty()
     }
 
-    /// The phase's results in item order (call once complete).
-    pub fn take_results(&mut self) -> Vec<Option<WorkOutput>> {
-        std::mem::take(&mut self.results)
+    /// The phase's results in item order (call once complete). They stay
+    /// in the table so late duplicates can still be compared against them.
+    pub fn results(&self) -> Vec<Option<WorkOutput>> {
+        self.results.clone()
     }
 
+    /// The next item to lease. Queues may hold stale entries (an item that
+    /// was accepted from a late result while queued); they are skipped here.
     fn next_queued(&mut self, worker: WorkerId) -> Option<usize> {
+        loop {
+            let i = self.pop_any(worker)?;
+            if self.state[i] == ItemState::Queued {
+                return Some(i);
+            }
+        }
+    }
+
+    fn pop_any(&mut self, worker: WorkerId) -> Option<usize> {
         if let Some(i) = self.preferred.get_mut(&worker).and_then(|q| q.pop_front()) {
             return Some(i);
         }
@@ -148,7 +162,12 @@ impl LeaseTable {
             return Some(i);
         }
         // steal from the longest preferred queue
-        let victim = self.preferred.iter().filter(|(_, q)| !q.is_empty()).max_by_key(|(w, q)| (q.len(), **w)).map(|(w, _)| *w)?;
+        let victim = self
+            .preferred
+            .iter()
+            .filter(|(_, q)| !q.is_empty())
+            .max_by_key(|(w, q)| (q.len(), **w))
+            .map(|(w, _)| *w)?;
         self.preferred.get_mut(&victim).and_then(|q| q.pop_back())
     }
 
@@ -277,11 +296,15 @@ impl LeaseTable {
         let item = self.items[idx];
         if item.tile != tile {
             self.counters.refused += 1;
-            return SubmitOutcome::Refused(format!("attempt {attempt} was issued for tile {}, not tile {tile}", item.tile));
+            return SubmitOutcome::Refused(format!(
+                "attempt {attempt} was issued for tile {}, not tile {tile}",
+                item.tile
+            ));
         }
         if self.state[idx] == ItemState::Done {
             self.counters.duplicate_results += 1;
-            let differs = match (decode(&item), &self.results[idx]) {
+            // the results may have been handed to the engine already
+            let differs = match (decode(&item), self.results.get(idx).and_then(Option::as_ref)) {
                 (Ok(o), Some(kept)) => &o != kept,
                 _ => false,
             };
@@ -292,7 +315,7 @@ impl LeaseTable {
                 self.results[idx] = Some(output);
                 self.state[idx] = ItemState::Done;
                 self.leased.remove(&idx);
-                self.remaining -= 1;
+                self.remaining = self.remaining.saturating_sub(1);
                 self.last_worker.insert(tile, worker);
                 self.counters.accepted += 1;
                 SubmitOutcome::Accepted
@@ -323,11 +346,19 @@ mod tests {
     use worker::{PathStats, Rect, TileResult, Work};
 
     fn items(n: u32) -> Vec<WorkItem> {
-        (0..n).map(|i| WorkItem { tile: i, rect: Rect { x0: i, y0: 0, width: 1, height: 1 }, work: Work::Uniform }).collect()
+        (0..n)
+            .map(|i| WorkItem { tile: i, rect: Rect { x0: i, y0: 0, width: 1, height: 1 }, work: Work::Uniform })
+            .collect()
     }
 
     fn out(item: &WorkItem, v: f32) -> WorkOutput {
-        WorkOutput::Tile(TileResult { rect: item.rect, radiance: vec![[v; 3]], samples: vec![1], traced: 1, stats: PathStats::default() })
+        WorkOutput::Tile(TileResult {
+            rect: item.rect,
+            radiance: vec![[v; 3]],
+            samples: vec![1],
+            traced: 1,
+            stats: PathStats::default(),
+        })
     }
 
     fn table(n: u32) -> (LeaseTable, Instant) {
@@ -345,7 +376,7 @@ mod tests {
             assert_eq!(t.submit(1, *a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
         }
         assert!(t.is_complete());
-        assert_eq!(t.take_results().iter().filter(|r| r.is_some()).count(), 3);
+        assert_eq!(t.results().iter().filter(|r| r.is_some()).count(), 3);
     }
 
     #[test]
@@ -361,6 +392,23 @@ mod tests {
         assert_eq!(t.submit(1, a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
         assert_eq!(t.submit(2, b, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Duplicate { differs: false });
         assert_eq!(t.submit(2, b, item.tile, |i| Ok(out(i, 2.0))), SubmitOutcome::Duplicate { differs: true });
+    }
+
+    #[test]
+    fn a_late_result_for_a_requeued_item_is_not_leased_again() {
+        let (mut t, now) = table(2);
+        let (a, item, _) = t.lease(1, 1, now)[0];
+        // refused once, so the item is queued again …
+        assert!(matches!(t.submit(1, a, item.tile, |_| Err("bad".into())), SubmitOutcome::Refused(_)));
+        // … then a valid result for the same attempt arrives
+        assert_eq!(t.submit(1, a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
+        let next = t.lease(2, 5, now);
+        assert_eq!(next.len(), 1, "only the other item is still to do");
+        assert_ne!(next[0].1.tile, item.tile);
+        t.submit(2, next[0].0, next[0].1.tile, |i| Ok(out(i, 1.0)));
+        assert!(t.is_complete());
+        // a straggler after completion is a harmless duplicate
+        assert_eq!(t.submit(1, a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Duplicate { differs: false });
     }
 
     #[test]
@@ -392,7 +440,9 @@ mod tests {
     fn refused_results_requeue_and_unknown_attempts_are_refused() {
         let (mut t, now) = table(1);
         let (a, item, _) = t.lease(1, 1, now)[0];
-        assert!(matches!(t.submit(1, 999, 0, |i| Ok(out(i, 1.0))), SubmitOutcome::Refused(r) if r.contains("never issued")));
+        assert!(
+            matches!(t.submit(1, 999, 0, |i| Ok(out(i, 1.0))), SubmitOutcome::Refused(r) if r.contains("never issued"))
+        );
         assert!(matches!(t.submit(1, a, 7, |i| Ok(out(i, 1.0))), SubmitOutcome::Refused(r) if r.contains("tile 0")));
         assert!(matches!(t.submit(1, a, item.tile, |_| Err("bad size".into())), SubmitOutcome::Refused(_)));
         assert_eq!(t.state(0), &ItemState::Queued);

@@ -9,6 +9,7 @@
 pub mod assemble;
 pub mod budget;
 pub mod cli;
+pub mod distributed;
 pub mod engine;
 pub mod journal;
 pub mod lease;
@@ -18,4 +19,6 @@ pub mod output;
 pub mod preview;
 pub mod progress;
 pub mod render;
+pub mod scene_package;
+pub mod service;
 pub mod tiling;

@@ -14,8 +14,11 @@ fn main() -> std::process::ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(args) => coordinator::render::run_local(&args).map(|r| {
+        Command::Render(args) if args.direct => coordinator::render::run_local(&args).map(|r| {
             println!("{}", coordinator::render::summary_line(&r));
+        }),
+        Command::Render(args) => coordinator::distributed::run_distributed(&args).map(|r| {
+            println!("{}", coordinator::render::summary_line(&r.render));
         }),
         Command::Compare(args) => compare(&args),
     };

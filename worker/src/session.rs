@@ -97,7 +97,8 @@ async fn connect(cfg: &SessionConfig) -> Result<Client, SessionError> {
     if !(url.starts_with("http://") || url.starts_with("https://")) {
         return Err(bad("missing scheme".into()));
     }
-    let mut ep = Endpoint::from_shared(url.clone()).map_err(|e| bad(e.to_string()))?.connect_timeout(Duration::from_secs(5));
+    let mut ep =
+        Endpoint::from_shared(url.clone()).map_err(|e| bad(e.to_string()))?.connect_timeout(Duration::from_secs(5));
     if url.starts_with("https://") {
         let mut tls = ClientTlsConfig::new();
         if let Some(ca) = &cfg.tls_ca {
@@ -106,10 +107,13 @@ async fn connect(cfg: &SessionConfig) -> Result<Client, SessionError> {
         }
         ep = ep.tls_config(tls).map_err(|e| SessionError::Tls(e.to_string()))?;
     }
-    let channel = ep.connect().await.map_err(|e| SessionError::Unreachable { url: url.clone(), message: e.to_string() })?;
+    let channel =
+        ep.connect().await.map_err(|e| SessionError::Unreachable { url: url.clone(), message: e.to_string() })?;
     let auth = match &cfg.token {
         Some(t) => Some(
-            format!("Bearer {t}").parse().map_err(|_| SessionError::Refused("the token has characters not allowed in a header".into()))?,
+            format!("Bearer {t}")
+                .parse()
+                .map_err(|_| SessionError::Refused("the token has characters not allowed in a header".into()))?,
         ),
         None => None,
     };
@@ -119,7 +123,10 @@ async fn connect(cfg: &SessionConfig) -> Result<Client, SessionError> {
 }
 
 fn refused(s: &Status) -> bool {
-    matches!(s.code(), Code::Unauthenticated | Code::PermissionDenied | Code::FailedPrecondition | Code::InvalidArgument)
+    matches!(
+        s.code(),
+        Code::Unauthenticated | Code::PermissionDenied | Code::FailedPrecondition | Code::InvalidArgument
+    )
 }
 
 /// Runs until the job is done (or, with `stay`, until `shutdown`).
@@ -220,7 +227,9 @@ async fn job_once(
             let b = match cached {
                 Some(b) => b,
                 None => {
-                    let b = fetch_scene(&mut client, worker_id, &join.scene_digest, join.scene_size).await.map_err(|s| unreachable_from(cfg, &s))?;
+                    let b = fetch_scene(&mut client, worker_id, &join.scene_digest, join.scene_size)
+                        .await
+                        .map_err(|s| unreachable_from(cfg, &s))?;
                     summary.scene_downloads += 1;
                     if digest(&b) != join.scene_digest {
                         return Err(SessionError::Job("the scene's bytes do not match its digest".into()));
@@ -236,7 +245,8 @@ async fn job_once(
             b
         }
     };
-    let choice: CameraChoice = if spec.camera.is_empty() { CameraChoice::First } else { spec.camera.parse().unwrap_or_default() };
+    let choice: CameraChoice =
+        if spec.camera.is_empty() { CameraChoice::First } else { spec.camera.parse().unwrap_or_default() };
     let scene = crate::scene::load_bytes(&bytes, None, Path::new(&format!("scene {}", join.scene_digest)), &choice)
         .map_err(|e| SessionError::Job(e.to_string()))?;
     let renderer = Arc::new(Renderer::new(Arc::new(World::new(scene)), job.clone()));
@@ -280,8 +290,13 @@ async fn job_once(
                     continue;
                 }
                 Some(pb::lease_reply::Reply::Leases(_)) => next_lease = now + Duration::from_millis(50),
-                Some(pb::lease_reply::Reply::RetryAfterMs(ms)) => next_lease = now + Duration::from_millis(ms.clamp(1, 5000)),
-                Some(pb::lease_reply::Reply::Done(_)) | None => done = true,
+                Some(pb::lease_reply::Reply::RetryAfterMs(ms)) => {
+                    next_lease = now + Duration::from_millis(ms.clamp(1, 5000))
+                }
+                Some(pb::lease_reply::Reply::Done(_)) | None => {
+                    done = true;
+                    continue;
+                }
             }
         }
         let can_lease = !done && in_flight.len() < max_in_flight;
@@ -331,10 +346,8 @@ async fn job_once(
 }
 
 async fn fetch_scene(client: &mut Client, worker_id: u64, digest: &str, size: u64) -> Result<Vec<u8>, Status> {
-    let mut stream = client
-        .fetch_scene(pb::FetchSceneRequest { worker_id, scene_digest: digest.to_string() })
-        .await?
-        .into_inner();
+    let mut stream =
+        client.fetch_scene(pb::FetchSceneRequest { worker_id, scene_digest: digest.to_string() }).await?.into_inner();
     let mut bytes = Vec::with_capacity(size.min(1 << 30) as usize);
     while let Some(chunk) = stream.message().await? {
         if chunk.offset != bytes.len() as u64 {
@@ -363,7 +376,9 @@ fn read_cached(dir: &Path, d: &str) -> Option<Vec<u8>> {
 fn write_cached(dir: &Path, d: &str, bytes: &[u8]) {
     let path = cache_file(dir, d);
     let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-    let ok = std::fs::create_dir_all(dir).is_ok() && std::fs::write(&tmp, bytes).is_ok() && std::fs::rename(&tmp, &path).is_ok();
+    let ok = std::fs::create_dir_all(dir).is_ok()
+        && std::fs::write(&tmp, bytes).is_ok()
+        && std::fs::rename(&tmp, &path).is_ok();
     if !ok {
         let _ = std::fs::remove_file(&tmp);
         tracing::warn!("could not cache the scene in {}", dir.display());

@@ -194,7 +194,8 @@ pub fn output_from_wire(
                 (SamplerKind::Uniform, Budget::Spp(s)) => (s as u64, s as u64, 1),
                 _ => (job.tree.node_samples as u64, job.tree.max_count(), 3 * job.tree.node_samples as u64),
             };
-            if let Some(bad) = t.samples.iter().find(|&&s| (s as u64) < lo || s as u64 > hi || (s as u64 - lo) % step != 0)
+            if let Some(bad) =
+                t.samples.iter().find(|&&s| (s as u64) < lo || s as u64 > hi || !(s as u64 - lo).is_multiple_of(step))
             {
                 return err(format!("tile {} has a sample count {bad} the sampler cannot produce", item.tile));
             }
@@ -269,7 +270,13 @@ mod tests {
 
     #[test]
     fn tile_results_are_validated() {
-        let job = JobSettings { width: 4, height: 4, sampler: SamplerKind::Uniform, budget: Budget::Spp(4), ..Default::default() };
+        let job = JobSettings {
+            width: 4,
+            height: 4,
+            sampler: SamplerKind::Uniform,
+            budget: Budget::Spp(4),
+            ..Default::default()
+        };
         let item = WorkItem { tile: 0, rect: Rect { x0: 0, y0: 0, width: 2, height: 2 }, work: Work::Uniform };
         let good = WorkOutput::Tile(TileResult {
             rect: item.rect,

@@ -46,7 +46,8 @@ struct Cli {
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
         .init();
@@ -64,7 +65,8 @@ fn start(cli: Cli) -> anyhow::Result<()> {
     let token = match (&cli.token, &cli.token_file) {
         (Some(t), _) => Some(t.clone()),
         (None, Some(f)) => {
-            let s = std::fs::read_to_string(f).map_err(|e| anyhow::anyhow!("cannot read --token-file {}: {e}", f.display()))?;
+            let s = std::fs::read_to_string(f)
+                .map_err(|e| anyhow::anyhow!("cannot read --token-file {}: {e}", f.display()))?;
             Some(s.lines().next().unwrap_or("").trim().to_string())
         }
         (None, None) => std::env::var(TOKEN_ENV).ok().filter(|t| !t.is_empty()),

@@ -1,0 +1,190 @@
+//! Makes the job's scene self-contained, so workers need nothing but the
+//! bytes the coordinator streams: a `.gltf` whose buffers or images live in
+//! files beside it becomes one GLB (JSON + one BIN chunk); files that are
+//! already self-contained (data: URIs, or a GLB without external files) are
+//! served as they are. The coordinator never serves any other file.
+
+use std::path::Path;
+
+use base64::Engine;
+use serde_json::{json, Value};
+
+const GLB_MAGIC: u32 = 0x4654_6C67;
+const CHUNK_JSON: u32 = 0x4E4F_534A;
+const CHUNK_BIN: u32 = 0x004E_4942;
+
+fn split_glb(bytes: &[u8]) -> Option<(Value, Option<Vec<u8>>)> {
+    let word = |o: usize| bytes.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+    if word(0)? != GLB_MAGIC {
+        return None;
+    }
+    let mut off = 12;
+    let (mut doc, mut bin) = (None, None);
+    while off + 8 <= bytes.len() {
+        let (len, kind) = (word(off)? as usize, word(off + 4)?);
+        let data = bytes.get(off + 8..off + 8 + len)?;
+        match kind {
+            CHUNK_JSON if doc.is_none() => doc = serde_json::from_slice(data).ok(),
+            CHUNK_BIN if bin.is_none() => bin = Some(data.to_vec()),
+            _ => {}
+        }
+        off += 8 + len;
+    }
+    Some((doc?, bin))
+}
+
+fn is_external(uri: &str) -> bool {
+    !uri.starts_with("data:")
+}
+
+fn decode_uri(uri: &str, base: Option<&Path>, what: &str) -> Result<Vec<u8>, String> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let (_, data) = rest.split_once(";base64,").ok_or_else(|| format!("{what}: data URI is not base64"))?;
+        return base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| format!("{what}: bad base64: {e}"));
+    }
+    let decoded = percent_decode(uri);
+    if decoded.contains("..") || decoded.starts_with('/') {
+        return Err(format!("{what}: {uri:?} points outside the scene's folder"));
+    }
+    let path = base.unwrap_or(Path::new(".")).join(&decoded);
+    std::fs::read(&path).map_err(|e| format!("{what}: cannot read {}: {e}", path.display()))
+}
+
+fn percent_decode(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let Ok(v) = u8::from_str_radix(&s[i + 1..i + 3], 16) {
+                out.push(v);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// The bytes to serve for the scene file `path` (already read as `bytes`).
+pub fn package(path: &Path, bytes: Vec<u8>) -> Result<Vec<u8>, String> {
+    let (mut doc, glb_bin) = match split_glb(&bytes) {
+        Some(x) => x,
+        None => (serde_json::from_slice(&bytes).map_err(|e| format!("{}: not glTF JSON: {e}", path.display()))?, None),
+    };
+    let uris = |key: &str| -> Vec<String> {
+        doc.get(key)
+            .and_then(Value::as_array)
+            .into_iter()
+            .flatten()
+            .filter_map(|b| b.get("uri")?.as_str().map(str::to_string))
+            .collect()
+    };
+    let external = uris("buffers").iter().chain(uris("images").iter()).any(|u| is_external(u));
+    if !external {
+        return Ok(bytes);
+    }
+    let base = path.parent();
+    // one BIN: every buffer, 4-byte aligned, then external images
+    let mut blob: Vec<u8> = Vec::new();
+    let mut offsets = Vec::new();
+    for (i, b) in doc["buffers"].as_array().cloned().unwrap_or_default().iter().enumerate() {
+        while !blob.len().is_multiple_of(4) {
+            blob.push(0);
+        }
+        offsets.push(blob.len() as u64);
+        let data = match b.get("uri").and_then(Value::as_str) {
+            Some(uri) => decode_uri(uri, base, &format!("buffer {i}"))?,
+            None => glb_bin.clone().ok_or_else(|| format!("buffer {i} has no uri and the file has no BIN chunk"))?,
+        };
+        blob.extend_from_slice(&data);
+    }
+    if let Some(views) = doc.get_mut("bufferViews").and_then(Value::as_array_mut) {
+        for v in views {
+            let b = v.get("buffer").and_then(Value::as_u64).unwrap_or(0) as usize;
+            let base_off =
+                *offsets.get(b).ok_or_else(|| format!("a bufferView names buffer {b}, which does not exist"))?;
+            let off = v.get("byteOffset").and_then(Value::as_u64).unwrap_or(0);
+            v["buffer"] = json!(0);
+            v["byteOffset"] = json!(base_off + off);
+        }
+    }
+    let images = doc.get("images").and_then(Value::as_array).cloned().unwrap_or_default();
+    let mut new_images = Vec::new();
+    for (i, mut img) in images.into_iter().enumerate() {
+        if let Some(uri) = img.get("uri").and_then(Value::as_str).map(str::to_string) {
+            if is_external(&uri) {
+                let data = decode_uri(&uri, base, &format!("image {i}"))?;
+                while !blob.len().is_multiple_of(4) {
+                    blob.push(0);
+                }
+                let views = doc["bufferViews"].as_array_mut().ok_or("images need bufferViews")?;
+                views.push(json!({"buffer": 0, "byteOffset": blob.len(), "byteLength": data.len()}));
+                let view = views.len() - 1;
+                blob.extend_from_slice(&data);
+                let mime = if uri.to_ascii_lowercase().ends_with(".png") { "image/png" } else { "image/jpeg" };
+                img.as_object_mut().map(|o| o.remove("uri"));
+                img["bufferView"] = json!(view);
+                img["mimeType"] = json!(mime);
+            }
+        }
+        new_images.push(img);
+    }
+    if !new_images.is_empty() {
+        doc["images"] = Value::Array(new_images);
+    }
+    while !blob.len().is_multiple_of(4) {
+        blob.push(0);
+    }
+    doc["buffers"] = json!([{"byteLength": blob.len()}]);
+    let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| e.to_string())?;
+    while !json_bytes.len().is_multiple_of(4) {
+        json_bytes.push(b' ');
+    }
+    let total = 12 + 8 + json_bytes.len() + 8 + blob.len();
+    let mut out = Vec::with_capacity(total);
+    for w in [GLB_MAGIC, 2, total as u32, json_bytes.len() as u32, CHUNK_JSON] {
+        out.extend_from_slice(&w.to_le_bytes());
+    }
+    out.extend_from_slice(&json_bytes);
+    out.extend_from_slice(&(blob.len() as u32).to_le_bytes());
+    out.extend_from_slice(&CHUNK_BIN.to_le_bytes());
+    out.extend_from_slice(&blob);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use worker::scene::{load_bytes, CameraChoice};
+
+    #[test]
+    fn external_buffers_become_one_glb_that_loads_identically() {
+        let shipped = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/cornell-box.gltf")).unwrap();
+        // self-contained: served as is
+        assert_eq!(package(Path::new("x.gltf"), shipped.clone()).unwrap(), shipped);
+        // move its buffer to a .bin beside it
+        let mut doc: Value = serde_json::from_slice(&shipped).unwrap();
+        let uri = doc["buffers"][0]["uri"].as_str().unwrap().to_string();
+        let data = decode_uri(&uri, None, "b").unwrap();
+        let dir = std::env::temp_dir().join(format!("package-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("box data.bin"), &data).unwrap();
+        doc["buffers"][0]["uri"] = json!("box%20data.bin");
+        let path = dir.join("box.gltf");
+        let bytes = serde_json::to_vec(&doc).unwrap();
+        std::fs::write(&path, &bytes).unwrap();
+        let glb = package(&path, bytes).unwrap();
+        assert_eq!(&glb[0..4], b"glTF");
+        let a = load_bytes(&shipped, None, Path::new("a"), &CameraChoice::First).unwrap();
+        let b = load_bytes(&glb, None, Path::new("b"), &CameraChoice::First).unwrap();
+        assert_eq!(a.triangles.len(), b.triangles.len());
+        assert_eq!(a.triangles[5].v1, b.triangles[5].v1);
+        // a path escaping the folder is refused
+        doc["buffers"][0]["uri"] = json!("../../etc/passwd");
+        assert!(package(&path, serde_json::to_vec(&doc).unwrap()).unwrap_err().contains("outside"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,324 @@
+//! The gRPC service: validates requests, delegates to the lease table and
+//! the journal, and maps domain outcomes to `tonic::Status` in one place.
+//! No policy lives here.
+
+use std::collections::{BTreeMap, HashMap};
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Instant;
+
+use proto::render_server::Render;
+use proto::{self as pb, PROTOCOL_VERSION, SCENE_CHUNK_BYTES};
+use tonic::{Request, Response, Status};
+use worker::wire::{lease_to_wire, output_from_wire};
+use worker::JobSettings;
+
+use crate::journal::Journal;
+use crate::lease::{LeaseTable, SubmitOutcome, WorkerId};
+use crate::progress::Progress;
+
+/// Where the job stands, as workers see it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobStatus {
+    /// Between phases (the coordinator is choosing δ): workers wait.
+    Between,
+    Running,
+    Done,
+}
+
+/// Figures per worker, for the report.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct WorkerRecord {
+    pub name: String,
+    pub version: String,
+    pub threads: u32,
+    pub accepted: u64,
+    pub duplicates: u64,
+    pub refused: u64,
+    pub paths: u64,
+    #[serde(skip)]
+    pub told_done: bool,
+}
+
+/// Everything the service shares with the executor that drives phases.
+pub struct JobState {
+    pub job: JobSettings,
+    pub spec: pb::JobSpec,
+    pub scene: Arc<Vec<u8>>,
+    pub digest: String,
+    pub pilot_pixels: Vec<(u32, u32)>,
+    pub table: Mutex<LeaseTable>,
+    /// Signalled whenever a phase may have completed.
+    pub phase_done: Condvar,
+    pub status: Mutex<JobStatus>,
+    /// 1-based index of the current phase (journal key).
+    pub phase_index: AtomicU64,
+    pub workers: Mutex<BTreeMap<WorkerId, WorkerRecord>>,
+    next_worker: AtomicU64,
+    pub journal: Option<Mutex<Journal>>,
+    pub progress: Progress,
+    /// Items of the current phase by tile, to journal the work with the result.
+    pub current: Mutex<HashMap<u32, pb::Lease>>,
+    /// Duplicate results whose bits differed from the accepted one.
+    pub nondeterministic: AtomicU64,
+}
+
+impl JobState {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        job: JobSettings,
+        spec: pb::JobSpec,
+        scene: Arc<Vec<u8>>,
+        digest: String,
+        table: LeaseTable,
+        journal: Option<Journal>,
+        progress: Progress,
+    ) -> Self {
+        Self {
+            pilot_pixels: worker::pilot::pilot_pixels(job.width, job.height),
+            job,
+            spec,
+            scene,
+            digest,
+            table: Mutex::new(table),
+            phase_done: Condvar::new(),
+            status: Mutex::new(JobStatus::Between),
+            phase_index: AtomicU64::new(0),
+            workers: Mutex::new(BTreeMap::new()),
+            next_worker: AtomicU64::new(1),
+            journal: journal.map(Mutex::new),
+            progress,
+            current: Mutex::new(HashMap::new()),
+            nondeterministic: AtomicU64::new(0),
+        }
+    }
+
+    pub fn status(&self) -> JobStatus {
+        self.status.lock().map(|s| *s).unwrap_or(JobStatus::Done)
+    }
+
+    pub fn set_status(&self, s: JobStatus) {
+        if let Ok(mut st) = self.status.lock() {
+            *st = s;
+        }
+    }
+
+    /// True once every worker that joined has been told the job is done.
+    pub fn all_workers_told(&self) -> bool {
+        self.workers.lock().map(|w| w.values().all(|r| r.told_done)).unwrap_or(true)
+    }
+
+    fn worker_event(&self, id: WorkerId, f: impl FnOnce(&mut WorkerRecord)) {
+        if let Ok(mut w) = self.workers.lock() {
+            if let Some(r) = w.get_mut(&id) {
+                f(r);
+            }
+        }
+    }
+}
+
+fn internal<T>(_: T) -> Status {
+    Status::internal("coordinator state is poisoned")
+}
+
+pub struct RenderService {
+    pub state: Arc<JobState>,
+}
+
+type SceneStream = Pin<Box<dyn tokio_stream::Stream<Item = Result<pb::SceneChunk, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl Render for RenderService {
+    async fn join(&self, req: Request<pb::JoinRequest>) -> Result<Response<pb::JoinReply>, Status> {
+        let r = req.into_inner();
+        if r.protocol_version != PROTOCOL_VERSION {
+            return Err(Status::failed_precondition(format!(
+                "protocol version mismatch: the worker speaks {}, this coordinator speaks {PROTOCOL_VERSION}; run matching versions of worker and coordinator",
+                r.protocol_version
+            )));
+        }
+        let needed = if self.state.job.sampler.is_adaptive() { "tree" } else { "uniform" };
+        if !r.features.iter().any(|f| f == needed) {
+            return Err(Status::failed_precondition(format!(
+                "this job needs the worker feature {needed:?}; the worker offers {:?}",
+                r.features
+            )));
+        }
+        let id = self.state.next_worker.fetch_add(1, Ordering::Relaxed);
+        let n = {
+            let mut w = self.state.workers.lock().map_err(internal)?;
+            w.insert(
+                id,
+                WorkerRecord {
+                    name: r.worker_name.clone(),
+                    version: r.worker_version,
+                    threads: r.threads,
+                    ..Default::default()
+                },
+            );
+            w.len()
+        };
+        self.state.progress.set_workers(n);
+        tracing::info!(worker = id, name = %r.worker_name, threads = r.threads, "worker joined");
+        let timeout = self.state.table.lock().map_err(internal)?.lease_timeout;
+        Ok(Response::new(pb::JoinReply {
+            worker_id: id,
+            job: Some(self.state.spec.clone()),
+            scene_digest: self.state.digest.clone(),
+            scene_size: self.state.scene.len() as u64,
+            lease_timeout_ms: timeout.as_millis() as u64,
+            protocol_version: PROTOCOL_VERSION,
+        }))
+    }
+
+    type FetchSceneStream = SceneStream;
+
+    async fn fetch_scene(&self, req: Request<pb::FetchSceneRequest>) -> Result<Response<SceneStream>, Status> {
+        let r = req.into_inner();
+        if r.scene_digest != self.state.digest {
+            return Err(Status::not_found(format!("this coordinator serves only scene {}", self.state.digest)));
+        }
+        let scene = self.state.scene.clone();
+        let chunks = (0..scene.len().div_ceil(SCENE_CHUNK_BYTES).max(1)).map(move |i| {
+            let start = (i * SCENE_CHUNK_BYTES).min(scene.len());
+            let end = (start + SCENE_CHUNK_BYTES).min(scene.len());
+            Ok(pb::SceneChunk { offset: start as u64, data: scene[start..end].to_vec() })
+        });
+        Ok(Response::new(Box::pin(tokio_stream::iter(chunks))))
+    }
+
+    async fn lease(&self, req: Request<pb::LeaseRequest>) -> Result<Response<pb::LeaseReply>, Status> {
+        let r = req.into_inner();
+        self.known(r.worker_id)?;
+        let reply = match self.state.status() {
+            JobStatus::Done => {
+                self.state.worker_event(r.worker_id, |w| w.told_done = true);
+                pb::lease_reply::Reply::Done(true)
+            }
+            JobStatus::Between => pb::lease_reply::Reply::RetryAfterMs(20),
+            JobStatus::Running => {
+                let now = Instant::now();
+                let mut table = self.state.table.lock().map_err(internal)?;
+                let max = (r.max_items as usize).clamp(1, 64);
+                let leases = table.lease(r.worker_id, max, now);
+                if leases.is_empty() {
+                    pb::lease_reply::Reply::RetryAfterMs(50)
+                } else {
+                    let items = leases
+                        .iter()
+                        .map(|(a, item, deadline)| {
+                            lease_to_wire(*a, item, deadline.saturating_duration_since(now).as_millis() as u64)
+                        })
+                        .collect();
+                    pb::lease_reply::Reply::Leases(pb::Leases { items })
+                }
+            }
+        };
+        Ok(Response::new(pb::LeaseReply { reply: Some(reply) }))
+    }
+
+    async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatReply>, Status> {
+        let r = req.into_inner();
+        self.known(r.worker_id)?;
+        let done = self.state.status() == JobStatus::Done;
+        if done {
+            self.state.worker_event(r.worker_id, |w| w.told_done = true);
+        }
+        let cancelled = self.state.table.lock().map_err(internal)?.heartbeat(r.worker_id, &r.attempts, Instant::now());
+        Ok(Response::new(pb::HeartbeatReply { cancelled, job_done: done }))
+    }
+
+    async fn submit(&self, req: Request<pb::SubmitRequest>) -> Result<Response<pb::SubmitReply>, Status> {
+        let r = req.into_inner();
+        self.known(r.worker_id)?;
+        let st = &self.state;
+        let (outcome, complete) = {
+            let mut table = st.table.lock().map_err(internal)?;
+            let outcome = table.submit(r.worker_id, r.attempt, r.tile, |item| {
+                output_from_wire(r.result.as_ref(), item, &st.job, &st.pilot_pixels).map_err(|e| e.0)
+            });
+            (outcome, table.is_complete())
+        };
+        let reply = match outcome {
+            SubmitOutcome::Accepted => {
+                let paths = traced_of(&r);
+                st.worker_event(r.worker_id, |w| {
+                    w.accepted += 1;
+                    w.paths += paths;
+                });
+                st.progress.tile_done(paths);
+                if let Some(j) = &st.journal {
+                    let phase = st.phase_index.load(Ordering::Relaxed) as u32;
+                    let work = st.current.lock().map_err(internal)?.get(&r.tile).cloned().unwrap_or_default();
+                    if let Err(e) = j.lock().map_err(internal)?.append(phase, work, r.clone()) {
+                        tracing::error!("{e}; the tile stays accepted but would be rendered again on resume");
+                    }
+                }
+                pb::SubmitReply { accepted: true, duplicate: false, reason: String::new() }
+            }
+            SubmitOutcome::Duplicate { differs } => {
+                if differs {
+                    st.nondeterministic.fetch_add(1, Ordering::Relaxed);
+                    tracing::error!(
+                        tile = r.tile,
+                        "a duplicate result differs from the accepted one: results are not deterministic"
+                    );
+                }
+                st.worker_event(r.worker_id, |w| w.duplicates += 1);
+                pb::SubmitReply { accepted: false, duplicate: true, reason: String::new() }
+            }
+            SubmitOutcome::Refused(reason) => {
+                tracing::warn!(worker = r.worker_id, attempt = r.attempt, tile = r.tile, "refused a result: {reason}");
+                st.worker_event(r.worker_id, |w| w.refused += 1);
+                pb::SubmitReply { accepted: false, duplicate: false, reason }
+            }
+        };
+        if complete {
+            st.phase_done.notify_all();
+        }
+        Ok(Response::new(reply))
+    }
+}
+
+fn traced_of(r: &pb::SubmitRequest) -> u64 {
+    match &r.result {
+        Some(pb::submit_request::Result::TileResult(t)) => t.stats.as_ref().map_or(0, |s| s.traced),
+        Some(pb::submit_request::Result::PilotResult(p)) => p.stats.as_ref().map_or(0, |s| s.traced),
+        None => 0,
+    }
+}
+
+impl RenderService {
+    fn known(&self, id: WorkerId) -> Result<(), Status> {
+        let known = self.state.workers.lock().map_err(internal)?.contains_key(&id);
+        if known {
+            Ok(())
+        } else {
+            Err(Status::not_found(format!("worker {id} has not joined this job; join first")))
+        }
+    }
+}
+
+/// Checks the shared token in `authorization: Bearer <token>`.
+#[derive(Clone)]
+pub struct TokenCheck(pub Option<Arc<String>>);
+
+impl tonic::service::Interceptor for TokenCheck {
+    fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
+        let Some(token) = &self.0 else { return Ok(req) };
+        let given =
+            req.metadata().get("authorization").and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
+        match given {
+            Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => Ok(req),
+            Some(_) => Err(Status::unauthenticated("wrong token: give the worker the coordinator's --token")),
+            None => Err(Status::unauthenticated(
+                "this coordinator requires a token: start the worker with --token, --token-file or $ENTROPY_TREE_TOKEN",
+            )),
+        }
+    }
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}

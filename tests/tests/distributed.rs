@@ -1,0 +1,292 @@
+//! Multi-process tests of the distributed renderer (issue: distribution):
+//! real binaries on 127.0.0.1, ephemeral ports, bounded in time.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::*;
+
+const SMALL: &[&str] = &["--width", "40", "--height", "32", "--tile-size", "8", "--max-depth", "6"];
+
+fn embedded(tag: &str, dir: &std::path::Path, scene: &std::path::Path, args: &[&str]) -> (Vec<u32>, Vec<u32>) {
+    let out = dir.join(format!("{tag}-embedded.exr"));
+    let mut p = coordinator(scene, &out, args);
+    let st = p.wait(LIMIT);
+    assert!(st.success(), "embedded render failed:\n{}", p.log());
+    image(&out)
+}
+
+#[test]
+fn three_worker_processes_match_the_embedded_render() {
+    let dir = temp_dir("three");
+    let scene = scene("cornell-mirror.gltf");
+    for sampler in [&["--sampler", "uniform", "--spp", "16"][..], &["--sampler", "entropy", "--spp", "24"][..]] {
+        let args: Vec<&str> = SMALL.iter().chain(sampler).copied().collect();
+        let reference = embedded(sampler[1], &dir, &scene, &args);
+        let out = dir.join(format!("{}-distributed.exr", sampler[1]));
+        let mut cargs = args.clone();
+        cargs.extend(["--local-workers", "0"]);
+        let (mut c, url) = served_coordinator(&scene, &out, &cargs);
+        let mut ws: Vec<Proc> = (0..3).map(|_| worker(&url, &["--threads", "1"])).collect();
+        let st = c.wait(LIMIT);
+        assert!(st.success(), "coordinator failed:\n{}", c.log());
+        for w in &mut ws {
+            let st = w.wait(Duration::from_secs(30));
+            assert!(st.success(), "worker failed:\n{}", w.log());
+        }
+        assert!(image(&out) == reference, "{}: 3 workers differ from the embedded render", sampler[1]);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_killed_worker_does_not_change_the_image() {
+    let dir = temp_dir("kill-worker");
+    let scene = scene("cornell-box.gltf");
+    let args = [
+        "--width",
+        "64",
+        "--height",
+        "64",
+        "--tile-size",
+        "8",
+        "--max-depth",
+        "8",
+        "--sampler",
+        "uniform",
+        "--spp",
+        "400",
+    ];
+    let reference = embedded("ref", &dir, &scene, &args);
+    let out = dir.join("killed.exr");
+    let report = dir.join("report.json");
+    let mut cargs = args.to_vec();
+    cargs.extend(["--local-workers", "0", "--lease-timeout", "1", "--report", report.to_str().unwrap()]);
+    let (mut c, url) = served_coordinator(&scene, &out, &cargs);
+    let mut victim = worker(&url, &["--threads", "1"]);
+    let mut survivor = worker(&url, &["--threads", "1"]);
+    std::thread::sleep(Duration::from_millis(400));
+    victim.child.kill().expect("SIGKILL the worker");
+    let _ = victim.child.wait();
+    let st = c.wait(LIMIT);
+    assert!(st.success(), "coordinator failed:\n{}", c.log());
+    assert!(survivor.wait(Duration::from_secs(30)).success());
+    assert!(image(&out) == reference, "the image changed after a worker was killed");
+    // the victim died holding leases, which expired and were rendered again
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(r["leases"]["expired"].as_u64().unwrap() > 0, "the worker was not killed mid-job: {r}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_killed_coordinator_resumes_from_its_journal() {
+    let dir = temp_dir("resume");
+    let scene = scene("cornell-box.gltf");
+    let args = [
+        "--width",
+        "64",
+        "--height",
+        "64",
+        "--tile-size",
+        "8",
+        "--max-depth",
+        "8",
+        "--sampler",
+        "entropy",
+        "--spp",
+        "200",
+        "--threads",
+        "1",
+    ];
+    let reference = embedded("ref", &dir, &scene, &args);
+    let out = dir.join("resumed.exr");
+    let journal = dir.join("resumed.exr.journal");
+    let mut c = coordinator(&scene, &out, &args);
+    // kill it once the journal holds some accepted tiles
+    let t0 = Instant::now();
+    let header = 200;
+    while std::fs::metadata(&journal).map(|m| m.len()).unwrap_or(0) < header + 8_000 {
+        assert!(
+            c.child.try_wait().unwrap().is_none(),
+            "finished before it could be killed; make the job bigger:\n{}",
+            c.log()
+        );
+        assert!(t0.elapsed() < LIMIT, "journal never grew:\n{}", c.log());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    c.child.kill().expect("SIGKILL the coordinator");
+    let _ = c.child.wait();
+    assert!(!out.exists(), "no output from a killed run");
+    let report = dir.join("report.json");
+    let mut rargs = args.to_vec();
+    rargs.extend(["--report", report.to_str().unwrap()]);
+    let mut c2 = coordinator(&scene, &out, &rargs);
+    let st = c2.wait(LIMIT);
+    assert!(st.success(), "resumed coordinator failed:\n{}", c2.log());
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let from_journal = r["items_from_journal"].as_u64().unwrap();
+    let leased = r["leases"]["leases"].as_u64().unwrap();
+    let accepted = r["leases"]["accepted"].as_u64().unwrap();
+    let items = r["work_items"].as_u64().unwrap();
+    assert!(from_journal > 0, "nothing was resumed: {r}");
+    // every item is either from the journal or rendered once now: no
+    // journaled tile was leased again
+    assert_eq!(from_journal + accepted, items, "{r}");
+    assert_eq!(leased, accepted, "{r}");
+    assert!(image(&out) == reference, "the resumed image differs");
+    assert!(!journal.exists(), "the journal is removed once the image is written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn refusals_are_clear_and_the_coordinator_keeps_serving() {
+    let dir = temp_dir("auth");
+    let scene = scene("cornell-box.gltf");
+    let out = dir.join("auth.exr");
+    let args: Vec<&str> = SMALL
+        .iter()
+        .copied()
+        .chain(["--sampler", "uniform", "--spp", "4", "--local-workers", "0", "--token", "s3cret"])
+        .collect();
+    let (mut c, url) = served_coordinator(&scene, &out, &args);
+    let mut wrong = worker(&url, &["--token", "nope"]);
+    assert!(!wrong.wait(Duration::from_secs(30)).success());
+    assert!(wrong.log().contains("wrong token"), "{}", wrong.log());
+    let mut none = worker(&url, &[]);
+    assert!(!none.wait(Duration::from_secs(30)).success());
+    assert!(none.log().contains("requires a token"), "{}", none.log());
+    // a worker of another protocol version is refused, naming both versions
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let msg = rt.block_on(async {
+        let mut client = proto::render_client::RenderClient::connect(url.clone()).await.unwrap();
+        let mut req = tonic::Request::new(proto::JoinRequest {
+            protocol_version: 99,
+            features: vec!["uniform".into()],
+            ..Default::default()
+        });
+        req.metadata_mut().insert("authorization", "Bearer s3cret".parse().unwrap());
+        client.join(req).await.unwrap_err()
+    });
+    assert_eq!(msg.code(), tonic::Code::FailedPrecondition);
+    assert!(
+        msg.message().contains("99") && msg.message().contains(&proto::PROTOCOL_VERSION.to_string()),
+        "{}",
+        msg.message()
+    );
+    // the right token still works
+    let mut good = worker(&url, &["--token", "s3cret"]);
+    assert!(c.wait(LIMIT).success(), "{}", c.log());
+    assert!(good.wait(Duration::from_secs(30)).success(), "{}", good.log());
+    assert!(out.exists());
+    // no token on a non-loopback address is refused before serving
+    let mut open = coordinator(&scene, &dir.join("open.exr"), &["--listen", "0.0.0.0:0", "--local-workers", "0"]);
+    assert!(!open.wait(Duration::from_secs(30)).success());
+    assert!(open.log().contains("--token") && !open.log().contains("listening on"), "{}", open.log());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn hostile_results_are_refused_and_the_image_is_unaffected() {
+    use proto::render_client::RenderClient;
+    let dir = temp_dir("hostile");
+    let scene_path = scene("cornell-box.gltf");
+    let args: Vec<&str> = SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "4"]).collect();
+    let reference = embedded("ref", &dir, &scene_path, &args);
+    let out = dir.join("hostile.exr");
+    let mut cargs = args.clone();
+    cargs.extend(["--local-workers", "0", "--lease-timeout", "0.5"]);
+    let (mut c, url) = served_coordinator(&scene_path, &out, &cargs);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut cl = RenderClient::connect(url.clone()).await.unwrap();
+        let j = cl
+            .join(proto::JoinRequest {
+                protocol_version: proto::PROTOCOL_VERSION,
+                features: vec!["uniform".into()],
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let wid = j.worker_id;
+        let job = worker::wire::job_from_wire(j.job.as_ref().unwrap()).unwrap();
+        let lease = loop {
+            let r = cl.lease(proto::LeaseRequest { worker_id: wid, max_items: 1 }).await.unwrap().into_inner();
+            if let Some(proto::lease_reply::Reply::Leases(l)) = r.reply {
+                break l.items[0];
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        };
+        let item = worker::wire::lease_from_wire(&lease, &job).unwrap();
+        // the true result, rendered with the library
+        let world = std::sync::Arc::new(worker::World::new(
+            worker::scene::load(&scene_path, &worker::scene::CameraChoice::First).unwrap(),
+        ));
+        let good = worker::Renderer::new(world, job.clone()).run(&item);
+        let good_wire = worker::wire::output_to_wire(&good);
+        let submit = |attempt: u64, tile: u32, result: proto::submit_request::Result| proto::SubmitRequest {
+            worker_id: wid,
+            attempt,
+            tile,
+            result: Some(result),
+        };
+        let bad = |f: &dyn Fn(&mut proto::TileResult)| {
+            let mut w = good_wire.clone();
+            if let proto::submit_request::Result::TileResult(t) = &mut w {
+                f(t);
+            }
+            w
+        };
+        let cases = [
+            (
+                "wrong size",
+                submit(
+                    lease.attempt,
+                    lease.tile,
+                    bad(&|t| {
+                        t.samples.pop();
+                    }),
+                ),
+            ),
+            (
+                "NaN",
+                submit(lease.attempt, lease.tile, bad(&|t| t.radiance[0..4].copy_from_slice(&f32::NAN.to_le_bytes()))),
+            ),
+            ("unknown tile", submit(lease.attempt, 9999, good_wire.clone())),
+            ("never issued", submit(987_654, lease.tile, good_wire.clone())),
+        ];
+        for (what, req) in cases {
+            let r = cl.submit(req).await.unwrap().into_inner();
+            assert!(!r.accepted && !r.duplicate && !r.reason.is_empty(), "{what} was not refused: {r:?}");
+        }
+        // the lease expires (no heartbeats); a valid late result still counts
+        tokio::time::sleep(Duration::from_millis(900)).await;
+        let r = cl.submit(submit(lease.attempt, lease.tile, good_wire.clone())).await.unwrap().into_inner();
+        assert!(r.accepted, "a valid late result was not accepted: {r:?}");
+        let r = cl.submit(submit(lease.attempt, lease.tile, good_wire.clone())).await.unwrap().into_inner();
+        assert!(r.duplicate, "a second copy is a duplicate: {r:?}");
+    });
+    let mut w = worker(&url, &["--threads", "1"]);
+    assert!(c.wait(LIMIT).success(), "{}", c.log());
+    assert!(w.wait(Duration::from_secs(30)).success());
+    assert!(image(&out) == reference, "hostile submissions changed the image");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_malformed_scene_stops_the_coordinator_before_any_work() {
+    let dir = temp_dir("badscene");
+    let bad = dir.join("bad.gltf");
+    let mut b = worker::testing::GltfBuilder::default();
+    let m = b.material(worker::testing::TestMaterial::diffuse([0.5; 3]));
+    b.quad(m, [f32::NAN, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 1.0, -1.0], [0.0, 1.0, -1.0]);
+    b.camera([0.0; 3], [0.0, 0.0, 0.0, 1.0], 1.0);
+    std::fs::write(&bad, b.to_json()).unwrap();
+    let mut c = coordinator(&bad, &dir.join("bad.exr"), &[]);
+    assert!(!c.wait(Duration::from_secs(30)).success());
+    let log = c.log();
+    assert!(log.contains("NaN") && log.contains("bad.gltf"), "{log}");
+    assert!(!log.contains("listening on"), "it served before refusing the scene: {log}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
