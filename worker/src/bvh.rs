@@ -1,16 +1,20 @@
 //! Ray queries over the scene's triangles, backed by an obvhs CWBVH.
 //!
-//! obvhs types stay inside this module. Triangles are stored in the BVH's
-//! primitive order (so a leaf's triangles are contiguous) as `RtTriangle`s:
-//! precomputed edges, and — unlike obvhs's `Triangle` — correct barycentrics.
+//! obvhs types stay inside this module. The BVH's primitives are groups of
+//! four spatially close triangles stored as structure-of-arrays, tested
+//! together with 4-wide SIMD (glam's `Vec4`, SSE2 on x86-64: the baseline,
+//! so every x86-64 machine computes the same bits). In scenes like the
+//! Cornell box, where big walls overlap every box, culling does little and
+//! the cost is triangle tests; four per call cuts the traversal work by
+//! about as much as the triangle tests cost.
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 use obvhs::{
-    cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
+    aabb::Aabb,
+    cwbvh::{builder::build_cwbvh, CwBvh},
     ray::{Ray as BvhRay, RayHit},
-    rt_triangle::RtTriangle,
     triangle::Triangle as BvhTriangle,
-    BvhBuildParams,
+    Boundable, BvhBuildParams,
 };
 
 use crate::scene::Triangle;
@@ -22,28 +26,115 @@ pub struct Hit {
     pub triangle: u32,
 }
 
+/// Triangles per BVH primitive (SIMD lanes).
+const LANES: usize = 4;
+/// Marks an empty lane.
+const NONE: u32 = u32::MAX;
+
+/// Four triangles, structure-of-arrays: vertex 0, the edges −e1 = v0 − v1
+/// and e2 = v2 − v0, and the normal n = (−e1) × e2.
+#[derive(Clone, Copy, Debug)]
+struct Group4 {
+    v0: [Vec4; 3],
+    neg_e1: [Vec4; 3],
+    e2: [Vec4; 3],
+    n: [Vec4; 3],
+    ids: [u32; LANES],
+    aabb: Aabb,
+}
+
+impl Boundable for Group4 {
+    fn aabb(&self) -> Aabb {
+        self.aabb
+    }
+}
+
+impl Group4 {
+    fn new(tris: &[(u32, &Triangle)]) -> Self {
+        let mut v0 = [[0f32; LANES]; 3];
+        let mut neg_e1 = [[0f32; LANES]; 3];
+        let mut e2 = [[0f32; LANES]; 3];
+        let mut n = [[0f32; LANES]; 3];
+        let mut ids = [NONE; LANES];
+        let mut aabb = Aabb::empty();
+        for (lane, (id, t)) in tris.iter().enumerate() {
+            let (a, b, c) = (t.v0, t.v0 - t.v1, t.v2 - t.v0);
+            let nn = b.cross(c);
+            for k in 0..3 {
+                v0[k][lane] = a[k];
+                neg_e1[k][lane] = b[k];
+                e2[k][lane] = c[k];
+                n[k][lane] = nn[k];
+            }
+            ids[lane] = *id;
+            aabb.extend(t.v0);
+            aabb.extend(t.v1);
+            aabb.extend(t.v2);
+        }
+        // empty lanes keep a zero normal: t = 0/0 = NaN, never a hit
+        let v = |a: [[f32; LANES]; 3]| a.map(Vec4::from_array);
+        Self { v0: v(v0), neg_e1: v(neg_e1), e2: v(e2), n: v(n), ids, aabb }
+    }
+
+    /// Möller–Trumbore on four triangles at once (both faces count), in the
+    /// form with a precomputed normal: the distance t is found first, and
+    /// the barycentric tests are skipped when no lane's t is in range.
+    /// Returns the lane distances, ∞ where a lane misses.
+    #[inline(always)]
+    fn intersect(&self, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32) -> Vec4 {
+        let (dx, dy, dz) = (Vec4::splat(d.x), Vec4::splat(d.y), Vec4::splat(d.z));
+        let [nx, ny, nz] = self.n;
+        // c = v0 − o
+        let cx = self.v0[0] - Vec4::splat(o.x);
+        let cy = self.v0[1] - Vec4::splat(o.y);
+        let cz = self.v0[2] - Vec4::splat(o.z);
+        let inv_det = Vec4::ONE / (nx * dx + ny * dy + nz * dz);
+        let t = (nx * cx + ny * cy + nz * cz) * inv_det;
+        // NaN (det = 0, empty lanes) fails every comparison
+        let in_range = t.cmpge(Vec4::splat(tmin)) & t.cmple(Vec4::splat(tmax));
+        if !in_range.any() {
+            return Vec4::INFINITY;
+        }
+        // r = d × c
+        let rx = dy * cz - dz * cy;
+        let ry = dz * cx - dx * cz;
+        let rz = dx * cy - dy * cx;
+        let [ex, ey, ez] = self.e2;
+        let [fx, fy, fz] = self.neg_e1;
+        let u = (rx * ex + ry * ey + rz * ez) * inv_det;
+        let v = (rx * fx + ry * fy + rz * fz) * inv_det;
+        let zero = Vec4::ZERO;
+        let hit = in_range & u.cmpge(zero) & v.cmpge(zero) & (u + v).cmple(Vec4::ONE);
+        Vec4::select(hit, t, Vec4::INFINITY)
+    }
+}
+
 pub struct Bvh {
     cwbvh: CwBvh,
-    /// Triangles in BVH primitive order.
-    tris: Vec<RtTriangle>,
-    /// BVH primitive slot → index in `Scene::triangles`.
-    original: Vec<u32>,
+    /// Groups in BVH primitive order.
+    groups: Vec<Group4>,
 }
 
 impl Bvh {
     pub fn build(triangles: &[Triangle]) -> Self {
+        // the leaves of a binary SAH BVH with at most four triangles per leaf
+        // are the groups: spatially tight, so their boxes cull well
         let input: Vec<BvhTriangle> = triangles.iter().map(|t| BvhTriangle { v0: t.v0, v1: t.v1, v2: t.v2 }).collect();
         let mut build_time = std::time::Duration::ZERO;
-        let cwbvh = build_cwbvh_from_tris(&input, BvhBuildParams::medium_build(), &mut build_time);
-        let original: Vec<u32> = cwbvh.primitive_indices.clone();
-        let tris = original
-            .iter()
-            .map(|&i| {
-                let t = &triangles[i as usize];
-                RtTriangle::new(t.v0, t.v1, t.v2)
-            })
-            .collect();
-        Self { cwbvh, tris, original }
+        let mut leaf_params = BvhBuildParams::medium_build();
+        leaf_params.max_prims_per_leaf = LANES as u32;
+        let bvh2 = obvhs::bvh2::builder::build_bvh2_from_tris(&input, leaf_params, &mut build_time);
+        let mut groups: Vec<Group4> = Vec::new();
+        for node in bvh2.nodes.iter().filter(|n| n.is_leaf()) {
+            let range = node.first_index as usize..(node.first_index + node.prim_count) as usize;
+            let ids: Vec<u32> = bvh2.primitive_indices[range].to_vec();
+            for c in ids.chunks(LANES) {
+                groups.push(Group4::new(&c.iter().map(|&i| (i, &triangles[i as usize])).collect::<Vec<_>>()));
+            }
+        }
+        let cwbvh = build_cwbvh(&groups, BvhBuildParams::medium_build(), &mut build_time);
+        let groups = cwbvh.primitive_indices.iter().map(|&i| groups[i as usize]).collect();
+        Self { cwbvh, groups }
     }
 
     /// Closest hit with t in [tmin, tmax].
@@ -51,42 +142,49 @@ impl Bvh {
     pub fn intersect(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let mut hit = RayHit::none();
-        let tris = &self.tris;
-        if self.cwbvh.ray_traverse(ray, &mut hit, |r, id| tris[id].intersect(r)) {
-            Some(Hit { t: hit.t, triangle: self.original[hit.primitive_id as usize] })
-        } else {
-            None
-        }
+        let groups = &self.groups;
+        let mut best = NONE;
+        let found = self.cwbvh.ray_traverse(ray, &mut hit, |r, id| {
+            let g = &groups[id];
+            let t = g.intersect(r.origin, r.direction, r.tmin, r.tmax);
+            let m = t.min_element();
+            if m < r.tmax {
+                // first lane at the minimum: a fixed choice on exact ties
+                let lane = t.to_array().iter().position(|&x| x == m).unwrap_or(0);
+                best = g.ids[lane];
+            }
+            m
+        });
+        (found && best != NONE).then_some(Hit { t: hit.t, triangle: best })
     }
 
     /// True if anything lies on the ray with t in [tmin, tmax] (stops at the first).
     #[inline]
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
-        let tris = &self.tris;
-        !self.cwbvh.ray_traverse_miss(ray, |r, id| tris[id].intersect(r))
+        let groups = &self.groups;
+        !self.cwbvh.ray_traverse_miss(ray, |r, id| groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::SampleRng;
 
-    fn quad(z: f32) -> Vec<Triangle> {
+    fn quad(z: f32, material: u32) -> Vec<Triangle> {
         let v = |x, y| Vec3A::new(x, y, z);
         vec![
-            Triangle { v0: v(-1.0, -1.0), v1: v(1.0, -1.0), v2: v(1.0, 1.0), material: 0 },
-            Triangle { v0: v(-1.0, -1.0), v1: v(1.0, 1.0), v2: v(-1.0, 1.0), material: 0 },
+            Triangle { v0: v(-1.0, -1.0), v1: v(1.0, -1.0), v2: v(1.0, 1.0), material },
+            Triangle { v0: v(-1.0, -1.0), v1: v(1.0, 1.0), v2: v(-1.0, 1.0), material },
         ]
     }
 
     #[test]
     fn closest_hit_and_occlusion() {
-        let mut tris = quad(-2.0);
-        tris.extend(quad(-5.0).into_iter().map(|mut t| {
-            t.material = 1;
-            t
-        }));
+        let mut tris = quad(-2.0, 0);
+        tris.extend(quad(-5.0, 1));
+        tris.extend(quad(-7.0, 2));
         let bvh = Bvh::build(&tris);
         let h = bvh.intersect(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, f32::INFINITY).unwrap();
         assert!((h.t - 2.0).abs() < 1e-6);
@@ -97,5 +195,35 @@ mod tests {
         assert!(bvh.occluded(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, 10.0));
         assert!(!bvh.occluded(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, 1.5));
         assert!(bvh.intersect(Vec3A::ZERO, Vec3A::Z, 0.0, f32::INFINITY).is_none());
+    }
+
+    /// The SIMD groups agree with a brute-force scalar test on random rays.
+    #[test]
+    fn agrees_with_brute_force() {
+        let mut r = SampleRng::from_hash(5);
+        let mut p = || Vec3A::new(r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0);
+        let tris: Vec<Triangle> = (0..37).map(|i| Triangle { v0: p(), v1: p(), v2: p(), material: i }).collect();
+        let bvh = Bvh::build(&tris);
+        let rt: Vec<obvhs::rt_triangle::RtTriangle> =
+            tris.iter().map(|t| obvhs::rt_triangle::RtTriangle::new(t.v0, t.v1, t.v2)).collect();
+        let mut agree = 0;
+        for _ in 0..2000 {
+            let (o, d) = (p(), p().normalize_or_zero());
+            if d == Vec3A::ZERO {
+                continue;
+            }
+            let ray = BvhRay::new(o, d, 0.0, f32::INFINITY);
+            let brute = rt.iter().enumerate().map(|(i, t)| (t.intersect(&ray), i)).fold((f32::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+            let ours = bvh.intersect(o, d, 0.0, f32::INFINITY);
+            match ours {
+                Some(h) => {
+                    assert!((h.t - brute.0).abs() <= 1e-4 * brute.0.max(1.0), "t {} vs {}", h.t, brute.0);
+                    agree += 1;
+                }
+                None => assert!(brute.0.is_infinite() || brute.0 < 1e-6, "missed a hit at {}", brute.0),
+            }
+            assert_eq!(bvh.occluded(o, d, 0.0, f32::INFINITY), ours.is_some());
+        }
+        assert!(agree > 100);
     }
 }
