@@ -17,6 +17,7 @@ pub const MAX_PASSES: usize = 8;
 pub struct DeltaSearch {
     curve: DeltaCurve,
     target: f64,
+    /// Paths per pixel before any step (ns for the trees).
     node_samples: f64,
     /// Largest δ known to give too many samples, smallest known too few.
     over: Option<f64>,
@@ -25,8 +26,8 @@ pub struct DeltaSearch {
 }
 
 impl DeltaSearch {
-    pub fn new(curve: DeltaCurve, target: f64, node_samples: u32) -> Self {
-        Self { curve, target, node_samples: node_samples as f64, over: None, under: None, history: Vec::new() }
+    pub fn new(curve: DeltaCurve, target: f64) -> Self {
+        Self { node_samples: curve.base(), curve, target, over: None, under: None, history: Vec::new() }
     }
 
     /// The first δ, from the pilot alone.
@@ -94,7 +95,7 @@ mod tests {
         let th: Vec<f64> = (1..=1000).map(|i| i as f64 / 1000.0).collect();
         let curve = DeltaCurve::new(th.clone(), 100, &TreeParams::default());
         let image = |d: f64| 4.0 + 1.5 * (curve.spp(d) - 4.0);
-        let mut s = DeltaSearch::new(curve.clone(), 60.0, 4);
+        let mut s = DeltaSearch::new(curve.clone(), 60.0);
         let mut d = s.first();
         let mut passes = 0;
         while let Some(n) = s.next(d, image(d)) {

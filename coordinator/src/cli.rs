@@ -22,6 +22,57 @@ pub enum Command {
     Render(Box<RenderArgs>),
     /// Print error metrics of image A against reference B (relMSE, RMSE, MAE, mean ratios).
     Compare(CompareArgs),
+    /// Render every sampler × budget against a reference; write CSV (and a plot).
+    Sweep(SweepArgs),
+    /// Put same-size PNGs side by side in one PNG.
+    Montage(MontageArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct SweepArgs {
+    pub scene: PathBuf,
+    /// Reference EXR of the same size (ours at high spp, or Mitsuba's).
+    #[arg(long)]
+    pub reference: PathBuf,
+    #[arg(long, default_value = "uniform,classic,entropy,binary-entropy,variance")]
+    pub samplers: String,
+    #[arg(long, default_value = "4,8,16,32,60,128,256")]
+    pub spp: String,
+    /// Also sweep the tree samplers with --unbiased and with --node-samples 16.
+    #[arg(long)]
+    pub variants: bool,
+    #[arg(long, default_value_t = 256)]
+    pub width: u32,
+    #[arg(long, default_value_t = 256)]
+    pub height: u32,
+    #[arg(long, default_value_t = 8, allow_negative_numbers = true)]
+    pub max_depth: i32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// The CSV to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also plot relMSE against time and spp (SVG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Write each render's PNG preview and heat map into this folder.
+    #[arg(long)]
+    pub images: Option<PathBuf>,
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct MontageArgs {
+    /// Output PNG.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Images per row.
+    #[arg(long, default_value_t = 4)]
+    pub per_row: usize,
+    pub inputs: Vec<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -35,7 +86,7 @@ pub struct RenderArgs {
     pub width: u32,
     #[arg(long, default_value_t = 256)]
     pub height: u32,
-    /// uniform | entropy (the paper) | binary-entropy | classic.
+    /// uniform | entropy (the paper) | binary-entropy | classic | variance.
     #[arg(long, default_value = "entropy")]
     pub sampler: String,
     /// Average camera paths per pixel [default: 64]. For the tree samplers δ is chosen to meet it.
@@ -73,6 +124,16 @@ pub struct RenderArgs {
     /// α, the weight of colour against geometry in a node's contrast.
     #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
     pub alpha: f64,
+    /// Tree samplers: decide splits with one set of samples and estimate
+    /// colours with an independent one (no selection bias; twice the paths per node).
+    #[arg(long)]
+    pub unbiased: bool,
+    /// Variance sampler: paths in the first round (the least a pixel gets).
+    #[arg(long, default_value_t = 16)]
+    pub min_spp: u32,
+    /// Variance sampler: the most paths a pixel gets.
+    #[arg(long, default_value_t = 1024)]
+    pub max_spp: u32,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]
     pub tile_size: u32,

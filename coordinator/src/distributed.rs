@@ -114,6 +114,8 @@ fn journal_header(job: &JobSettings, args: &RenderArgs, digest: &str) -> BTreeMa
     put("node-samples", job.tree.node_samples.to_string());
     put("max-level", job.tree.max_level.to_string());
     put("alpha", job.tree.alpha.to_string());
+    put("unbiased", job.tree.unbiased.to_string());
+    put("variance-spp", format!("{}..{}", job.variance.min_spp, job.variance.max_spp));
     put("tile-size", args.tile_size.to_string());
     put("camera", args.camera.clone().unwrap_or_default());
     h

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use worker::pilot::{image_means, DeltaCurve};
 use worker::refine::{split_thresholds, ImageMeans, PixelValue};
-use worker::{Budget, JobSettings, PathStats, Rect, Work, WorkItem, WorkOutput};
+use worker::{Budget, JobSettings, PathStats, Rect, SamplerKind, Work, WorkItem, WorkOutput};
 
 use crate::assemble::Image;
 use crate::budget::DeltaSearch;
@@ -125,20 +125,28 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
     pilot_pixels.sort_by_key(|p| (p.y, p.x));
     let values: Vec<PixelValue> =
         pilot_pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
-    let summaries: Vec<_> = pilot_pixels.into_iter().map(|p| p.nodes).collect();
     traced += pilot_traced;
     let means = image_means(&values);
-    let mut thresholds = Vec::new();
-    for s in &summaries {
-        split_thresholds(s, &job.tree, &means, &mut thresholds);
-    }
-    let curve = DeltaCurve::new(thresholds, values.len() as u64, &job.tree);
+    let curve = match job.sampler {
+        SamplerKind::Variance => DeltaCurve::from_steps(
+            pilot_pixels.iter().flat_map(|p| p.steps.iter().copied()).collect(),
+            values.len() as u64,
+            job.variance.min_spp as f64,
+        ),
+        _ => {
+            let mut thresholds = Vec::new();
+            for p in &pilot_pixels {
+                split_thresholds(&p.nodes, &job.tree, &means, &mut thresholds);
+            }
+            DeltaCurve::new(thresholds, values.len() as u64, &job.tree)
+        }
+    };
 
     let mut passes = Vec::new();
     let (mut delta, mut search) = match job.budget {
         Budget::Threshold(d) => (d, None),
         Budget::Spp(n) => {
-            let s = DeltaSearch::new(curve, n as f64, job.tree.node_samples);
+            let s = DeltaSearch::new(curve, n as f64);
             (s.first(), Some(s))
         }
     };

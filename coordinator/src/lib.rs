@@ -21,4 +21,5 @@ pub mod progress;
 pub mod render;
 pub mod scene_package;
 pub mod service;
+pub mod sweep;
 pub mod tiling;

@@ -21,6 +21,10 @@ fn main() -> std::process::ExitCode {
             println!("{}", coordinator::render::summary_line(&r.render));
         }),
         Command::Compare(args) => compare(&args),
+        Command::Sweep(args) => coordinator::sweep::run(&args).map(|rows| {
+            println!("swept {} renders -> {}", rows.len(), args.output.display());
+        }),
+        Command::Montage(args) => coordinator::sweep::montage(&args.output, &args.inputs, args.per_row),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

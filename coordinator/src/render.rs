@@ -33,8 +33,11 @@ pub fn job_from_args(args: &RenderArgs) -> anyhow::Result<JobSettings> {
     };
     let criterion = match sampler {
         SamplerKind::Tree(c) => c,
-        SamplerKind::Uniform => worker::refine::Criterion::Entropy,
+        _ => worker::refine::Criterion::Entropy,
     };
+    if args.unbiased && !matches!(sampler, SamplerKind::Tree(_)) {
+        bail!("--unbiased applies to the tree samplers (entropy, binary-entropy, classic), not {}", sampler.name());
+    }
     let job = JobSettings {
         width: args.width,
         height: args.height,
@@ -43,7 +46,14 @@ pub fn job_from_args(args: &RenderArgs) -> anyhow::Result<JobSettings> {
         background: parse_rgb(&args.background).map_err(anyhow::Error::msg)?,
         sampler,
         budget,
-        tree: TreeParams { node_samples: args.node_samples, max_level: args.max_level, alpha: args.alpha, criterion },
+        tree: TreeParams {
+            node_samples: args.node_samples,
+            max_level: args.max_level,
+            alpha: args.alpha,
+            criterion,
+            unbiased: args.unbiased,
+        },
+        variance: worker::variance::VarianceParams { min_spp: args.min_spp, max_spp: args.max_spp },
     };
     job.validate().map_err(anyhow::Error::msg)?;
     if args.tile_size == 0 {
@@ -112,7 +122,12 @@ pub fn exr_attributes(
         Budget::Spp(n) => a.insert("targetSpp".into(), Attr::I32(n as i32)),
         Budget::Threshold(d) => a.insert("threshold".into(), Attr::F64(d)),
     };
-    if job.sampler.is_adaptive() {
+    if job.sampler == SamplerKind::Variance {
+        a.insert("varianceThreshold".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
+        a.insert("minSpp".into(), Attr::I32(job.variance.min_spp as i32));
+        a.insert("maxSpp".into(), Attr::I32(job.variance.max_spp as i32));
+    } else if job.sampler.is_adaptive() {
+        a.insert("unbiased".into(), Attr::I32(job.tree.unbiased as i32));
         a.insert("delta".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
         a.insert("alpha".into(), Attr::F64(job.tree.alpha));
         a.insert("maxLevel".into(), Attr::I32(job.tree.max_level as i32));
@@ -236,8 +251,10 @@ pub fn write_outputs(
 /// The heat map's fixed scale: ns … 4^L·ns for the trees (so maps of
 /// different renders compare), the image's own range otherwise.
 pub fn heat_scale(job: &JobSettings, image: &crate::assemble::Image) -> (u32, u32) {
-    if job.sampler.is_adaptive() {
-        (job.tree.node_samples, job.tree.max_count() as u32)
+    if job.sampler == SamplerKind::Variance {
+        (job.variance.min_spp, job.variance.max_spp)
+    } else if job.sampler.is_adaptive() {
+        (job.tree.min_count() as u32, job.tree.max_count() as u32)
     } else {
         let lo = image.samples.iter().copied().min().unwrap_or(1).max(1);
         let hi = image.samples.iter().copied().max().unwrap_or(1).max(lo);

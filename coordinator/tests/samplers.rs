@@ -7,11 +7,12 @@ use common::*;
 use worker::refine::Criterion;
 use worker::{Budget, JobSettings, SamplerKind};
 
-const ALL: [SamplerKind; 4] = [
+const ALL: [SamplerKind; 5] = [
     SamplerKind::Uniform,
     SamplerKind::Tree(Criterion::Entropy),
     SamplerKind::Tree(Criterion::BinaryEntropy),
     SamplerKind::Tree(Criterion::Classic),
+    SamplerKind::Variance,
 ];
 
 fn job(sampler: SamplerKind, w: u32, h: u32, budget: Budget) -> JobSettings {
@@ -29,6 +30,28 @@ fn bit_identical_across_tile_sizes_and_thread_counts() {
         assert_eq!(bits(&a), bits(&b), "{sampler:?}: tile 5/1 thread vs tile 64/2 threads");
         assert_eq!(bits(&a), bits(&c), "{sampler:?}: tile 5 vs tile 7");
         assert_eq!(a.delta, b.delta);
+    }
+    // the unbiased tree too
+    let mut j = job(SamplerKind::Tree(Criterion::Entropy), 24, 20, Budget::Spp(32));
+    j.tree.unbiased = true;
+    assert_eq!(bits(&render(&world, &j, 5, 1)), bits(&render(&world, &j, 64, 2)));
+}
+
+#[test]
+fn variance_and_unbiased_budgets_land_within_five_percent() {
+    let world = world_from_json(&scene_json("cornell-mirror.gltf"));
+    for n in [16u32, 60, 256] {
+        let o = render(&world, &job(SamplerKind::Variance, 64, 64, Budget::Spp(n)), 32, 0);
+        let spp = o.image.mean_spp();
+        assert!((spp - n as f64).abs() / n as f64 <= 0.05, "variance --spp {n}: achieved {spp}");
+        assert!(o.image.samples.iter().all(|s| [16, 32, 64, 128, 256, 512, 1024].contains(s)));
+        let mut j = job(SamplerKind::Tree(Criterion::Entropy), 64, 64, Budget::Spp(n.max(8)));
+        j.tree.unbiased = true;
+        let o = render(&world, &j, 32, 0);
+        let spp = o.image.mean_spp();
+        assert!((spp - n.max(8) as f64).abs() / n.max(8) as f64 <= 0.05, "unbiased --spp {n}: achieved {spp}");
+        // two paths per stored sample: counts are 8 + 24·j
+        assert!(o.image.samples.iter().all(|&s| s >= 8 && (s - 8) % 24 == 0));
     }
 }
 

@@ -163,7 +163,9 @@ impl Bvh {
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
-        !self.cwbvh.ray_traverse_miss(ray, |r, id| groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element())
+        !self
+            .cwbvh
+            .ray_traverse_miss(ray, |r, id| groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element())
     }
 }
 
@@ -213,7 +215,13 @@ mod tests {
                 continue;
             }
             let ray = BvhRay::new(o, d, 0.0, f32::INFINITY);
-            let brute = rt.iter().enumerate().map(|(i, t)| (t.intersect(&ray), i)).fold((f32::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+            let brute = rt.iter().enumerate().map(|(i, t)| (t.intersect(&ray), i)).fold((f32::INFINITY, 0), |a, b| {
+                if b.0 < a.0 {
+                    b
+                } else {
+                    a
+                }
+            });
             let ours = bvh.intersect(o, d, 0.0, f32::INFINITY);
             match ours {
                 Some(h) => {

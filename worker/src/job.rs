@@ -6,6 +6,7 @@ use glam::Vec3A;
 
 use crate::integrator::TraceSettings;
 use crate::refine::{Criterion, TreeParams};
+use crate::variance::VarianceParams;
 
 /// Which sampler distributes the camera paths over the image.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -14,6 +15,8 @@ pub enum SamplerKind {
     Uniform,
     /// The paper's quadtree with the given homogeneity measure.
     Tree(Criterion),
+    /// Rounds of paths per pixel until |I − A|₁/√I is below a threshold.
+    Variance,
 }
 
 impl SamplerKind {
@@ -21,6 +24,7 @@ impl SamplerKind {
         match self {
             SamplerKind::Uniform => "uniform",
             SamplerKind::Tree(c) => c.name(),
+            SamplerKind::Variance => "variance",
         }
     }
 
@@ -30,16 +34,17 @@ impl SamplerKind {
             "entropy" => SamplerKind::Tree(Criterion::Entropy),
             "binary-entropy" => SamplerKind::Tree(Criterion::BinaryEntropy),
             "classic" => SamplerKind::Tree(Criterion::Classic),
+            "variance" => SamplerKind::Variance,
             other => {
                 return Err(format!(
-                    "unknown sampler {other:?}; choose one of uniform, entropy, binary-entropy, classic"
+                    "unknown sampler {other:?}; choose one of uniform, entropy, binary-entropy, classic, variance"
                 ))
             }
         })
     }
 
     pub fn is_adaptive(self) -> bool {
-        matches!(self, SamplerKind::Tree(_))
+        !matches!(self, SamplerKind::Uniform)
     }
 }
 
@@ -63,6 +68,7 @@ pub struct JobSettings {
     pub sampler: SamplerKind,
     pub budget: Budget,
     pub tree: TreeParams,
+    pub variance: VarianceParams,
 }
 
 impl Default for JobSettings {
@@ -76,6 +82,7 @@ impl Default for JobSettings {
             sampler: SamplerKind::Uniform,
             budget: Budget::Spp(64),
             tree: TreeParams::default(),
+            variance: VarianceParams::default(),
         }
     }
 }
@@ -112,15 +119,35 @@ impl JobSettings {
             (SamplerKind::Uniform, Budget::Threshold(_)) => {
                 return Err("--threshold only applies to the adaptive samplers; use --spp with uniform".into())
             }
-            (SamplerKind::Tree(_), budget) => {
-                self.tree.validate()?;
+            (SamplerKind::Tree(_) | SamplerKind::Variance, budget) => {
+                let (lo, hi, flags) = match self.sampler {
+                    SamplerKind::Variance => {
+                        self.variance.validate()?;
+                        (
+                            self.variance.min_spp as u64,
+                            self.variance.max_spp as u64,
+                            "--min-spp and --max-spp".to_string(),
+                        )
+                    }
+                    _ => {
+                        self.tree.validate()?;
+                        (
+                            self.tree.min_count(),
+                            self.tree.max_count(),
+                            format!(
+                                "--node-samples {} and --max-level {}{}",
+                                self.tree.node_samples,
+                                self.tree.max_level,
+                                if self.tree.unbiased { " (unbiased)" } else { "" }
+                            ),
+                        )
+                    }
+                };
                 match budget {
                     Budget::Spp(n) => {
-                        let (lo, hi) = (self.tree.node_samples as u64, self.tree.max_count());
                         if (n as u64) < lo || n as u64 > hi {
                             return Err(format!(
-                                "--spp {n} is outside what the tree can reach with --node-samples {} and --max-level {}: [{lo}, {hi}]",
-                                self.tree.node_samples, self.tree.max_level
+                                "--spp {n} is outside what the sampler can reach with {flags}: [{lo}, {hi}]"
                             ));
                         }
                     }

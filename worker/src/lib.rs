@@ -19,6 +19,7 @@
 //! - [`refine`]: the quadtree, the homogeneity criteria and the contrast.
 //! - [`job`]: the settings of a render; [`tile`]: one tile → [`TileResult`].
 //! - [`pilot`]: the sparse pilot pass and the choice of δ for a budget.
+//! - [`variance`]: the variance-driven per-pixel baseline sampler.
 //! - [`testing`]: small glTF scenes built in code, for tests and benchmarks.
 //! - [`work`]: the work items a worker executes (pilot, pass) and the
 //!   [`Renderer`] that keeps tile trees between them.
@@ -37,6 +38,7 @@ pub mod scene;
 pub mod session;
 pub mod testing;
 pub mod tile;
+pub mod variance;
 pub mod wire;
 pub mod work;
 

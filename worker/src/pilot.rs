@@ -38,54 +38,96 @@ pub fn image_means(values: &[PixelValue]) -> ImageMeans {
     ImageMeans { luminance: lum / n, g: g / n }
 }
 
-/// spp(δ) over the pilot pixels, exact for every δ ≥ 0.
+/// spp(δ) over the pilot pixels, exact for every δ ≥ 0: each pilot pixel
+/// starts at `base` samples and takes a step of `increment` more samples for
+/// every recorded threshold t > δ (a node split, or a round of the variance
+/// sampler).
 #[derive(Clone, Debug)]
 pub struct DeltaCurve {
-    /// Every node's split threshold (see `PixelTree::split_thresholds`), descending.
-    thresholds: Vec<f64>,
+    /// (threshold, increment), descending by threshold.
+    steps: Vec<(f64, u64)>,
+    /// Running sums of the increments along `steps`.
+    cumulative: Vec<u64>,
     pixels: u64,
-    node_samples: u32,
+    base: f64,
 }
 
 impl DeltaCurve {
-    pub fn new(mut thresholds: Vec<f64>, pixels: u64, params: &TreeParams) -> Self {
-        thresholds.sort_by(|a, b| b.total_cmp(a));
-        Self { thresholds, pixels: pixels.max(1), node_samples: params.node_samples }
+    /// A tree sampler's curve: every threshold is one split of 3·ns new
+    /// paths (times two for the unbiased variant), from a root of ns (×2).
+    pub fn new(thresholds: Vec<f64>, pixels: u64, params: &TreeParams) -> Self {
+        let per = params.paths_per_sample() as u64;
+        let inc = 3 * params.node_samples as u64 * per;
+        Self::from_steps(
+            thresholds.into_iter().map(|t| (t, inc)).collect(),
+            pixels,
+            (params.node_samples as u64 * per) as f64,
+        )
+    }
+
+    pub fn from_steps(mut steps: Vec<(f64, u64)>, pixels: u64, base: f64) -> Self {
+        steps.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut acc = 0;
+        let cumulative = steps
+            .iter()
+            .map(|s| {
+                acc += s.1;
+                acc
+            })
+            .collect();
+        Self { steps, cumulative, pixels: pixels.max(1), base }
+    }
+
+    /// Samples per pixel with no step taken.
+    pub fn base(&self) -> f64 {
+        self.base
     }
 
     /// Mean paths per pilot pixel at threshold δ.
     pub fn spp(&self, delta: f64) -> f64 {
-        let splits = self.thresholds.partition_point(|&t| t > delta) as f64;
-        let ns = self.node_samples as f64;
-        ns + 3.0 * ns * splits / self.pixels as f64
+        let n = self.steps.partition_point(|s| s.0 > delta);
+        let extra = if n == 0 { 0 } else { self.cumulative[n - 1] };
+        self.base + extra as f64 / self.pixels as f64
     }
 
     /// A δ at which the pilot pixels average (as nearly as the curve's steps
     /// allow) `target` paths: between the two thresholds that bracket the
-    /// required number of splits, so that it is stable under rounding.
+    /// required steps, so that it is stable under rounding.
     pub fn delta_for_spp(&self, target: f64) -> f64 {
-        let ns = self.node_samples as f64;
-        let splits = ((target - ns) / (3.0 * ns) * self.pixels as f64).round().max(0.0) as usize;
-        if self.thresholds.is_empty() {
+        if self.steps.is_empty() {
             return 0.0;
         }
-        if splits == 0 {
-            return self.thresholds[0] * 2.0;
+        let need = ((target - self.base) * self.pixels as f64).max(0.0);
+        // the number of steps whose cumulative increment comes closest to need
+        let k = self.cumulative.partition_point(|&c| (c as f64) < need);
+        let k = if k < self.cumulative.len() && k > 0 {
+            let (below, above) = (self.cumulative[k - 1] as f64, self.cumulative[k] as f64);
+            if need - below < above - need {
+                k
+            } else {
+                k + 1
+            }
+        } else if k == 0 {
+            if need < self.cumulative[0] as f64 / 2.0 {
+                0
+            } else {
+                1
+            }
+        } else {
+            k
+        };
+        if k == 0 {
+            return self.steps[0].0 * 2.0;
         }
-        if splits >= self.thresholds.len() {
+        if k >= self.steps.len() {
             return 0.0;
         }
-        let (hi, lo) = (self.thresholds[splits - 1], self.thresholds[splits]);
+        let (hi, lo) = (self.steps[k - 1].0, self.steps[k].0);
         if lo > 0.0 {
             (hi * lo).sqrt().max(lo)
         } else {
             hi * 0.5
         }
-    }
-
-    /// The largest count the pilot could reach (its trees refined fully).
-    pub fn max_spp(&self) -> f64 {
-        self.spp(0.0)
     }
 }
 
@@ -116,5 +158,11 @@ mod tests {
         let d = c.delta_for_spp(16.0);
         assert_eq!(c.spp(d), 16.0);
         assert!(c.spp(c.delta_for_spp(4.0)) == 4.0);
+        // uneven steps (the variance sampler's doubling rounds)
+        let v = DeltaCurve::from_steps(vec![(0.9, 16), (0.5, 32), (0.2, 64)], 1, 16.0);
+        assert_eq!(v.spp(1.0), 16.0);
+        assert_eq!(v.spp(0.3), 64.0);
+        assert_eq!(v.spp(v.delta_for_spp(64.0)), 64.0);
+        assert_eq!(v.spp(v.delta_for_spp(128.0)), 128.0);
     }
 }

@@ -6,6 +6,7 @@ use crate::integrator::{trace_path, PathSample, PathStats, World};
 use crate::job::{JobSettings, Rect, SamplerKind};
 use crate::refine::{PixelTree, PixelValue, SplitRule};
 use crate::rng::{SampleKey, SampleRng};
+use crate::variance::VariancePixel;
 
 /// Pixels of one tile, row-major within the rectangle.
 #[derive(Clone, Debug, PartialEq)]
@@ -75,16 +76,45 @@ pub fn tree_pixel(
     t.evaluate(params, rule, &mut jit, &mut trace)
 }
 
-/// Per-pixel trees of one tile, kept between rounds of the δ search so that
-/// lowering δ only traces the new nodes.
+/// The variance sampler for one pixel at threshold τ (None: to max).
+pub fn variance_pixel(
+    world: &World,
+    job: &JobSettings,
+    cache: &mut Option<VariancePixel>,
+    x: u32,
+    y: u32,
+    tau: Option<f64>,
+    stats: &mut PathStats,
+) -> ([f64; 3], u32) {
+    let mut trace = |k: u32| {
+        let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: k };
+        let (u, v) = jitter(&key);
+        trace_key(world, job, &key, u as f64, v as f64, stats).radiance
+    };
+    cache.get_or_insert_with(VariancePixel::default).evaluate(&job.variance, tau, &mut trace)
+}
+
+/// Per-pixel state of one tile (trees, or variance rounds), kept between
+/// rounds of the threshold search so that lowering it only traces new paths.
 #[derive(Clone, Debug, Default)]
 pub struct TileTrees {
     pub trees: Vec<Option<PixelTree>>,
+    pub variance: Vec<Option<VariancePixel>>,
 }
 
 impl TileTrees {
     pub fn traced(&self) -> u64 {
-        self.trees.iter().flatten().map(|t| t.traced()).sum()
+        self.trees.iter().flatten().map(|t| t.traced()).sum::<u64>()
+            + self.variance.iter().flatten().map(|v| v.traced()).sum::<u64>()
+    }
+
+    pub fn resize(&mut self, pixels: usize) {
+        if self.trees.len() != pixels {
+            self.trees = vec![None; pixels];
+        }
+        if self.variance.len() != pixels {
+            self.variance = vec![None; pixels];
+        }
     }
 }
 
@@ -102,9 +132,7 @@ pub fn render_tile(
     let mut stats = PathStats::default();
     let traced_before = cache.traced();
     let mut traced = 0;
-    if cache.trees.len() != n {
-        cache.trees = vec![None; n];
-    }
+    cache.resize(n);
     for py in 0..rect.height {
         for px in 0..rect.width {
             let (x, y) = (rect.x0 + px, rect.y0 + py);
@@ -115,7 +143,19 @@ pub fn render_tile(
                     samples.push(spp);
                     traced += spp as u64;
                 }
-                (SamplerKind::Uniform, _) => unreachable!("validated: uniform takes --spp"),
+                (SamplerKind::Uniform, crate::job::Budget::Threshold(_)) => {
+                    unreachable!("JobSettings::validate refuses --threshold with uniform")
+                }
+                (SamplerKind::Variance, _) => {
+                    let tau = match rule {
+                        Some(SplitRule::Threshold { delta, .. }) => Some(delta),
+                        _ => None,
+                    };
+                    let slot = &mut cache.variance[(py * rect.width + px) as usize];
+                    let (c, count) = variance_pixel(world, job, slot, x, y, tau, &mut stats);
+                    radiance.push(c.map(|v| v as f32));
+                    samples.push(count);
+                }
                 (SamplerKind::Tree(_), _) => {
                     let rule = rule.unwrap_or(SplitRule::Full);
                     let slot = &mut cache.trees[(py * rect.width + px) as usize];

@@ -36,6 +36,9 @@ pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb:
         node_samples: job.tree.node_samples,
         max_level: job.tree.max_level,
         alpha: job.tree.alpha,
+        unbiased: job.tree.unbiased,
+        variance_min_spp: job.variance.min_spp,
+        variance_max_spp: job.variance.max_spp,
     }
 }
 
@@ -47,11 +50,11 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
         spec.background.as_slice().try_into().map_err(|_| WireError("background must have 3 values".into()))?;
     let criterion = match sampler {
         SamplerKind::Tree(c) => c,
-        SamplerKind::Uniform => crate::refine::Criterion::Entropy,
+        _ => crate::refine::Criterion::Entropy,
     };
     let budget = match sampler {
         SamplerKind::Uniform => Budget::Spp(spec.spp),
-        SamplerKind::Tree(_) => Budget::Threshold(0.0),
+        _ => Budget::Threshold(0.0),
     };
     let job = JobSettings {
         width: spec.width,
@@ -61,7 +64,14 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
         background,
         sampler,
         budget,
-        tree: TreeParams { node_samples: spec.node_samples, max_level: spec.max_level, alpha: spec.alpha, criterion },
+        tree: TreeParams {
+            node_samples: spec.node_samples,
+            max_level: spec.max_level,
+            alpha: spec.alpha,
+            criterion,
+            unbiased: spec.unbiased,
+        },
+        variance: crate::variance::VarianceParams { min_spp: spec.variance_min_spp, max_spp: spec.variance_max_spp },
     };
     job.validate().map_err(WireError)?;
     Ok(job)
@@ -148,6 +158,8 @@ pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
                     level: px.nodes.iter().map(|n| n.level).collect(),
                     colour_part: px.nodes.iter().map(|n| n.parts.colour).collect(),
                     geometry_part: px.nodes.iter().map(|n| n.parts.geometry).collect(),
+                    step_threshold: px.steps.iter().map(|s| s.0).collect(),
+                    step_samples: px.steps.iter().map(|s| s.1).collect(),
                 })
                 .collect(),
             stats: Some(stats_to_wire(p.traced, &p.stats)),
@@ -190,13 +202,18 @@ pub fn output_from_wire(
                 }
                 radiance.push(c);
             }
-            let (lo, hi, step) = match (job.sampler, job.budget) {
-                (SamplerKind::Uniform, Budget::Spp(s)) => (s as u64, s as u64, 1),
-                _ => (job.tree.node_samples as u64, job.tree.max_count(), 3 * job.tree.node_samples as u64),
+            let valid = |s: u32| -> bool {
+                let s = s as u64;
+                match (job.sampler, job.budget) {
+                    (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
+                    (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
+                    _ => {
+                        let (lo, hi) = (job.tree.min_count(), job.tree.max_count());
+                        s >= lo && s <= hi && (s - lo).is_multiple_of(job.tree.split_cost())
+                    }
+                }
             };
-            if let Some(bad) =
-                t.samples.iter().find(|&&s| (s as u64) < lo || s as u64 > hi || !(s as u64 - lo).is_multiple_of(step))
-            {
+            if let Some(bad) = t.samples.iter().find(|&&s| !valid(s)) {
                 return err(format!("tile {} has a sample count {bad} the sampler cannot produce", item.tile));
             }
             let (traced, stats) = stats_from_wire(t.stats.as_ref());
@@ -217,9 +234,18 @@ pub fn output_from_wire(
                 let colour: [f64; 3] =
                     px.colour.as_slice().try_into().map_err(|_| WireError("pilot colour needs 3 values".into()))?;
                 let n = px.parent_plus_one.len();
-                if px.level.len() != n || px.colour_part.len() != n || px.geometry_part.len() != n || n == 0 {
+                let tree = matches!(job.sampler, SamplerKind::Tree(_));
+                if px.level.len() != n || px.colour_part.len() != n || px.geometry_part.len() != n || (tree && n == 0) {
                     return err(format!("pilot pixel ({}, {}) has ragged node arrays", px.x, px.y));
                 }
+                if px.step_threshold.len() != px.step_samples.len()
+                    || px.step_threshold.iter().any(|t| !(*t >= 0.0))
+                    || px.step_samples.iter().any(|&s| s == 0 || s > job.variance.max_spp as u64)
+                {
+                    return err(format!("pilot pixel ({}, {}) has malformed steps", px.x, px.y));
+                }
+                let steps: Vec<(f64, u64)> =
+                    px.step_threshold.iter().copied().zip(px.step_samples.iter().copied()).collect();
                 if !colour.iter().all(|c| finite_non_negative(*c)) || !finite_non_negative(px.g) {
                     return err(format!("pilot pixel ({}, {}) has non-finite values", px.x, px.y));
                 }
@@ -240,7 +266,7 @@ pub fn output_from_wire(
                     }
                     nodes.push(NodeSummary { parent, level, parts });
                 }
-                pixels.push(PilotPixel { x: px.x, y: px.y, colour, g: px.g, count: px.count, nodes });
+                pixels.push(PilotPixel { x: px.x, y: px.y, colour, g: px.g, count: px.count, nodes, steps });
             }
             let (traced, stats) = stats_from_wire(p.stats.as_ref());
             Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))

@@ -14,7 +14,7 @@ use crate::integrator::{PathStats, World};
 use crate::job::{JobSettings, Rect};
 use crate::pilot::pilot_pixels;
 use crate::refine::{ImageMeans, NodeSummary, SplitRule};
-use crate::tile::{render_tile, tree_pixel, TileResult, TileTrees};
+use crate::tile::{render_tile, tree_pixel, variance_pixel, TileResult, TileTrees};
 
 /// What to do with a tile.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,7 +42,10 @@ pub struct PilotPixel {
     pub colour: [f64; 3],
     pub g: f64,
     pub count: u32,
+    /// Tree samplers: the tree's nodes (empty for variance).
     pub nodes: Vec<NodeSummary>,
+    /// Variance sampler: (threshold, paths) steps (empty for trees).
+    pub steps: Vec<(f64, u64)>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -110,9 +113,7 @@ impl Renderer {
             }
             Work::Pilot => {
                 let mut cache = self.take_cache(item.tile);
-                if cache.trees.len() != rect.pixels() {
-                    cache.trees = vec![None; rect.pixels()];
-                }
+                cache.resize(rect.pixels());
                 let before = cache.traced();
                 let mut stats = PathStats::default();
                 let mut pixels = Vec::new();
@@ -120,10 +121,22 @@ impl Renderer {
                     if x < rect.x0 || y < rect.y0 || x >= rect.x0 + rect.width || y >= rect.y0 + rect.height {
                         continue;
                     }
-                    let slot = &mut cache.trees[((y - rect.y0) * rect.width + (x - rect.x0)) as usize];
-                    let v = tree_pixel(&self.world, &self.job, slot, x, y, SplitRule::Full, &mut stats);
-                    let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
-                    pixels.push(PilotPixel { x, y, colour: v.colour, g: v.g, count: v.count, nodes });
+                    let local = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
+                    let px = match self.job.sampler {
+                        crate::job::SamplerKind::Variance => {
+                            let slot = &mut cache.variance[local];
+                            let (colour, count) = variance_pixel(&self.world, &self.job, slot, x, y, None, &mut stats);
+                            let steps = slot.as_ref().map(|v| v.steps()).unwrap_or_default();
+                            PilotPixel { x, y, colour, g: 0.0, count, nodes: Vec::new(), steps }
+                        }
+                        _ => {
+                            let slot = &mut cache.trees[local];
+                            let v = tree_pixel(&self.world, &self.job, slot, x, y, SplitRule::Full, &mut stats);
+                            let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
+                            PilotPixel { x, y, colour: v.colour, g: v.g, count: v.count, nodes, steps: Vec::new() }
+                        }
+                    };
+                    pixels.push(px);
                 }
                 let traced = cache.traced() - before;
                 self.put_cache(item.tile, cache);

@@ -29,11 +29,15 @@ pub struct TreeParams {
     /// α, the weight of colour against geometry in the contrast.
     pub alpha: f64,
     pub criterion: Criterion,
+    /// Decide splits with one set of samples and estimate colours with an
+    /// independent set (keyed apart), removing the selection bias of the
+    /// paper's method at twice the paths per node.
+    pub unbiased: bool,
 }
 
 impl Default for TreeParams {
     fn default() -> Self {
-        Self { node_samples: 4, max_level: 4, alpha: 0.9, criterion: Criterion::Entropy }
+        Self { node_samples: 4, max_level: 4, alpha: 0.9, criterion: Criterion::Entropy, unbiased: false }
     }
 }
 
@@ -61,9 +65,25 @@ impl TreeParams {
         Ok(())
     }
 
-    /// The largest count a pixel can reach: 4^(L+1)·ns/4.
+    /// Paths per stored sample: 2 for the unbiased variant (a decision
+    /// sample and an independent colour sample), else 1.
+    pub fn paths_per_sample(&self) -> u32 {
+        1 + self.unbiased as u32
+    }
+
+    /// The smallest count a pixel can have: ns (×2 unbiased).
+    pub fn min_count(&self) -> u64 {
+        self.node_samples as u64 * self.paths_per_sample() as u64
+    }
+
+    /// The largest count a pixel can reach: 4^(L+1)·ns/4 (×2 unbiased).
     pub fn max_count(&self) -> u64 {
-        4u64.pow(self.max_level) * self.node_samples as u64
+        4u64.pow(self.max_level) * self.min_count()
+    }
+
+    /// A split adds 3·ns paths (×2 unbiased).
+    pub fn split_cost(&self) -> u64 {
+        3 * self.min_count()
     }
 }
 
@@ -86,7 +106,11 @@ struct Node {
     /// [ix·2⁻ⁿ, (ix+1)·2⁻ⁿ) × [iy·2⁻ⁿ, (iy+1)·2⁻ⁿ) of the pixel.
     ix: u32,
     iy: u32,
+    /// The samples that decide whether the node splits.
     samples: Vec<Held>,
+    /// The unbiased variant's independent set that estimates the colour
+    /// (empty otherwise).
+    colour: Vec<Held>,
     parts: ContrastParts,
     /// Index of the first of four consecutive children, 0 if none yet.
     children: u32,
@@ -159,16 +183,13 @@ impl PixelTree {
         J: FnMut(u64, u32) -> (f32, f32),
         T: FnMut(&SampleRequest) -> PathSample,
     {
-        let k = params.k();
-        let mut samples = Vec::with_capacity(params.node_samples as usize);
-        for j in 0..k {
-            for i in 0..k {
-                samples.push(new_sample(params, 0, 0, 0, 0, i, j, jitter, trace));
-            }
-        }
+        let empty = vec![None; params.node_samples as usize];
+        let samples = fill(params, 0, 0, 0, 0, 0, empty.clone(), jitter, trace);
+        let colour =
+            if params.unbiased { fill(params, 0, 0, 0, 0, COLOUR_SET, empty, jitter, trace) } else { Vec::new() };
         let parts = node_parts(params, &samples, 0);
-        let root = Node { id: 0, level: 0, ix: 0, iy: 0, samples, parts, children: 0 };
-        Self { nodes: vec![root], traced: params.node_samples as u64 }
+        let root = Node { id: 0, level: 0, ix: 0, iy: 0, samples, colour, parts, children: 0 };
+        Self { nodes: vec![root], traced: params.min_count() }
     }
 
     /// Paths traced so far.
@@ -207,7 +228,8 @@ impl PixelTree {
         T: FnMut(&SampleRequest) -> PathSample,
     {
         if !self.splits(idx, params, rule) {
-            return leaf_value(&self.nodes[idx].samples);
+            let n = &self.nodes[idx];
+            return leaf_value(&n.samples, &n.colour);
         }
         if self.nodes[idx].children == 0 {
             self.build_children(idx, params, jitter, trace);
@@ -234,8 +256,6 @@ impl PixelTree {
         J: FnMut(u64, u32) -> (f32, f32),
         T: FnMut(&SampleRequest) -> PathSample,
     {
-        let k = params.k();
-        let half = k / 2;
         let (id, level, ix, iy) = {
             let n = &self.nodes[idx];
             (n.id, n.level, n.ix, n.iy)
@@ -245,39 +265,27 @@ impl PixelTree {
             let (cx, cy) = (c & 1, c >> 1);
             let child_id = 4 * id + 1 + c as u64;
             let (cix, ciy) = (2 * ix + cx, 2 * iy + cy);
-            let mut cells: Vec<Option<Held>> = vec![None; (k * k) as usize];
-            // reuse: a parent cell (i, j) in this quadrant covers child
-            // cells (2i', 2j')..(2i'+1, 2j'+1); its sample lands in one
-            for h in &self.nodes[idx].samples {
-                let (i, j) = (h.i as u32, h.j as u32);
-                if (i >= half) as u32 != cx || (j >= half) as u32 != cy {
-                    continue;
-                }
-                let (bu, bv) = ((h.u >= 0.5) as u32, (h.v >= 0.5) as u32);
-                let ci = 2 * (i - cx * half) + bu;
-                let cj = 2 * (j - cy * half) + bv;
-                cells[(cj * k + ci) as usize] = Some(Held {
-                    sample: h.sample,
-                    i: ci as u16,
-                    j: cj as u16,
-                    u: 2.0 * h.u - bu as f32,
-                    v: 2.0 * h.v - bv as f32,
-                });
-            }
-            let mut samples = Vec::with_capacity((k * k) as usize);
-            for (cell, held) in cells.into_iter().enumerate() {
-                let held = match held {
-                    Some(h) => h,
-                    None => {
-                        self.traced += 1;
-                        let (i, j) = (cell as u32 % k, cell as u32 / k);
-                        new_sample(params, child_id, level + 1, cix, ciy, i, j, jitter, trace)
-                    }
-                };
-                samples.push(held);
-            }
+            let inherited = inherit(params, &self.nodes[idx].samples, cx, cy);
+            self.traced += inherited.iter().filter(|h| h.is_none()).count() as u64;
+            let samples = fill(params, child_id, level + 1, cix, ciy, 0, inherited, jitter, trace);
+            let colour = if params.unbiased {
+                let inherited = inherit(params, &self.nodes[idx].colour, cx, cy);
+                self.traced += inherited.iter().filter(|h| h.is_none()).count() as u64;
+                fill(params, child_id, level + 1, cix, ciy, COLOUR_SET, inherited, jitter, trace)
+            } else {
+                Vec::new()
+            };
             let parts = node_parts(params, &samples, level + 1);
-            self.nodes.push(Node { id: child_id, level: level + 1, ix: cix, iy: ciy, samples, parts, children: 0 });
+            self.nodes.push(Node {
+                id: child_id,
+                level: level + 1,
+                ix: cix,
+                iy: ciy,
+                samples,
+                colour,
+                parts,
+                children: 0,
+            });
         }
         self.nodes[idx].children = first;
     }
@@ -302,30 +310,71 @@ impl PixelTree {
     }
 }
 
+/// Cell-index bit that keys the unbiased variant's colour set apart from
+/// the decision set.
+const COLOUR_SET: u32 = 1 << 31;
+
+/// The parent samples that fall into child (cx, cy), placed in the child's
+/// cells: a parent cell (i, j) covers child cells (2i′, 2j′)…(2i′+1, 2j′+1)
+/// and its sample lands in one of them, with its offset rescaled exactly.
+fn inherit(params: &TreeParams, parent: &[Held], cx: u32, cy: u32) -> Vec<Option<Held>> {
+    let k = params.k();
+    let half = k / 2;
+    let mut cells: Vec<Option<Held>> = vec![None; (k * k) as usize];
+    for h in parent {
+        let (i, j) = (h.i as u32, h.j as u32);
+        if (i >= half) as u32 != cx || (j >= half) as u32 != cy {
+            continue;
+        }
+        let (bu, bv) = ((h.u >= 0.5) as u32, (h.v >= 0.5) as u32);
+        let ci = 2 * (i - cx * half) + bu;
+        let cj = 2 * (j - cy * half) + bv;
+        cells[(cj * k + ci) as usize] = Some(Held {
+            sample: h.sample,
+            i: ci as u16,
+            j: cj as u16,
+            u: 2.0 * h.u - bu as f32,
+            v: 2.0 * h.v - bv as f32,
+        });
+    }
+    cells
+}
+
+/// Traces a new sample in every empty cell of a node at `level` with origin
+/// (ix, iy) (in units of its side); `set` is 0 or [`COLOUR_SET`].
 #[allow(clippy::too_many_arguments)]
-fn new_sample<J, T>(
+fn fill<J, T>(
     params: &TreeParams,
     node: u64,
     level: u32,
     ix: u32,
     iy: u32,
-    i: u32,
-    j: u32,
+    set: u32,
+    cells: Vec<Option<Held>>,
     jitter: &mut J,
     trace: &mut T,
-) -> Held
+) -> Vec<Held>
 where
     J: FnMut(u64, u32) -> (f32, f32),
     T: FnMut(&SampleRequest) -> PathSample,
 {
     let k = params.k();
-    let cell = j * k + i;
-    let (u, v) = jitter(node, cell);
     let side = 0.5f64.powi(level as i32);
-    let x = (ix as f64 + (i as f64 + u as f64) / k as f64) * side;
-    let y = (iy as f64 + (j as f64 + v as f64) / k as f64) * side;
-    let sample = trace(&SampleRequest { node, cell, x, y });
-    Held { sample, i: i as u16, j: j as u16, u, v }
+    cells
+        .into_iter()
+        .enumerate()
+        .map(|(cell, held)| {
+            held.unwrap_or_else(|| {
+                let (i, j) = (cell as u32 % k, cell as u32 / k);
+                let key = set | cell as u32;
+                let (u, v) = jitter(node, key);
+                let x = (ix as f64 + (i as f64 + u as f64) / k as f64) * side;
+                let y = (iy as f64 + (j as f64 + v as f64) / k as f64) * side;
+                let sample = trace(&SampleRequest { node, cell: key, x, y });
+                Held { sample, i: i as u16, j: j as u16, u, v }
+            })
+        })
+        .collect()
 }
 
 fn node_parts(params: &TreeParams, samples: &[Held], level: u32) -> ContrastParts {
@@ -341,15 +390,18 @@ fn node_parts(params: &TreeParams, samples: &[Held], level: u32) -> ContrastPart
     ContrastParts::new(h, m, geometry_defect(c, &geo, &depth), mean(&geo), level, params.alpha)
 }
 
-fn leaf_value(samples: &[Held]) -> PixelValue {
+/// A leaf's value: the mean of its samples, or of its independent colour
+/// set when there is one; the count includes both sets.
+fn leaf_value(samples: &[Held], colour_set: &[Held]) -> PixelValue {
+    let estimate = if colour_set.is_empty() { samples } else { colour_set };
     let mut colour = [0.0f64; 3];
     let mut g = 0.0;
-    for h in samples {
+    for h in estimate {
         for (acc, x) in colour.iter_mut().zip(h.sample.radiance) {
             *acc += x as f64;
         }
         g += h.sample.g as f64;
     }
-    let inv = 1.0 / samples.len() as f64;
-    PixelValue { colour: colour.map(|x| x * inv), g: g * inv, count: samples.len() as u32 }
+    let inv = 1.0 / estimate.len() as f64;
+    PixelValue { colour: colour.map(|x| x * inv), g: g * inv, count: (samples.len() + colour_set.len()) as u32 }
 }

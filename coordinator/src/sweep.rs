@@ -1,0 +1,337 @@
+//! `coordinator sweep`: the speed/accuracy trade as data. Renders every
+//! sampler × budget of a scene in-process, measures each image against a
+//! reference (DESIGN §8), writes one CSV row per render and, on request, a
+//! log–log plot of relMSE against wall time and against average spp.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{bail, Context};
+use worker::{JobSettings, Renderer};
+
+use crate::assemble::Image;
+use crate::cli::{RenderArgs, SweepArgs};
+use crate::engine::render_job;
+use crate::local::LocalExecutor;
+use crate::metrics::{compare, Metrics, RELMSE_EPSILON};
+use crate::progress::Progress;
+use crate::render::{heat_scale, job_from_args, load_scene};
+use crate::tiling::tiles;
+
+/// One render of the sweep.
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub sampler: String,
+    pub variant: String,
+    pub target_spp: u32,
+    pub achieved_spp: f64,
+    pub delta: Option<f64>,
+    pub seconds: f64,
+    pub paths: u64,
+    pub metrics: Option<Metrics>,
+    pub note: String,
+}
+
+pub const CSV_HEADER: &str = "scene,sampler,variant,target_spp,achieved_spp,delta,seconds,paths,relmse,rmse,mae,mean_ratio_r,mean_ratio_g,mean_ratio_b,stuck_black,note";
+
+impl Row {
+    pub fn csv(&self, scene: &str) -> String {
+        let f = |x: Option<f64>| x.map(|v| format!("{v:.6e}")).unwrap_or_default();
+        let m = self.metrics;
+        format!(
+            "{scene},{},{},{},{:.4},{},{:.3},{},{},{},{},{},{},{},{},{}",
+            self.sampler,
+            self.variant,
+            self.target_spp,
+            self.achieved_spp,
+            f(self.delta),
+            self.seconds,
+            self.paths,
+            f(m.map(|m| m.relmse)),
+            f(m.map(|m| m.rmse)),
+            f(m.map(|m| m.mae)),
+            f(m.map(|m| m.mean_ratio[0])),
+            f(m.map(|m| m.mean_ratio[1])),
+            f(m.map(|m| m.mean_ratio[2])),
+            m.map(|m| m.stuck_black.to_string()).unwrap_or_default(),
+            self.note.replace(',', ";")
+        )
+    }
+}
+
+/// One sampler configuration of a sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Config {
+    pub sampler: String,
+    /// "" for the sampler's defaults, else the variant's name.
+    pub variant: String,
+    pub unbiased: bool,
+    pub node_samples: u32,
+}
+
+/// Every sampler with its defaults; with `variants`, the tree samplers also
+/// with `--unbiased` and with `--node-samples 16`.
+pub fn configurations(samplers: &[String], variants: bool) -> Vec<Config> {
+    let mut out = Vec::new();
+    for s in samplers {
+        let base = Config { sampler: s.clone(), variant: String::new(), unbiased: false, node_samples: 4 };
+        out.push(base.clone());
+        if variants && matches!(s.as_str(), "entropy" | "binary-entropy" | "classic") {
+            out.push(Config { variant: "unbiased".into(), unbiased: true, ..base.clone() });
+            out.push(Config { variant: "ns16".into(), node_samples: 16, ..base });
+        }
+    }
+    out
+}
+
+fn base_args(a: &SweepArgs, sampler: &str, spp: u32) -> RenderArgs {
+    RenderArgs {
+        scene: a.scene.clone(),
+        output: None,
+        width: a.width,
+        height: a.height,
+        sampler: sampler.to_string(),
+        spp: Some(spp),
+        threshold: None,
+        max_depth: a.max_depth,
+        seed: a.seed,
+        threads: a.threads,
+        camera: None,
+        background: "0,0,0".into(),
+        png: false,
+        heatmap: None,
+        max_level: 4,
+        node_samples: 4,
+        alpha: 0.9,
+        unbiased: false,
+        min_spp: 16,
+        max_spp: 1024,
+        tile_size: 32,
+        report: None,
+        quiet: true,
+        listen: "127.0.0.1:0".into(),
+        local_workers: 1,
+        token: None,
+        token_file: None,
+        insecure: false,
+        tls_cert: None,
+        tls_key: None,
+        lease_timeout: 30.0,
+        fresh: false,
+        direct: true,
+    }
+}
+
+/// Renders one configuration in-process; returns the image and its row.
+fn render_one(
+    args: &RenderArgs,
+    job: &JobSettings,
+    world: Arc<worker::World>,
+    reference: &Image,
+) -> anyhow::Result<(Image, Row)> {
+    let renderer = Arc::new(Renderer::new(world, job.clone()));
+    let mut exec = LocalExecutor::new(renderer, args.threads, Progress::hidden())?;
+    let o = render_job(job, &tiles(job.width, job.height, args.tile_size), &mut exec)?;
+    let metrics = compare(&o.image, reference).map_err(anyhow::Error::msg)?;
+    let row = Row {
+        sampler: args.sampler.clone(),
+        variant: String::new(),
+        target_spp: args.spp.unwrap_or(0),
+        achieved_spp: o.image.mean_spp(),
+        delta: o.delta,
+        seconds: o.elapsed.as_secs_f64(),
+        paths: o.traced,
+        metrics: Some(metrics),
+        note: String::new(),
+    };
+    Ok((o.image, row))
+}
+
+pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
+    let (reference, _) = crate::output::read_exr(&a.reference)?;
+    if (reference.width, reference.height) != (a.width, a.height) {
+        bail!(
+            "the reference {} is {}x{} but the sweep renders {}x{}: pass --width/--height to match",
+            a.reference.display(),
+            reference.width,
+            reference.height,
+            a.width,
+            a.height
+        );
+    }
+    let samplers: Vec<String> = a.samplers.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+    let budgets: Vec<u32> = a
+        .spp
+        .split(',')
+        .map(|s| s.trim().parse::<u32>().with_context(|| format!("--spp {:?}: {s:?} is not a whole number", a.spp)))
+        .collect::<Result<_, _>>()?;
+    let configs = configurations(&samplers, a.variants);
+    let first = job_from_args(&base_args(a, "uniform", 1))?;
+    let world = Arc::new(load_scene(&base_args(a, "uniform", 1), &first)?.world);
+    let total = (configs.len() * budgets.len()) as u64;
+    let bar = Progress::new(a.quiet);
+    bar.start_phase("sweep", total);
+    let mut rows = Vec::new();
+    if let Some(d) = &a.images {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
+    for Config { sampler, variant, unbiased, node_samples } in &configs {
+        for &spp in &budgets {
+            let mut args = base_args(a, sampler, spp);
+            args.node_samples = *node_samples;
+            args.unbiased = *unbiased;
+            let row = match job_from_args(&args) {
+                Err(e) => Row {
+                    sampler: sampler.clone(),
+                    variant: variant.clone(),
+                    target_spp: spp,
+                    achieved_spp: 0.0,
+                    delta: None,
+                    seconds: 0.0,
+                    paths: 0,
+                    metrics: None,
+                    note: format!("skipped: {e}"),
+                },
+                Ok(job) => {
+                    let (image, mut row) = render_one(&args, &job, world.clone(), &reference)?;
+                    row.variant = variant.clone();
+                    if let Some(d) = &a.images {
+                        let stem = format!(
+                            "{sampler}{}-{spp}",
+                            if variant.is_empty() { String::new() } else { format!("-{variant}") }
+                        );
+                        crate::preview::write_preview(&d.join(format!("{stem}.png")), &image)
+                            .map_err(anyhow::Error::msg)?;
+                        let (lo, hi) = heat_scale(&job, &image);
+                        crate::preview::write_heatmap(&d.join(format!("{stem}-heat.png")), &image, lo, hi)
+                            .map_err(anyhow::Error::msg)?;
+                    }
+                    row
+                }
+            };
+            tracing::info!(sampler = %row.sampler, variant = %row.variant, spp, relmse = ?row.metrics.map(|m| m.relmse), "sweep point");
+            rows.push(row);
+            bar.tile_done(0);
+        }
+    }
+    bar.finish_phase();
+    let scene = a.scene.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+    let mut f = std::fs::File::create(&a.output).with_context(|| format!("cannot write {}", a.output.display()))?;
+    writeln!(
+        f,
+        "# relMSE epsilon {RELMSE_EPSILON}; reference {}; {}x{}, max-depth {}",
+        a.reference.display(),
+        a.width,
+        a.height,
+        a.max_depth
+    )?;
+    writeln!(f, "{CSV_HEADER}")?;
+    for r in &rows {
+        writeln!(f, "{}", r.csv(&scene))?;
+    }
+    if let Some(p) = &a.plot {
+        plot(p, &scene, &rows)?;
+    }
+    Ok(rows)
+}
+
+/// relMSE against wall seconds and against average spp, log–log, one line
+/// per sampler configuration.
+pub fn plot(path: &Path, title: &str, rows: &[Row]) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    let root = SVGBackend::new(path, (1200, 500)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(600);
+    let done: Vec<&Row> = rows.iter().filter(|r| r.metrics.is_some() && r.seconds > 0.0).collect();
+    if done.is_empty() {
+        bail!("nothing to plot: every sweep point was skipped");
+    }
+    let rel = |r: &Row| r.metrics.map(|m| m.relmse).unwrap_or(f64::NAN).max(1e-12);
+    let range = |f: &dyn Fn(&Row) -> f64| {
+        let lo = done.iter().map(|r| f(r)).fold(f64::INFINITY, f64::min);
+        let hi = done.iter().map(|r| f(r)).fold(0.0f64, f64::max);
+        (lo * 0.8)..(hi * 1.25)
+    };
+    let (yr, xt, xs) = (range(&rel), range(&|r| r.seconds), range(&|r| r.achieved_spp));
+    let mut labels: Vec<String> = done.iter().map(|r| label(r)).collect();
+    labels.dedup();
+    let mut seen = Vec::new();
+    for l in labels {
+        if !seen.contains(&l) {
+            seen.push(l);
+        }
+    }
+    for (area, xlabel, xr, xf) in [
+        (&left, "wall seconds", xt, (&|r: &Row| r.seconds) as &dyn Fn(&Row) -> f64),
+        (&right, "average samples per pixel", xs, &|r: &Row| r.achieved_spp),
+    ] {
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{title}: relMSE (eps {RELMSE_EPSILON})"), ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(xr.log_scale(), yr.clone().log_scale())?;
+        chart.configure_mesh().x_desc(xlabel).y_desc("relMSE").draw()?;
+        for (i, l) in seen.iter().enumerate() {
+            let colour = Palette99::pick(i).to_rgba();
+            let mut pts: Vec<(f64, f64)> = done.iter().filter(|r| &label(r) == l).map(|r| (xf(r), rel(r))).collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            chart
+                .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))?
+                .label(l.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, colour.filled())))?;
+        }
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn label(r: &Row) -> String {
+    if r.variant.is_empty() {
+        r.sampler.clone()
+    } else {
+        format!("{} ({})", r.sampler, r.variant)
+    }
+}
+
+/// Side-by-side PNG of same-size PNGs (left to right, wrapping after `per_row`).
+pub fn montage(out: &Path, inputs: &[PathBuf], per_row: usize) -> anyhow::Result<()> {
+    let mut imgs = Vec::new();
+    for p in inputs {
+        let dec = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(p).with_context(|| format!("cannot open {}", p.display()))?,
+        ));
+        let mut reader = dec.read_info()?;
+        let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
+        let info = reader.next_frame(&mut buf)?;
+        if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
+            bail!("{}: montage takes 8-bit RGB PNGs", p.display());
+        }
+        buf.truncate(info.buffer_size());
+        imgs.push((info.width, info.height, buf));
+    }
+    let cw = imgs.iter().map(|i| i.0).max().unwrap_or(1);
+    let ch = imgs.iter().map(|i| i.1).max().unwrap_or(1);
+    let cols = per_row.max(1).min(imgs.len().max(1)) as u32;
+    let rows = (imgs.len() as u32).div_ceil(cols);
+    let gap = 4;
+    let (w, h) = (cols * cw + (cols - 1) * gap, rows * ch + (rows - 1) * gap);
+    let mut data = vec![255u8; (w * h * 3) as usize];
+    for (k, (iw, ih, buf)) in imgs.iter().enumerate() {
+        let (ox, oy) = ((k as u32 % cols) * (cw + gap), (k as u32 / cols) * (ch + gap));
+        for y in 0..*ih {
+            let src = (y * iw * 3) as usize;
+            let dst = (((oy + y) * w + ox) * 3) as usize;
+            data[dst..dst + (*iw * 3) as usize].copy_from_slice(&buf[src..src + (*iw * 3) as usize]);
+        }
+    }
+    let f = std::fs::File::create(out).with_context(|| format!("cannot write {}", out.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()?.write_image_data(&data)?;
+    Ok(())
+}
