@@ -73,7 +73,7 @@ impl Executor for GrpcExecutor {
             table.expire(Instant::now());
         }
         st.set_status(JobStatus::Between);
-        let results = table.results();
+        let results = table.take_results();
         drop(table);
         st.progress.finish_phase();
         if let Some(j) = &st.journal {

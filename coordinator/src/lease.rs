@@ -63,6 +63,9 @@ pub struct LeaseTable {
     items: Vec<WorkItem>,
     state: Vec<ItemState>,
     results: Vec<Option<WorkOutput>>,
+    /// A digest of each accepted result, kept after the results are handed
+    /// to the engine, to check late duplicates against.
+    digests: Vec<u64>,
     queue: VecDeque<usize>,
     /// Items to offer first to the worker that rendered their tile last
     /// (its cached trees make the next pass cheap).
@@ -83,6 +86,7 @@ impl LeaseTable {
             items: Vec::new(),
             state: Vec::new(),
             results: Vec::new(),
+            digests: Vec::new(),
             queue: VecDeque::new(),
             preferred: HashMap::new(),
             leased: BTreeSet::new(),
@@ -101,6 +105,7 @@ impl LeaseTable {
         prefilled.resize(items.len(), None);
         self.state = prefilled.iter().map(|p| if p.is_some() { ItemState::Done } else { ItemState::Queued }).collect();
         self.remaining = prefilled.iter().filter(|p| p.is_none()).count();
+        self.digests = prefilled.iter().map(|p| p.as_ref().map_or(0, digest)).collect();
         self.results = prefilled;
         self.queue.clear();
         self.preferred.clear();
@@ -137,10 +142,19 @@ impl LeaseTable {
         self.items.is_empty()
     }
 
-    /// The phase's results in item order (call once complete). They stay
-    /// in the table so late duplicates can still be compared against them.
-    pub fn results(&self) -> Vec<Option<WorkOutput>> {
-        self.results.clone()
+    /// The phase's results in item order (call once complete). Late
+    /// duplicates are still compared against their digests.
+    pub fn take_results(&mut self) -> Vec<Option<WorkOutput>> {
+        std::mem::take(&mut self.results)
+    }
+
+    /// The item an attempt of the current phase was issued for, if any (so
+    /// a result can be decoded against it outside the table's lock).
+    pub fn item_of(&self, attempt: Attempt) -> Option<WorkItem> {
+        match self.attempts.get(&attempt) {
+            Some(&(phase, idx)) if phase == self.phase => Some(self.items[idx]),
+            _ => None,
+        }
     }
 
     /// The next item to lease. Queues may hold stale entries (an item that
@@ -303,15 +317,15 @@ impl LeaseTable {
         }
         if self.state[idx] == ItemState::Done {
             self.counters.duplicate_results += 1;
-            // the results may have been handed to the engine already
-            let differs = match (decode(&item), self.results.get(idx).and_then(Option::as_ref)) {
-                (Ok(o), Some(kept)) => &o != kept,
-                _ => false,
+            let differs = match decode(&item) {
+                Ok(o) => digest(&o) != self.digests[idx],
+                Err(_) => false,
             };
             return SubmitOutcome::Duplicate { differs };
         }
         match decode(&item) {
             Ok(output) => {
+                self.digests[idx] = digest(&output);
                 self.results[idx] = Some(output);
                 self.state[idx] = ItemState::Done;
                 self.leased.remove(&idx);
@@ -338,6 +352,33 @@ impl LeaseTable {
     pub fn state(&self, idx: usize) -> &ItemState {
         &self.state[idx]
     }
+}
+
+/// A 64-bit digest of a result's bits (radiance, counts, pilot values).
+fn digest(o: &WorkOutput) -> u64 {
+    use worker::rng::mix64;
+    let mut h = 0u64;
+    let mut eat = |w: u64| h = mix64(h ^ w);
+    match o {
+        WorkOutput::Tile(t) => {
+            for p in &t.radiance {
+                eat(((p[0].to_bits() as u64) << 32) | p[1].to_bits() as u64);
+                eat(p[2].to_bits() as u64);
+            }
+            t.samples.iter().for_each(|&s| eat(s as u64));
+        }
+        WorkOutput::Pilot(p) => {
+            for px in &p.pixels {
+                eat(((px.x as u64) << 32) | px.y as u64);
+                px.colour.iter().for_each(|c| eat(c.to_bits()));
+                px.nodes
+                    .iter()
+                    .for_each(|n| eat(n.parts.colour.to_bits() ^ n.parts.geometry.to_bits().rotate_left(17)));
+                px.steps.iter().for_each(|s| eat(s.0.to_bits() ^ s.1));
+            }
+        }
+    }
+    h
 }
 
 #[cfg(test)]
@@ -376,7 +417,7 @@ mod tests {
             assert_eq!(t.submit(1, *a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
         }
         assert!(t.is_complete());
-        assert_eq!(t.results().iter().filter(|r| r.is_some()).count(), 3);
+        assert_eq!(t.take_results().iter().filter(|r| r.is_some()).count(), 3);
     }
 
     #[test]

@@ -233,10 +233,15 @@ impl Render for RenderService {
         let r = req.into_inner();
         self.known(r.worker_id)?;
         let st = &self.state;
+        // decode and validate outside the table's lock: it is the costly part
+        let item = st.table.lock().map_err(internal)?.item_of(r.attempt);
+        let decoded =
+            item.map(|item| output_from_wire(r.result.as_ref(), &item, &st.job, &st.pilot_pixels).map_err(|e| e.0));
         let (outcome, complete) = {
             let mut table = st.table.lock().map_err(internal)?;
-            let outcome = table.submit(r.worker_id, r.attempt, r.tile, |item| {
-                output_from_wire(r.result.as_ref(), item, &st.job, &st.pilot_pixels).map_err(|e| e.0)
+            let outcome = table.submit(r.worker_id, r.attempt, r.tile, |item| match decoded {
+                Some(d) => d,
+                None => output_from_wire(r.result.as_ref(), item, &st.job, &st.pilot_pixels).map_err(|e| e.0),
             });
             (outcome, table.is_complete())
         };
