@@ -34,7 +34,7 @@ pub struct SweepArgs {
     /// Reference EXR of the same size (ours at high spp, or Mitsuba's).
     #[arg(long)]
     pub reference: PathBuf,
-    #[arg(long, default_value = "uniform,classic,entropy,binary-entropy,variance")]
+    #[arg(long, default_value = "uniform,classic,entropy,binary-entropy,variance,entropy-pilot")]
     pub samplers: String,
     #[arg(long, default_value = "4,8,16,32,60,128,256")]
     pub spp: String,
@@ -86,7 +86,7 @@ pub struct RenderArgs {
     pub width: u32,
     #[arg(long, default_value_t = 256)]
     pub height: u32,
-    /// uniform | entropy (the paper) | binary-entropy | classic | variance.
+    /// entropy (the paper) | entropy-pilot | uniform | binary-entropy | classic | variance.
     #[arg(long, default_value = "entropy")]
     pub sampler: String,
     /// Average camera paths per pixel [default: 64]. For the tree samplers δ is chosen to meet it.
@@ -134,6 +134,9 @@ pub struct RenderArgs {
     /// Variance sampler: the most paths a pixel gets.
     #[arg(long, default_value_t = 1024)]
     pub max_spp: u32,
+    /// entropy-pilot: the pilot's noise score, entropy or variance (the control).
+    #[arg(long, default_value = "entropy")]
+    pub score: String,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]
     pub tile_size: u32,

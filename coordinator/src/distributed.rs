@@ -65,6 +65,9 @@ impl Executor for GrpcExecutor {
         table.start_phase(items, prefilled);
         st.set_status(JobStatus::Running);
         while !table.is_complete() {
+            if let Some(e) = st.failure() {
+                return Err(EngineError::Executor(e));
+            }
             let (t, _) = st
                 .phase_done
                 .wait_timeout(table, Duration::from_millis(200))
@@ -115,6 +118,7 @@ fn journal_header(job: &JobSettings, args: &RenderArgs, digest: &str) -> BTreeMa
     put("max-level", job.tree.max_level.to_string());
     put("alpha", job.tree.alpha.to_string());
     put("unbiased", job.tree.unbiased.to_string());
+    put("score", job.score.name().to_string());
     put("variance-spp", format!("{}..{}", job.variance.min_spp, job.variance.max_spp));
     put("tile-size", args.tile_size.to_string());
     put("camera", args.camera.clone().unwrap_or_default());
@@ -236,7 +240,16 @@ pub fn run_distributed(args: &RenderArgs) -> anyhow::Result<DistributedReport> {
             tls_ca: None,
             give_up_after: Duration::from_secs(10),
         };
-        sessions.push(rt.spawn(worker::session::run(cfg, std::future::pending())));
+        let st = state.clone();
+        sessions.push(rt.spawn(async move {
+            let r = worker::session::run(cfg, std::future::pending()).await;
+            if let Err(e) = &r {
+                // our own worker failing is a bug or a setup problem: stop
+                // the job rather than wait for work that will never come
+                st.fail(format!("the in-process worker failed: {e}"));
+            }
+            r
+        }));
     }
 
     // the engine on its own thread; this thread watches for signals

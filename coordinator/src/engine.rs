@@ -7,6 +7,7 @@
 
 use std::time::{Duration, Instant};
 
+use worker::allocate::{pooled_score, solve_lambda};
 use worker::pilot::{image_means, DeltaCurve};
 use worker::refine::{split_thresholds, ImageMeans, PixelValue};
 use worker::{Budget, JobSettings, PathStats, Rect, SamplerKind, Work, WorkItem, WorkOutput};
@@ -127,6 +128,36 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         pilot_pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
     traced += pilot_traced;
     let means = image_means(&values);
+    if let (SamplerKind::EntropyPilot, Budget::Spp(n)) = (job.sampler, job.budget) {
+        // λ over every pixel's pooled score, then one pass
+        let (w, h) = (job.width, job.height);
+        let mut raw = vec![0.0f64; (w * h) as usize];
+        for p in &pilot_pixels {
+            raw[(p.y * w + p.x) as usize] = p.score;
+        }
+        let at = |x: u32, y: u32| raw[(y * w + x) as usize];
+        let scores: Vec<(f64, u32, u32)> = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| (pooled_score(&at, x, y, w, h), x, y))
+            .collect();
+        let lambda = solve_lambda(&scores, n, job.seed);
+        let out = exec.run("pass", items(Work::Pass { delta: lambda, means }))?;
+        work_items += tiles.len() as u64;
+        let t = fold(out, &mut image, &mut stats, &mut traced)?;
+        let passes = vec![PassRecord { delta: lambda, spp: image.mean_spp(), traced: t }];
+        return Ok(RenderOutcome {
+            image,
+            delta: Some(lambda),
+            means: Some(means),
+            passes,
+            traced,
+            pilot_traced,
+            pilot_pixels: values.len(),
+            stats,
+            work_items,
+            elapsed: start.elapsed(),
+        });
+    }
     let curve = match job.sampler {
         SamplerKind::Variance => DeltaCurve::from_steps(
             pilot_pixels.iter().flat_map(|p| p.steps.iter().copied()).collect(),

@@ -54,6 +54,7 @@ pub fn job_from_args(args: &RenderArgs) -> anyhow::Result<JobSettings> {
             unbiased: args.unbiased,
         },
         variance: worker::variance::VarianceParams { min_spp: args.min_spp, max_spp: args.max_spp },
+        score: worker::allocate::ScoreKind::parse(&args.score).map_err(anyhow::Error::msg)?,
     };
     job.validate().map_err(anyhow::Error::msg)?;
     if args.tile_size == 0 {
@@ -122,7 +123,10 @@ pub fn exr_attributes(
         Budget::Spp(n) => a.insert("targetSpp".into(), Attr::I32(n as i32)),
         Budget::Threshold(d) => a.insert("threshold".into(), Attr::F64(d)),
     };
-    if job.sampler == SamplerKind::Variance {
+    if job.sampler == SamplerKind::EntropyPilot {
+        a.insert("lambda".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
+        a.insert("score".into(), t(job.score.name()));
+    } else if job.sampler == SamplerKind::Variance {
         a.insert("varianceThreshold".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
         a.insert("minSpp".into(), Attr::I32(job.variance.min_spp as i32));
         a.insert("maxSpp".into(), Attr::I32(job.variance.max_spp as i32));

@@ -62,6 +62,8 @@ pub struct JobState {
     pub current: Mutex<HashMap<u32, pb::Lease>>,
     /// Duplicate results whose bits differed from the accepted one.
     pub nondeterministic: AtomicU64,
+    /// Set when the job cannot finish (e.g. an in-process worker failed).
+    failed: Mutex<Option<String>>,
 }
 
 impl JobState {
@@ -91,7 +93,20 @@ impl JobState {
             progress,
             current: Mutex::new(HashMap::new()),
             nondeterministic: AtomicU64::new(0),
+            failed: Mutex::new(None),
         }
+    }
+
+    /// Marks the job as unable to finish; the executor returns the reason.
+    pub fn fail(&self, reason: String) {
+        if let Ok(mut f) = self.failed.lock() {
+            f.get_or_insert(reason);
+        }
+        self.phase_done.notify_all();
+    }
+
+    pub fn failure(&self) -> Option<String> {
+        self.failed.lock().ok().and_then(|f| f.clone())
     }
 
     pub fn status(&self) -> JobStatus {

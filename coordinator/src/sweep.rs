@@ -77,6 +77,9 @@ pub fn configurations(samplers: &[String], variants: bool) -> Vec<Config> {
     for s in samplers {
         let base = Config { sampler: s.clone(), variant: String::new(), unbiased: false, node_samples: 4 };
         out.push(base.clone());
+        if variants && s == "entropy-pilot" {
+            out.push(Config { variant: "score-variance".into(), ..base.clone() });
+        }
         if variants && matches!(s.as_str(), "entropy" | "binary-entropy" | "classic") {
             out.push(Config { variant: "unbiased".into(), unbiased: true, ..base.clone() });
             out.push(Config { variant: "ns16".into(), node_samples: 16, ..base });
@@ -107,6 +110,7 @@ fn base_args(a: &SweepArgs, sampler: &str, spp: u32) -> RenderArgs {
         unbiased: false,
         min_spp: 16,
         max_spp: 1024,
+        score: "entropy".into(),
         tile_size: 32,
         report: None,
         quiet: true,
@@ -181,6 +185,9 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
             let mut args = base_args(a, sampler, spp);
             args.node_samples = *node_samples;
             args.unbiased = *unbiased;
+            if variant == "score-variance" {
+                args.score = "variance".into();
+            }
             let row = match job_from_args(&args) {
                 Err(e) => Row {
                     sampler: sampler.clone(),

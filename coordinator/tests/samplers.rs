@@ -7,7 +7,8 @@ use common::*;
 use worker::refine::Criterion;
 use worker::{Budget, JobSettings, SamplerKind};
 
-const ALL: [SamplerKind; 5] = [
+const ALL: [SamplerKind; 6] = [
+    SamplerKind::EntropyPilot,
     SamplerKind::Uniform,
     SamplerKind::Tree(Criterion::Entropy),
     SamplerKind::Tree(Criterion::BinaryEntropy),
@@ -35,6 +36,17 @@ fn bit_identical_across_tile_sizes_and_thread_counts() {
     let mut j = job(SamplerKind::Tree(Criterion::Entropy), 24, 20, Budget::Spp(32));
     j.tree.unbiased = true;
     assert_eq!(bits(&render(&world, &j, 5, 1)), bits(&render(&world, &j, 64, 2)));
+}
+
+#[test]
+fn entropy_pilot_meets_the_budget_exactly_and_its_own_samples_do_not_steer_it() {
+    let world = world_from_json(&scene_json("cornell-mirror.gltf"));
+    for n in [16u32, 60, 256] {
+        let o = render(&world, &job(SamplerKind::EntropyPilot, 64, 64, Budget::Spp(n)), 32, 0);
+        let spp = o.image.mean_spp();
+        assert!((spp - n as f64).abs() < 0.05, "entropy-pilot --spp {n}: achieved {spp}");
+        assert!(o.image.samples.iter().all(|&s| s >= 16));
+    }
 }
 
 #[test]
@@ -68,6 +80,18 @@ fn budget_lands_within_five_percent() {
             }
         }
     }
+}
+
+#[test]
+fn each_tree_sampler_uses_its_own_criterion() {
+    let world = world_from_json(&scene_json("cornell-box.gltf"));
+    let maps: Vec<Vec<u32>> = [Criterion::Entropy, Criterion::BinaryEntropy, Criterion::Classic]
+        .into_iter()
+        .map(|c| render(&world, &job(SamplerKind::Tree(c), 16, 16, Budget::Threshold(0.01)), 8, 0).image.samples)
+        .collect();
+    assert_ne!(maps[0], maps[1]);
+    assert_ne!(maps[0], maps[2]);
+    assert_ne!(maps[1], maps[2]);
 }
 
 #[test]

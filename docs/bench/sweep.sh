@@ -10,5 +10,5 @@ mkdir -p "$out"
 for s in box:cornell-box:box-4096 mirror:cornell-mirror:mirror-8192; do
   IFS=: read -r tag scene refname <<<"$s"
   ./target/release/coordinator sweep "scenes/$scene.gltf" --reference "$ref/$refname.exr" \
-    --spp 4,8,16,32,60,128,256 -o "$out/sweep-$tag.csv" --plot "$out/sweep-$tag.svg" -q
+    --spp 4,8,16,32,60,128,256 --variants -o "$out/sweep-$tag.csv" --plot "$out/sweep-$tag.svg" -q
 done

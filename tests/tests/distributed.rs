@@ -21,7 +21,11 @@ fn embedded(tag: &str, dir: &std::path::Path, scene: &std::path::Path, args: &[&
 fn three_worker_processes_match_the_embedded_render() {
     let dir = temp_dir("three");
     let scene = scene("cornell-mirror.gltf");
-    for sampler in [&["--sampler", "uniform", "--spp", "16"][..], &["--sampler", "entropy", "--spp", "24"][..]] {
+    for sampler in [
+        &["--sampler", "uniform", "--spp", "16"][..],
+        &["--sampler", "entropy", "--spp", "24"][..],
+        &["--sampler", "entropy-pilot", "--spp", "24"][..],
+    ] {
         let args: Vec<&str> = SMALL.iter().chain(sampler).copied().collect();
         let reference = embedded(sampler[1], &dir, &scene, &args);
         let out = dir.join(format!("{}-distributed.exr", sampler[1]));

@@ -4,6 +4,7 @@
 
 use glam::Vec3A;
 
+use crate::allocate::{ScoreKind, PILOT_SAMPLES};
 use crate::integrator::TraceSettings;
 use crate::refine::{Criterion, TreeParams};
 use crate::variance::VarianceParams;
@@ -17,6 +18,8 @@ pub enum SamplerKind {
     Tree(Criterion),
     /// Rounds of paths per pixel until |I − A|₁/√I is below a threshold.
     Variance,
+    /// Entropy-scored pilot, neighbour-pooled allocation (unbiased).
+    EntropyPilot,
 }
 
 impl SamplerKind {
@@ -25,6 +28,7 @@ impl SamplerKind {
             SamplerKind::Uniform => "uniform",
             SamplerKind::Tree(c) => c.name(),
             SamplerKind::Variance => "variance",
+            SamplerKind::EntropyPilot => "entropy-pilot",
         }
     }
 
@@ -35,9 +39,10 @@ impl SamplerKind {
             "binary-entropy" => SamplerKind::Tree(Criterion::BinaryEntropy),
             "classic" => SamplerKind::Tree(Criterion::Classic),
             "variance" => SamplerKind::Variance,
+            "entropy-pilot" => SamplerKind::EntropyPilot,
             other => {
                 return Err(format!(
-                    "unknown sampler {other:?}; choose one of uniform, entropy, binary-entropy, classic, variance"
+                    "unknown sampler {other:?}; choose one of entropy-pilot, uniform, entropy, binary-entropy, classic, variance"
                 ))
             }
         })
@@ -69,6 +74,8 @@ pub struct JobSettings {
     pub budget: Budget,
     pub tree: TreeParams,
     pub variance: VarianceParams,
+    /// entropy-pilot: the pilot's noise measure.
+    pub score: ScoreKind,
 }
 
 impl Default for JobSettings {
@@ -83,6 +90,7 @@ impl Default for JobSettings {
             budget: Budget::Spp(64),
             tree: TreeParams::default(),
             variance: VarianceParams::default(),
+            score: ScoreKind::Entropy,
         }
     }
 }
@@ -118,6 +126,16 @@ impl JobSettings {
             }
             (SamplerKind::Uniform, Budget::Threshold(_)) => {
                 return Err("--threshold only applies to the adaptive samplers; use --spp with uniform".into())
+            }
+            (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
+                if !(PILOT_SAMPLES..=MAX_UNIFORM_SPP).contains(&n) {
+                    return Err(format!(
+                        "--spp {n}: entropy-pilot needs at least its {PILOT_SAMPLES}-sample pilot and at most {MAX_UNIFORM_SPP}"
+                    ));
+                }
+            }
+            (SamplerKind::EntropyPilot, Budget::Threshold(_)) => {
+                return Err("entropy-pilot allocates a budget: use --spp, not --threshold".into())
             }
             (SamplerKind::Tree(_) | SamplerKind::Variance, budget) => {
                 let (lo, hi, flags) = match self.sampler {
@@ -160,6 +178,16 @@ impl JobSettings {
             }
         }
         Ok(())
+    }
+
+    /// The tree parameters with the criterion the sampler names (the
+    /// sampler is the source of truth; `tree.criterion` may be stale).
+    pub fn tree_params(&self) -> TreeParams {
+        let mut p = self.tree;
+        if let SamplerKind::Tree(c) = self.sampler {
+            p.criterion = c;
+        }
+        p
     }
 
     pub fn trace_settings(&self) -> TraceSettings {

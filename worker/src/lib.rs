@@ -24,6 +24,7 @@
 //! - [`work`]: the work items a worker executes (pilot, pass) and the
 //!   [`Renderer`] that keeps tile trees between them.
 
+pub mod allocate;
 pub mod bvh;
 pub mod camera;
 pub mod integrator;
@@ -35,6 +36,7 @@ pub mod refine;
 pub mod rng;
 pub mod sampling;
 pub mod scene;
+pub mod sequence;
 pub mod session;
 pub mod testing;
 pub mod tile;

@@ -2,6 +2,7 @@
 //! sampler → a [`TileResult`] (radiance and sample counts). The seam between
 //! rendering and everything around it: a tile in, pixels out.
 
+use crate::allocate::{extra_samples, noise_score, pooled_score, PILOT_SAMPLES};
 use crate::integrator::{trace_path, PathSample, PathStats, World};
 use crate::job::{JobSettings, Rect, SamplerKind};
 use crate::refine::{PixelTree, PixelValue, SplitRule};
@@ -37,25 +38,58 @@ fn jitter(key: &SampleKey) -> (f32, f32) {
     rng.next_2d()
 }
 
-/// The uniform sampler for one pixel: N paths, stratified k×k if N = k².
-pub fn uniform_pixel(world: &World, job: &JobSettings, spp: u32, x: u32, y: u32, stats: &mut PathStats) -> [f64; 3] {
-    let k = (spp as f64).sqrt().round() as u32;
-    let stratified = k * k == spp;
+/// The per-pixel scramble of the progressive sequence, keyed by (seed, pixel).
+#[inline]
+fn pixel_scramble(job: &JobSettings, x: u32, y: u32) -> u64 {
+    crate::rng::hash_words(&[job.seed, ((x as u64) << 32) | y as u64, 0x5c7a_3b1e])
+}
+
+/// Sum of the radiance of paths `from..to` of pixel (x, y)'s progressive
+/// sequence (scrambled Sobol positions, keys (seed, pixel, 0, index)).
+pub fn progressive_sum(
+    world: &World,
+    job: &JobSettings,
+    x: u32,
+    y: u32,
+    from: u32,
+    to: u32,
+    stats: &mut PathStats,
+) -> [f64; 3] {
+    let scramble = pixel_scramble(job, x, y);
     let mut sum = [0.0f64; 3];
-    for s in 0..spp {
+    for s in from..to {
         let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: s };
-        let (u, v) = jitter(&key);
-        let (fx, fy) = if stratified {
-            (((s % k) as f64 + u as f64) / k as f64, ((s / k) as f64 + v as f64) / k as f64)
-        } else {
-            (u as f64, v as f64)
-        };
-        let p = trace_key(world, job, &key, fx, fy, stats);
+        let (fx, fy) = crate::sequence::sample_2d(s, scramble);
+        let p = trace_key(world, job, &key, fx as f64, fy as f64, stats);
         for (acc, c) in sum.iter_mut().zip(p.radiance) {
             *acc += c as f64;
         }
     }
-    sum.map(|c| c / spp as f64)
+    sum
+}
+
+/// The uniform sampler for one pixel: the first N paths of its progressive
+/// sequence (stratified at every prefix of 4^j).
+pub fn uniform_pixel(world: &World, job: &JobSettings, spp: u32, x: u32, y: u32, stats: &mut PathStats) -> [f64; 3] {
+    progressive_sum(world, job, x, y, 0, spp, stats).map(|c| c / spp as f64)
+}
+
+/// entropy-pilot's pilot of one pixel: the sum of its first K paths and
+/// its raw noise score.
+pub fn pilot_pixel(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], f64) {
+    let scramble = pixel_scramble(job, x, y);
+    let mut values = Vec::with_capacity(PILOT_SAMPLES as usize);
+    let mut sum = [0.0f64; 3];
+    for s in 0..PILOT_SAMPLES {
+        let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: s };
+        let (fx, fy) = crate::sequence::sample_2d(s, scramble);
+        let p = trace_key(world, job, &key, fx as f64, fy as f64, stats);
+        for (acc, c) in sum.iter_mut().zip(p.radiance) {
+            *acc += c as f64;
+        }
+        values.push(p.radiance);
+    }
+    (sum, noise_score(&values, job.score))
 }
 
 /// Builds (or extends) one pixel's tree under `rule` and evaluates it.
@@ -71,7 +105,7 @@ pub fn tree_pixel(
     let key = |node, cell| SampleKey { seed: job.seed, x, y, node, stratum: cell };
     let mut jit = |node, cell| jitter(&key(node, cell));
     let mut trace = |r: &crate::refine::SampleRequest| trace_key(world, job, &key(r.node, r.cell), r.x, r.y, stats);
-    let params = &job.tree;
+    let params = &job.tree_params();
     let t = tree.get_or_insert_with(|| PixelTree::new(params, &mut jit, &mut trace));
     t.evaluate(params, rule, &mut jit, &mut trace)
 }
@@ -100,12 +134,17 @@ pub fn variance_pixel(
 pub struct TileTrees {
     pub trees: Vec<Option<PixelTree>>,
     pub variance: Vec<Option<VariancePixel>>,
+    /// entropy-pilot: each pixel's pilot sum and raw score.
+    pub pilot: Vec<Option<([f64; 3], f64)>>,
+    /// entropy-pilot: paths traced (pilot, halo around the tile, extra).
+    pub ep_traced: u64,
 }
 
 impl TileTrees {
     pub fn traced(&self) -> u64 {
         self.trees.iter().flatten().map(|t| t.traced()).sum::<u64>()
             + self.variance.iter().flatten().map(|v| v.traced()).sum::<u64>()
+            + self.ep_traced
     }
 
     pub fn resize(&mut self, pixels: usize) {
@@ -114,6 +153,9 @@ impl TileTrees {
         }
         if self.variance.len() != pixels {
             self.variance = vec![None; pixels];
+        }
+        if self.pilot.len() != pixels {
+            self.pilot = vec![None; pixels];
         }
     }
 }
@@ -133,6 +175,8 @@ pub fn render_tile(
     let traced_before = cache.traced();
     let mut traced = 0;
     cache.resize(n);
+    // raw scores of pixels just outside the tile (entropy-pilot's halo)
+    let mut halo: std::collections::HashMap<(u32, u32), f64> = std::collections::HashMap::new();
     for py in 0..rect.height {
         for px in 0..rect.width {
             let (x, y) = (rect.x0 + px, rect.y0 + py);
@@ -145,6 +189,19 @@ pub fn render_tile(
                 }
                 (SamplerKind::Uniform, crate::job::Budget::Threshold(_)) => {
                     unreachable!("JobSettings::validate refuses --threshold with uniform")
+                }
+                (SamplerKind::EntropyPilot, crate::job::Budget::Spp(spp)) => {
+                    let lambda = match rule {
+                        Some(SplitRule::Threshold { delta, .. }) => delta,
+                        _ => 0.0,
+                    };
+                    let (c, count) =
+                        entropy_pilot_pixel(world, job, rect, cache, px, py, spp, lambda, &mut halo, &mut stats);
+                    radiance.push(c.map(|v| v as f32));
+                    samples.push(count);
+                }
+                (SamplerKind::EntropyPilot, crate::job::Budget::Threshold(_)) => {
+                    unreachable!("JobSettings::validate refuses --threshold with entropy-pilot")
                 }
                 (SamplerKind::Variance, _) => {
                     let tau = match rule {
@@ -170,4 +227,77 @@ pub fn render_tile(
         traced = cache.traced() - traced_before;
     }
     TileResult { rect, radiance, samples, traced, stats }
+}
+
+#[allow(clippy::too_many_arguments)]
+/// The tile pixel (px, py)'s raw pilot score, from the cache (its own) or
+/// the halo map (neighbours outside the tile, traced here: the keyed RNG
+/// makes them identical to their own tile's pilot).
+fn raw_score(
+    world: &World,
+    job: &JobSettings,
+    rect: Rect,
+    cache: &mut TileTrees,
+    x: u32,
+    y: u32,
+    halo: &mut std::collections::HashMap<(u32, u32), f64>,
+    stats: &mut PathStats,
+) -> f64 {
+    let inside = x >= rect.x0 && y >= rect.y0 && x < rect.x0 + rect.width && y < rect.y0 + rect.height;
+    if inside {
+        let i = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
+        if let Some((_, s)) = cache.pilot[i] {
+            return s;
+        }
+        let v = pilot_pixel(world, job, x, y, stats);
+        cache.pilot[i] = Some(v);
+        cache.ep_traced += PILOT_SAMPLES as u64;
+        return v.1;
+    }
+    if let Some(&s) = halo.get(&(x, y)) {
+        return s;
+    }
+    let (_, s) = pilot_pixel(world, job, x, y, stats);
+    cache.ep_traced += PILOT_SAMPLES as u64;
+    halo.insert((x, y), s);
+    s
+}
+
+/// entropy-pilot's final estimate of tile pixel (px, py): its pilot plus
+/// n_p more paths of its sequence, n_p from the neighbours' pooled score.
+#[allow(clippy::too_many_arguments)]
+fn entropy_pilot_pixel(
+    world: &World,
+    job: &JobSettings,
+    rect: Rect,
+    cache: &mut TileTrees,
+    px: u32,
+    py: u32,
+    spp: u32,
+    lambda: f64,
+    halo: &mut std::collections::HashMap<(u32, u32), f64>,
+    stats: &mut PathStats,
+) -> ([f64; 3], u32) {
+    let (x, y) = (rect.x0 + px, rect.y0 + py);
+    // own pilot (cached by the pilot phase when this worker ran it)
+    raw_score(world, job, rect, cache, x, y, halo, stats);
+    let Some((pilot_sum, _)) = cache.pilot[(py * rect.width + px) as usize] else {
+        unreachable!("raw_score fills the tile's own pilot entry")
+    };
+    let mut scores = std::collections::HashMap::new();
+    for dy in -1i64..=1 {
+        for dx in -1i64..=1 {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            if (dx, dy) != (0, 0) && nx >= 0 && ny >= 0 && nx < job.width as i64 && ny < job.height as i64 {
+                let s = raw_score(world, job, rect, cache, nx as u32, ny as u32, halo, stats);
+                scores.insert((nx as u32, ny as u32), s);
+            }
+        }
+    }
+    let pooled = pooled_score(&|a, b| scores.get(&(a, b)).copied().unwrap_or(0.0), x, y, job.width, job.height);
+    let n = extra_samples(lambda, pooled, crate::allocate::cap(spp), job.seed, x, y);
+    let extra = progressive_sum(world, job, x, y, PILOT_SAMPLES, PILOT_SAMPLES + n, stats);
+    cache.ep_traced += n as u64;
+    let total = PILOT_SAMPLES + n;
+    ([0, 1, 2].map(|c| (pilot_sum[c] + extra[c]) / total as f64), total)
 }

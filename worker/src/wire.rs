@@ -39,6 +39,7 @@ pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb:
         unbiased: job.tree.unbiased,
         variance_min_spp: job.variance.min_spp,
         variance_max_spp: job.variance.max_spp,
+        score: job.score.name().to_string(),
     }
 }
 
@@ -52,9 +53,10 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
         SamplerKind::Tree(c) => c,
         _ => crate::refine::Criterion::Entropy,
     };
+    // the trees' and variance's δ/τ come with each pass; the others need N
     let budget = match sampler {
-        SamplerKind::Uniform => Budget::Spp(spec.spp),
-        _ => Budget::Threshold(0.0),
+        SamplerKind::Uniform | SamplerKind::EntropyPilot => Budget::Spp(spec.spp),
+        SamplerKind::Tree(_) | SamplerKind::Variance => Budget::Threshold(0.0),
     };
     let job = JobSettings {
         width: spec.width,
@@ -72,6 +74,8 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
             unbiased: spec.unbiased,
         },
         variance: crate::variance::VarianceParams { min_spp: spec.variance_min_spp, max_spp: spec.variance_max_spp },
+        score: crate::allocate::ScoreKind::parse(if spec.score.is_empty() { "entropy" } else { &spec.score })
+            .map_err(WireError)?,
     };
     job.validate().map_err(WireError)?;
     Ok(job)
@@ -160,6 +164,7 @@ pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
                     geometry_part: px.nodes.iter().map(|n| n.parts.geometry).collect(),
                     step_threshold: px.steps.iter().map(|s| s.0).collect(),
                     step_samples: px.steps.iter().map(|s| s.1).collect(),
+                    score: px.score,
                 })
                 .collect(),
             stats: Some(stats_to_wire(p.traced, &p.stats)),
@@ -207,6 +212,10 @@ pub fn output_from_wire(
                 match (job.sampler, job.budget) {
                     (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
                     (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
+                    (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
+                        let k = crate::allocate::PILOT_SAMPLES as u64;
+                        s >= k && s as f64 <= k as f64 + crate::allocate::cap(n) + 1.0
+                    }
                     _ => {
                         let (lo, hi) = (job.tree.min_count(), job.tree.max_count());
                         s >= lo && s <= hi && (s - lo).is_multiple_of(job.tree.split_cost())
@@ -220,11 +229,20 @@ pub fn output_from_wire(
             Ok(WorkOutput::Tile(TileResult { rect, radiance, samples: t.samples.clone(), traced, stats }))
         }
         (Some(pb::submit_request::Result::PilotResult(p)), Work::Pilot) => {
-            let expected: Vec<(u32, u32)> = pilot_pixels
-                .iter()
-                .copied()
-                .filter(|&(x, y)| x >= rect.x0 && y >= rect.y0 && x < rect.x0 + rect.width && y < rect.y0 + rect.height)
-                .collect();
+            let expected: Vec<(u32, u32)> = if job.sampler == SamplerKind::EntropyPilot {
+                // every pixel of the tile, row-major
+                (rect.y0..rect.y0 + rect.height)
+                    .flat_map(|y| (rect.x0..rect.x0 + rect.width).map(move |x| (x, y)))
+                    .collect()
+            } else {
+                pilot_pixels
+                    .iter()
+                    .copied()
+                    .filter(|&(x, y)| {
+                        x >= rect.x0 && y >= rect.y0 && x < rect.x0 + rect.width && y < rect.y0 + rect.height
+                    })
+                    .collect()
+            };
             let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
             if got != expected {
                 return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
@@ -246,7 +264,10 @@ pub fn output_from_wire(
                 }
                 let steps: Vec<(f64, u64)> =
                     px.step_threshold.iter().copied().zip(px.step_samples.iter().copied()).collect();
-                if !colour.iter().all(|c| finite_non_negative(*c)) || !finite_non_negative(px.g) {
+                if !colour.iter().all(|c| finite_non_negative(*c))
+                    || !finite_non_negative(px.g)
+                    || !finite_non_negative(px.score)
+                {
                     return err(format!("pilot pixel ({}, {}) has non-finite values", px.x, px.y));
                 }
                 let mut nodes = Vec::with_capacity(n);
@@ -266,7 +287,16 @@ pub fn output_from_wire(
                     }
                     nodes.push(NodeSummary { parent, level, parts });
                 }
-                pixels.push(PilotPixel { x: px.x, y: px.y, colour, g: px.g, count: px.count, nodes, steps });
+                pixels.push(PilotPixel {
+                    x: px.x,
+                    y: px.y,
+                    colour,
+                    g: px.g,
+                    count: px.count,
+                    nodes,
+                    steps,
+                    score: px.score,
+                });
             }
             let (traced, stats) = stats_from_wire(p.stats.as_ref());
             Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))
@@ -279,6 +309,22 @@ pub fn output_from_wire(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_sampler_round_trips() {
+        for s in ["uniform", "entropy", "binary-entropy", "classic", "variance", "entropy-pilot"] {
+            let sampler = SamplerKind::parse(s).unwrap();
+            let budget = if sampler.is_adaptive() && sampler != SamplerKind::EntropyPilot {
+                Budget::Threshold(0.0)
+            } else {
+                Budget::Spp(64)
+            };
+            let job = JobSettings { sampler, budget, ..Default::default() };
+            let back = job_from_wire(&job_to_wire(&job, "j", None)).unwrap();
+            assert_eq!(back.tree_params(), job.tree_params(), "{s}");
+            assert_eq!((back.sampler, back.budget), (job.sampler, job.budget), "{s}");
+        }
+    }
 
     #[test]
     fn job_round_trip() {

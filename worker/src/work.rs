@@ -14,7 +14,7 @@ use crate::integrator::{PathStats, World};
 use crate::job::{JobSettings, Rect};
 use crate::pilot::pilot_pixels;
 use crate::refine::{ImageMeans, NodeSummary, SplitRule};
-use crate::tile::{render_tile, tree_pixel, variance_pixel, TileResult, TileTrees};
+use crate::tile::{pilot_pixel, render_tile, tree_pixel, variance_pixel, TileResult, TileTrees};
 
 /// What to do with a tile.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -46,6 +46,8 @@ pub struct PilotPixel {
     pub nodes: Vec<NodeSummary>,
     /// Variance sampler: (threshold, paths) steps (empty for trees).
     pub steps: Vec<(f64, u64)>,
+    /// entropy-pilot: the raw noise score.
+    pub score: f64,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -117,7 +119,29 @@ impl Renderer {
                 let before = cache.traced();
                 let mut stats = PathStats::default();
                 let mut pixels = Vec::new();
-                for &(x, y) in &self.pilot {
+                if self.job.sampler == crate::job::SamplerKind::EntropyPilot {
+                    for y in rect.y0..rect.y0 + rect.height {
+                        for x in rect.x0..rect.x0 + rect.width {
+                            let i = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
+                            let (sum, score) = pilot_pixel(&self.world, &self.job, x, y, &mut stats);
+                            cache.pilot[i] = Some((sum, score));
+                            cache.ep_traced += crate::allocate::PILOT_SAMPLES as u64;
+                            let k = crate::allocate::PILOT_SAMPLES as f64;
+                            let colour = sum.map(|c| c / k);
+                            pixels.push(PilotPixel {
+                                x,
+                                y,
+                                colour,
+                                g: 0.0,
+                                count: 16,
+                                nodes: Vec::new(),
+                                steps: Vec::new(),
+                                score,
+                            });
+                        }
+                    }
+                }
+                for &(x, y) in self.pilot.iter().filter(|_| self.job.sampler != crate::job::SamplerKind::EntropyPilot) {
                     if x < rect.x0 || y < rect.y0 || x >= rect.x0 + rect.width || y >= rect.y0 + rect.height {
                         continue;
                     }
@@ -127,13 +151,22 @@ impl Renderer {
                             let slot = &mut cache.variance[local];
                             let (colour, count) = variance_pixel(&self.world, &self.job, slot, x, y, None, &mut stats);
                             let steps = slot.as_ref().map(|v| v.steps()).unwrap_or_default();
-                            PilotPixel { x, y, colour, g: 0.0, count, nodes: Vec::new(), steps }
+                            PilotPixel { x, y, colour, g: 0.0, count, nodes: Vec::new(), steps, score: 0.0 }
                         }
                         _ => {
                             let slot = &mut cache.trees[local];
                             let v = tree_pixel(&self.world, &self.job, slot, x, y, SplitRule::Full, &mut stats);
                             let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
-                            PilotPixel { x, y, colour: v.colour, g: v.g, count: v.count, nodes, steps: Vec::new() }
+                            PilotPixel {
+                                x,
+                                y,
+                                colour: v.colour,
+                                g: v.g,
+                                count: v.count,
+                                nodes,
+                                steps: Vec::new(),
+                                score: 0.0,
+                            }
                         }
                     };
                     pixels.push(px);

@@ -1,0 +1,214 @@
+//! `entropy-pilot`: entropy as the noise measure, allocated per pixel from a
+//! pilot and pooled over neighbours, so that it is unbiased (beyond the
+//! paper; see DESIGN §3 "Known behaviour").
+//!
+//! 1. Pilot: K = 16 samples per pixel (the first 16 of its sequence).
+//! 2. Noise score from the pilot: s = √( Σ_i c̄_i² h_i / (c̄_i² + ε) ),
+//!    ε = 0.01, c̄_i the pilot mean of channel i and h_i its entropy defect
+//!    1 − H/log₂K. For small deviations h ≈ CV²/(2 ln K), so this is the
+//!    relMSE-optimal n ∝ σ/√(r² + ε) with σ estimated from entropy.
+//!    (`--score variance` uses s = √( Σ_i σ_i² / (c̄_i² + ε) ) instead.)
+//! 3. Pooling: a pixel's score is the mean of s over its 8 neighbours (those
+//!    inside the image). Its extra count then depends only on other pixels'
+//!    samples, so the plain mean of all its samples is unbiased.
+//! 4. Allocation: n_p = clip(λ·score_p, 0, cap) extra samples, rounded
+//!    stochastically with a number keyed by the pixel (never by its own
+//!    samples). λ is solved by the coordinator over every pixel's pooled
+//!    score so that the image averages the requested spp exactly; being a
+//!    sum over the whole image it depends on any one pixel by O(1/pixels).
+//! 5. Estimate: the plain mean of all K + n_p samples of the sequence.
+
+use crate::refine::criteria::entropy_defect;
+use crate::rng::{hash_words, SampleRng};
+
+/// K, the pilot's samples per pixel.
+pub const PILOT_SAMPLES: u32 = 16;
+/// ε in the score's denominator (the relMSE ε).
+pub const SCORE_EPSILON: f64 = 0.01;
+/// A pixel gets at most this many times the average extra budget.
+pub const CAP_FACTOR: f64 = 16.0;
+
+/// Which noise measure the score uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ScoreKind {
+    Entropy,
+    Variance,
+}
+
+impl ScoreKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ScoreKind::Entropy => "entropy",
+            ScoreKind::Variance => "variance",
+        }
+    }
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "entropy" => Ok(ScoreKind::Entropy),
+            "variance" => Ok(ScoreKind::Variance),
+            o => Err(format!("unknown --score {o:?}; choose entropy or variance")),
+        }
+    }
+}
+
+/// The noise score s of one pixel's pilot samples (RGB).
+pub fn noise_score(pilot: &[[f32; 3]], kind: ScoreKind) -> f64 {
+    let n = pilot.len().max(1) as f64;
+    let mut acc = 0.0;
+    for c in 0..3 {
+        let xs: Vec<f32> = pilot.iter().map(|p| p[c]).collect();
+        let mean = xs.iter().map(|&x| x as f64).sum::<f64>() / n;
+        let m2 = mean * mean;
+        acc += match kind {
+            ScoreKind::Entropy => m2 * entropy_defect(&xs) / (m2 + SCORE_EPSILON),
+            ScoreKind::Variance => {
+                let var = xs.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+                var / (m2 + SCORE_EPSILON)
+            }
+        };
+    }
+    acc.max(0.0).sqrt()
+}
+
+/// Mean of the raw scores of (x, y)'s 8 neighbours inside a w × h image
+/// (`raw` is row-major). 0 for a 1×1 image.
+pub fn pooled_score(raw: &dyn Fn(u32, u32) -> f64, x: u32, y: u32, w: u32, h: u32) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0u32;
+    for dy in -1i64..=1 {
+        for dx in -1i64..=1 {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            if (dx, dy) == (0, 0) || nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                continue;
+            }
+            sum += raw(nx as u32, ny as u32);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f64
+    }
+}
+
+/// The largest extra count a pixel may get for a target average of `spp`.
+pub fn cap(spp: u32) -> f64 {
+    CAP_FACTOR * spp as f64
+}
+
+/// n_p: λ·score clipped to [0, cap], rounded up with probability equal to
+/// its fraction, by a number keyed by (seed, pixel) alone.
+pub fn extra_samples(lambda: f64, score: f64, cap: f64, seed: u64, x: u32, y: u32) -> u32 {
+    let e = (lambda * score).clamp(0.0, cap);
+    if !e.is_finite() {
+        return 0;
+    }
+    let base = e.floor();
+    let u = SampleRng::from_hash(hash_words(&[seed, ((x as u64) << 32) | y as u64, 0xa110c])).next_f32() as f64;
+    base as u32 + (u < e - base) as u32
+}
+
+/// λ such that Σ_p (K + n_p) over all pixels equals `target_spp`·P as
+/// nearly as the integer counts allow (bisection on the exact total).
+pub fn solve_lambda(scores: &[(f64, u32, u32)], target_spp: u32, seed: u64) -> f64 {
+    let pixels = scores.len().max(1) as f64;
+    let c = cap(target_spp);
+    let want = (target_spp as f64 - PILOT_SAMPLES as f64).max(0.0) * pixels;
+    let total = |l: f64| scores.iter().map(|&(s, x, y)| extra_samples(l, s, c, seed, x, y) as f64).sum::<f64>();
+    if want <= 0.0 {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let mut guard = 0;
+    while total(hi) < want && guard < 200 {
+        hi *= 2.0;
+        guard += 1;
+    }
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if total(mid) < want {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    // the closer of the two ends
+    if (total(hi) - want).abs() <= (want - total(lo)).abs() {
+        hi
+    } else {
+        lo
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn score_on_hand_computed_pilots() {
+        // all zero: no noise
+        assert_eq!(noise_score(&[[0.0; 3]; 16], ScoreKind::Entropy), 0.0);
+        // constant: h = 0
+        assert_eq!(noise_score(&[[0.7; 3]; 16], ScoreKind::Entropy), 0.0);
+        // one hot sample of 16 in every channel: h = 1, c̄ = 1/16
+        let mut p = [[0.0f32; 3]; 16];
+        p[3] = [1.0; 3];
+        let m2 = (1.0f64 / 16.0).powi(2);
+        let want = (3.0 * m2 / (m2 + 0.01)).sqrt();
+        assert!((noise_score(&p, ScoreKind::Entropy) - want).abs() < 1e-12);
+        // variance control on the same pilot: σ² = (1/16)(15/16)·16/15 = 1/16
+        let want_v = (3.0 * (1.0 / 16.0) / (m2 + 0.01)).sqrt();
+        assert!((noise_score(&p, ScoreKind::Variance) - want_v).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pooling_uses_only_neighbours() {
+        let raw = |x: u32, y: u32| if (x, y) == (1, 1) { 100.0 } else { 1.0 };
+        // the centre's own score does not count
+        assert_eq!(pooled_score(&raw, 1, 1, 3, 3), 1.0);
+        // a corner sees 3 neighbours, one of them the hot centre
+        assert!((pooled_score(&raw, 0, 0, 3, 3) - 34.0).abs() < 1e-12);
+        assert_eq!(pooled_score(&raw, 0, 0, 1, 1), 0.0);
+    }
+
+    #[test]
+    fn rounding_is_keyed_by_the_pixel_and_unbiased() {
+        assert_eq!(extra_samples(2.0, 3.0, 100.0, 0, 1, 2), 6);
+        assert_eq!(extra_samples(1.0, 1e9, 50.0, 0, 1, 2), 50);
+        let mut sum = 0.0;
+        for x in 0..10_000 {
+            sum += extra_samples(0.25, 1.0, 100.0, 7, x, 3) as f64;
+        }
+        assert!((sum / 10_000.0 - 0.25).abs() < 0.02);
+    }
+
+    #[test]
+    fn a_pixels_count_does_not_depend_on_its_own_samples() {
+        // λ fixed; perturb pixel (2, 2)'s own pilot score wildly
+        let (w, h, lambda) = (5u32, 5u32, 3.7);
+        let base = |x: u32, y: u32| ((x * 31 + y * 17) % 11) as f64 / 7.0;
+        let count = |raw: &dyn Fn(u32, u32) -> f64| extra_samples(lambda, pooled_score(raw, 2, 2, w, h), 1e6, 9, 2, 2);
+        let before = count(&base);
+        for hot in [0.0, 1e-9, 1e3, 1e12] {
+            let perturbed = |x: u32, y: u32| if (x, y) == (2, 2) { hot } else { base(x, y) };
+            assert_eq!(count(&perturbed), before);
+        }
+        // a neighbour's samples do move it
+        let neighbour = |x: u32, y: u32| if (x, y) == (1, 2) { 1e3 } else { base(x, y) };
+        assert_ne!(count(&neighbour), before);
+    }
+
+    #[test]
+    fn lambda_hits_the_budget_exactly_on_average() {
+        let scores: Vec<(f64, u32, u32)> =
+            (0..4096u32).map(|i| (((i * 7919) % 97) as f64 / 10.0, i % 64, i / 64)).collect();
+        for target in [16u32, 17, 60, 256] {
+            let l = solve_lambda(&scores, target, 1);
+            let total: f64 =
+                scores.iter().map(|&(s, x, y)| 16.0 + extra_samples(l, s, cap(target), 1, x, y) as f64).sum();
+            let mean = total / scores.len() as f64;
+            assert!((mean - target as f64).abs() < 0.01, "target {target}: {mean}");
+        }
+    }
+}
