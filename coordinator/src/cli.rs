@@ -86,8 +86,8 @@ pub struct RenderArgs {
     pub width: u32,
     #[arg(long, default_value_t = 256)]
     pub height: u32,
-    /// entropy (the paper) | entropy-pilot | uniform | binary-entropy | classic | variance.
-    #[arg(long, default_value = "entropy")]
+    /// entropy-pilot | entropy (the paper) | uniform | binary-entropy | classic | variance.
+    #[arg(long, default_value = "entropy-pilot")]
     pub sampler: String,
     /// Average camera paths per pixel [default: 64]. For the tree samplers δ is chosen to meet it.
     #[arg(long, conflicts_with = "threshold")]

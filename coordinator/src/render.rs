@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{bail, Context};
-use sha2::Digest;
 use worker::refine::TreeParams;
 use worker::scene::CameraChoice;
 use worker::{Budget, JobSettings, Renderer, SamplerKind, World};
@@ -80,7 +79,7 @@ pub struct LoadedScene {
 
 pub fn load_scene(args: &RenderArgs, job: &JobSettings) -> anyhow::Result<LoadedScene> {
     let bytes = std::fs::read(&args.scene).with_context(|| format!("cannot read scene {}", args.scene.display()))?;
-    let digest = hex(&sha2::Sha256::digest(&bytes));
+    let digest = worker::session::digest(&bytes);
     let choice: CameraChoice = args.camera.as_deref().map(|c| c.parse().unwrap_or_default()).unwrap_or_default();
     let scene = worker::scene::load_bytes(&bytes, args.scene.parent(), &args.scene, &choice)?;
     for w in &scene.warnings {
@@ -97,10 +96,6 @@ pub fn load_scene(args: &RenderArgs, job: &JobSettings) -> anyhow::Result<Loaded
     Ok(LoadedScene { world: World::new(scene), digest, bytes })
 }
 
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 /// Header attributes of the EXR (DESIGN §7).
 pub fn exr_attributes(
     job: &JobSettings,
@@ -115,7 +110,7 @@ pub fn exr_attributes(
     a.insert("seed".into(), t(&job.seed.to_string()));
     a.insert("maxDepth".into(), Attr::I32(job.max_depth));
     a.insert("sceneFile".into(), t(&scene.display().to_string()));
-    a.insert("sceneDigest".into(), t(&format!("sha256:{digest}")));
+    a.insert("sceneDigest".into(), t(digest));
     a.insert("averageSpp".into(), Attr::F64(outcome.image.mean_spp()));
     a.insert("renderTime".into(), Attr::F64(outcome.elapsed.as_secs_f64()));
     a.insert("background".into(), t(&format!("{:?}", job.background)));
@@ -178,7 +173,7 @@ pub fn report(job: &JobSettings, args: &RenderArgs, out: &Path, digest: &str, o:
     Report {
         version: worker::VERSION.to_string(),
         scene: args.scene.display().to_string(),
-        scene_digest: format!("sha256:{digest}"),
+        scene_digest: digest.to_string(),
         output: out.display().to_string(),
         width: job.width,
         height: job.height,

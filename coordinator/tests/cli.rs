@@ -41,22 +41,12 @@ fn render_writes_exr_with_attributes_png_heatmap_and_report() {
         .unwrap();
     assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
     let summary = String::from_utf8_lossy(&st.stdout);
-    assert!(summary.contains("sampler=entropy") && summary.contains("δ="), "{summary}");
+    assert!(summary.contains("sampler=entropy-pilot") && summary.contains("δ="), "{summary}");
     let (img, attrs) = coordinator::output::read_exr(&out).unwrap();
+    assert!(attrs["sceneDigest"].starts_with("sha256:") && !attrs["sceneDigest"].contains("sha256:sha256"));
     assert_eq!((img.width, img.height), (16, 12));
-    assert!(img.samples.iter().all(|&s| s >= 4));
-    for key in [
-        "sampler",
-        "delta",
-        "alpha",
-        "maxLevel",
-        "nodeSamples",
-        "seed",
-        "sceneDigest",
-        "averageSpp",
-        "renderTime",
-        "maxDepth",
-    ] {
+    assert!(img.samples.iter().all(|&s| s >= 16));
+    for key in ["sampler", "lambda", "score", "seed", "sceneDigest", "averageSpp", "renderTime", "maxDepth"] {
         assert!(attrs.contains_key(key), "EXR header lacks {key}: {attrs:?}");
     }
     assert!(out.with_extension("png").exists() && heat.exists());
@@ -101,11 +91,15 @@ fn bad_flags_are_clear_errors() {
     fails_with(&["render", s, "--width", "0"], "--width");
     fails_with(&["render", s, "--sampler", "uniform", "--spp", "0"], "--spp");
     fails_with(&["render", s, "--sampler", "bogus"], "unknown sampler");
-    fails_with(&["render", s, "--node-samples", "9"], "--node-samples");
-    fails_with(&["render", s, "--alpha", "2"], "--alpha");
-    fails_with(&["render", s, "--threshold", "-1"], "--threshold");
-    fails_with(&["render", s, "--max-level", "20"], "--max-level");
-    fails_with(&["render", s, "--spp", "2"], "--spp 2");
+    fails_with(&["render", s, "--sampler", "entropy", "--node-samples", "9"], "--node-samples");
+    fails_with(&["render", s, "--sampler", "entropy", "--alpha", "2"], "--alpha");
+    fails_with(&["render", s, "--sampler", "entropy", "--threshold", "-1"], "--threshold");
+    fails_with(&["render", s, "--sampler", "entropy", "--max-level", "20"], "--max-level");
+    fails_with(&["render", s, "--sampler", "entropy", "--spp", "2"], "--spp 2");
+    fails_with(&["render", s, "--spp", "8"], "--spp 8");
+    fails_with(&["render", s, "--threshold", "0.1"], "use --spp");
+    fails_with(&["render", s, "--score", "bogus"], "--score");
+    fails_with(&["render", s, "--sampler", "uniform", "--unbiased"], "--unbiased");
     fails_with(&["render", s, "--spp", "8", "--threshold", "0.1"], "cannot be used with");
     fails_with(&["render", s, "--max-depth", "0"], "--max-depth");
     fails_with(&["render", s, "--background", "1,2"], "--background");
