@@ -281,7 +281,7 @@ pub fn run_distributed(args: &RenderArgs) -> anyhow::Result<DistributedReport> {
     state.set_status(JobStatus::Done);
 
     // let workers hear that the job is done before the server goes away
-    let grace = Instant::now() + Duration::from_secs_f64((args.lease_timeout / 3.0).clamp(0.5, 5.0) + 1.0);
+    let grace = Instant::now() + Duration::from_millis(proto::MAX_HEARTBEAT_MS + 1000);
     while !state.all_workers_told() && Instant::now() < grace {
         std::thread::sleep(Duration::from_millis(20));
     }

@@ -128,7 +128,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         pilot_pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
     traced += pilot_traced;
     let means = image_means(&values);
-    if let (SamplerKind::EntropyPilot, Budget::Spp(n)) = (job.sampler, job.budget) {
+    let (delta, passes) = if let (SamplerKind::EntropyPilot, Budget::Spp(n)) = (job.sampler, job.budget) {
         // λ over every pixel's pooled score, then one pass
         let (w, h) = (job.width, job.height);
         let mut raw = vec![0.0f64; (w * h) as usize];
@@ -144,55 +144,44 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         let out = exec.run("pass", items(Work::Pass { delta: lambda, means }))?;
         work_items += tiles.len() as u64;
         let t = fold(out, &mut image, &mut stats, &mut traced)?;
-        let passes = vec![PassRecord { delta: lambda, spp: image.mean_spp(), traced: t }];
-        return Ok(RenderOutcome {
-            image,
-            delta: Some(lambda),
-            means: Some(means),
-            passes,
-            traced,
-            pilot_traced,
-            pilot_pixels: values.len(),
-            stats,
-            work_items,
-            elapsed: start.elapsed(),
-        });
-    }
-    let curve = match job.sampler {
-        SamplerKind::Variance => DeltaCurve::from_steps(
-            pilot_pixels.iter().flat_map(|p| p.steps.iter().copied()).collect(),
-            values.len() as u64,
-            job.variance.min_spp as f64,
-        ),
-        _ => {
-            let mut thresholds = Vec::new();
-            for p in &pilot_pixels {
-                split_thresholds(&p.nodes, &job.tree, &means, &mut thresholds);
+        (lambda, vec![PassRecord { delta: lambda, spp: image.mean_spp(), traced: t }])
+    } else {
+        let curve = match job.sampler {
+            SamplerKind::Variance => DeltaCurve::from_steps(
+                pilot_pixels.iter().flat_map(|p| p.steps.iter().copied()).collect(),
+                values.len() as u64,
+                job.variance.min_spp as f64,
+            ),
+            _ => {
+                let mut thresholds = Vec::new();
+                for p in &pilot_pixels {
+                    split_thresholds(&p.nodes, &job.tree, &means, &mut thresholds);
+                }
+                DeltaCurve::new(thresholds, values.len() as u64, &job.tree_params())
             }
-            DeltaCurve::new(thresholds, values.len() as u64, &job.tree)
+        };
+        let mut passes = Vec::new();
+        let (mut delta, mut search) = match job.budget {
+            Budget::Threshold(d) => (d, None),
+            Budget::Spp(n) => {
+                let s = DeltaSearch::new(curve, n as f64);
+                (s.first(), Some(s))
+            }
+        };
+        loop {
+            let out = exec.run("pass", items(Work::Pass { delta, means }))?;
+            work_items += tiles.len() as u64;
+            let t = fold(out, &mut image, &mut stats, &mut traced)?;
+            let spp = image.mean_spp();
+            passes.push(PassRecord { delta, spp, traced: t });
+            tracing::info!(pass = passes.len(), delta, spp, "pass done");
+            match search.as_mut().and_then(|s| s.next(delta, spp)) {
+                Some(next) => delta = next,
+                None => break,
+            }
         }
+        (delta, passes)
     };
-
-    let mut passes = Vec::new();
-    let (mut delta, mut search) = match job.budget {
-        Budget::Threshold(d) => (d, None),
-        Budget::Spp(n) => {
-            let s = DeltaSearch::new(curve, n as f64);
-            (s.first(), Some(s))
-        }
-    };
-    loop {
-        let out = exec.run("pass", items(Work::Pass { delta, means }))?;
-        work_items += tiles.len() as u64;
-        let t = fold(out, &mut image, &mut stats, &mut traced)?;
-        let spp = image.mean_spp();
-        passes.push(PassRecord { delta, spp, traced: t });
-        tracing::info!(pass = passes.len(), delta, spp, "tree pass done");
-        match search.as_mut().and_then(|s| s.next(delta, spp)) {
-            Some(next) => delta = next,
-            None => break,
-        }
-    }
     Ok(RenderOutcome {
         image,
         delta: Some(delta),

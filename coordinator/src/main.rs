@@ -5,13 +5,7 @@ use clap::Parser;
 use coordinator::cli::{Cli, Command};
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    worker::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) if args.direct => coordinator::render::run_local(&args).map(|r| {

@@ -20,3 +20,8 @@ pub const MAX_MESSAGE_BYTES: usize = 64 << 20;
 
 /// Scene chunk size for FetchScene.
 pub const SCENE_CHUNK_BYTES: usize = 1 << 20;
+
+/// Workers heartbeat at least this often (or every third of the lease
+/// timeout, if shorter), so a finished job reaches them within it; the
+/// coordinator keeps serving that long after the job is done.
+pub const MAX_HEARTBEAT_MS: u64 = 2000;

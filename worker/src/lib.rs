@@ -52,3 +52,15 @@ pub use work::{PilotPixel, PilotResult, Renderer, Work, WorkItem, WorkOutput};
 
 /// The version recorded in outputs and checked between coordinator and workers.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Logging for the binaries: `tracing` lines on stderr, level from
+/// `RUST_LOG` (default `info`).
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+}

@@ -252,7 +252,7 @@ async fn job_once(
     let renderer = Arc::new(Renderer::new(Arc::new(World::new(scene)), job.clone()));
 
     let max_in_flight = pool.current_num_threads() + 1;
-    let heartbeat_every = Duration::from_millis((join.lease_timeout_ms / 3).max(50));
+    let heartbeat_every = Duration::from_millis((join.lease_timeout_ms / 3).clamp(50, proto::MAX_HEARTBEAT_MS));
     let (tx, mut rx) = mpsc::unbounded_channel::<(u64, u32, WorkOutput)>();
     let mut in_flight: HashMap<u64, u32> = HashMap::new();
     let mut done = false;
@@ -260,7 +260,9 @@ async fn job_once(
     let mut heartbeat = tokio::time::interval(heartbeat_every);
     heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
-        if done && in_flight.is_empty() {
+        // once the job is done nothing in flight is needed any more (and the
+        // coordinator may already be gone): stop
+        if done {
             break;
         }
         let now = tokio::time::Instant::now();
@@ -335,8 +337,8 @@ async fn job_once(
             }
             _ = tokio::time::sleep_until(next_lease), if can_lease => {}
         }
-        // results of cancelled attempts still arrive and are submitted: the
-        // coordinator acknowledges and drops duplicates
+        // results of cancelled attempts still arrive and are submitted while
+        // the job runs: the coordinator acknowledges and drops duplicates
     }
     renderer.clear_caches();
     finished.insert(spec.job_id.clone());
