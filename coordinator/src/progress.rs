@@ -18,6 +18,8 @@ struct Inner {
     paths: AtomicU64,
     phase_start: Mutex<Option<(String, u64, Instant)>>,
     done: AtomicU64,
+    /// Workers that have joined (distributed renders).
+    workers: AtomicU64,
     quiet: bool,
 }
 
@@ -39,6 +41,7 @@ impl Progress {
                 paths: AtomicU64::new(0),
                 phase_start: Mutex::new(None),
                 done: AtomicU64::new(0),
+                workers: AtomicU64::new(0),
                 quiet,
             }),
         }
@@ -68,8 +71,10 @@ impl Progress {
             Some((_, tiles, t0)) => (total as f64 / t0.elapsed().as_secs_f64().max(1e-9), tiles),
             None => (0.0, 0),
         };
+        let workers = self.inner.workers.load(Ordering::Relaxed);
+        let who = if workers > 0 { format!("  {workers} workers") } else { String::new() };
         if let Some(b) = &self.inner.bar {
-            b.set_message(format!("{:.2} M paths/s", rate / 1e6));
+            b.set_message(format!("{:.2} M paths/s{who}", rate / 1e6));
             b.inc(1);
         } else if !self.inner.quiet && tiles > 0 && (done * 10 / tiles) != ((done - 1) * 10 / tiles) {
             tracing::info!(tiles_done = done, tiles, mpaths_per_s = format!("{:.2}", rate / 1e6), "progress");
@@ -77,9 +82,7 @@ impl Progress {
     }
 
     pub fn set_workers(&self, n: usize) {
-        if let Some(b) = &self.inner.bar {
-            b.set_prefix(format!("{n} wkr"));
-        }
+        self.inner.workers.store(n as u64, Ordering::Relaxed);
     }
 
     pub fn finish_phase(&self) {

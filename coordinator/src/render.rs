@@ -204,7 +204,13 @@ pub fn report(job: &JobSettings, args: &RenderArgs, out: &Path, digest: &str, o:
 }
 
 pub fn summary_line(r: &Report) -> String {
-    let delta = r.delta.map(|d| format!(" δ={d:.6e}")).unwrap_or_default();
+    // the sampler's own name for the value its budget chose
+    let symbol = match r.sampler.as_str() {
+        "entropy-pilot" => "λ",
+        "variance" => "τ",
+        _ => "δ",
+    };
+    let delta = r.delta.map(|d| format!(" {symbol}={d:.6e}")).unwrap_or_default();
     let target = r.target_spp.map(|n| format!(" (target {n})")).unwrap_or_default();
     format!(
         "rendered {} {}x{} sampler={}{delta} spp={:.2}{target} paths={} waste={:.1}% discarded={} in {:.2} s ({:.2} M paths/s) -> {}",

@@ -41,7 +41,7 @@ fn render_writes_exr_with_attributes_png_heatmap_and_report() {
         .unwrap();
     assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
     let summary = String::from_utf8_lossy(&st.stdout);
-    assert!(summary.contains("sampler=entropy-pilot") && summary.contains("δ="), "{summary}");
+    assert!(summary.contains("sampler=entropy-pilot") && summary.contains("λ="), "{summary}");
     let (img, attrs) = coordinator::output::read_exr(&out).unwrap();
     assert!(attrs["sceneDigest"].starts_with("sha256:") && !attrs["sceneDigest"].contains("sha256:sha256"));
     assert_eq!((img.width, img.height), (16, 12));
