@@ -60,7 +60,7 @@ fn a_killed_worker_does_not_change_the_image() {
         "--sampler",
         "uniform",
         "--spp",
-        "400",
+        "1024",
     ];
     let reference = embedded("ref", &dir, &scene, &args);
     let out = dir.join("killed.exr");
