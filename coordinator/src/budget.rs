@@ -18,7 +18,7 @@ pub struct DeltaSearch {
     curve: DeltaCurve,
     target: f64,
     /// Paths per pixel before any step (ns for the trees).
-    node_samples: f64,
+    base: f64,
     /// Largest δ known to give too many samples, smallest known too few.
     over: Option<f64>,
     under: Option<f64>,
@@ -27,7 +27,7 @@ pub struct DeltaSearch {
 
 impl DeltaSearch {
     pub fn new(curve: DeltaCurve, target: f64) -> Self {
-        Self { node_samples: curve.base(), curve, target, over: None, under: None, history: Vec::new() }
+        Self { base: curve.base(), curve, target, over: None, under: None, history: Vec::new() }
     }
 
     /// The first δ, from the pilot alone.
@@ -49,7 +49,7 @@ impl DeltaSearch {
             self.under = Some(self.under.map_or(delta, |u: f64| u.min(delta)));
         }
         // rescale the pilot curve's extra samples to what the image did
-        let ns = self.node_samples;
+        let ns = self.base;
         let pilot_extra = self.curve.spp(delta) - ns;
         let image_extra = achieved - ns;
         let mut proposal = if pilot_extra > 0.0 && image_extra > 0.0 {

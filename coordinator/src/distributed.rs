@@ -13,7 +13,7 @@ use proto::render_server::RenderServer;
 use proto::MAX_MESSAGE_BYTES;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
-use worker::session::{digest, SessionConfig};
+use worker::session::{digest, resolve_token, SessionConfig, TOKEN_ENV};
 use worker::wire::{job_to_wire, lease_from_wire, lease_to_wire, output_from_wire};
 use worker::{Budget, JobSettings, WorkItem, WorkOutput};
 
@@ -22,12 +22,9 @@ use crate::engine::{render_job, EngineError, Executor};
 use crate::journal::{index, journal_path, Entry, Journal};
 use crate::lease::{LeaseCounters, LeaseTable};
 use crate::progress::Progress;
-use crate::render::{job_from_args, load_scene, output_path, write_outputs, Report};
+use crate::render::{job_from_args, load_scene, output_path, write_outputs, write_report, Report};
 use crate::service::{JobState, JobStatus, RenderService, TokenCheck, WorkerRecord};
 use crate::tiling::tiles;
-
-/// Environment variable holding the shared token.
-pub const TOKEN_ENV: &str = "ENTROPY_TREE_TOKEN";
 
 /// Runs phases on the lease table and waits for workers to finish them.
 pub struct GrpcExecutor {
@@ -125,18 +122,6 @@ fn journal_header(job: &JobSettings, args: &RenderArgs, digest: &str) -> BTreeMa
     h
 }
 
-fn token_of(args: &RenderArgs) -> anyhow::Result<Option<String>> {
-    Ok(match (&args.token, &args.token_file) {
-        (Some(t), _) => Some(t.clone()),
-        (None, Some(f)) => {
-            let s = std::fs::read_to_string(f).with_context(|| format!("cannot read --token-file {}", f.display()))?;
-            Some(s.lines().next().unwrap_or("").trim().to_string())
-        }
-        (None, None) => std::env::var(TOKEN_ENV).ok().filter(|t| !t.is_empty()),
-    }
-    .filter(|t| !t.is_empty()))
-}
-
 /// Figures the distributed render adds to the report.
 #[derive(serde::Serialize)]
 pub struct DistributedReport {
@@ -154,13 +139,12 @@ pub fn run_distributed(args: &RenderArgs) -> anyhow::Result<DistributedReport> {
     let job = job_from_args(args)?;
     // the scene is loaded (and refused if malformed) before anything is served
     let loaded = load_scene(args, &job)?;
-    drop(loaded.world);
     let package = crate::scene_package::package(&args.scene, loaded.bytes).map_err(anyhow::Error::msg)?;
     let scene_digest = digest(&package);
     let addr: SocketAddr = args.listen.parse().with_context(|| {
         format!("--listen {:?} is not HOST:PORT with a numeric IP (e.g. 127.0.0.1:0 or 0.0.0.0:7000)", args.listen)
     })?;
-    let token = token_of(args)?;
+    let token = resolve_token(args.token.as_deref(), args.token_file.as_deref()).map_err(anyhow::Error::msg)?;
     if !addr.ip().is_loopback() && token.is_none() && !args.insecure {
         bail!(
             "--listen {addr} admits other machines, so workers must authenticate: give --token, --token-file or ${TOKEN_ENV} \
@@ -172,9 +156,11 @@ pub fn run_distributed(args: &RenderArgs) -> anyhow::Result<DistributedReport> {
     }
     let out = output_path(args);
     let jpath = journal_path(&out);
-    let (journal, entries) = Journal::open(&jpath, &journal_header(&job, args, &scene_digest), args.fresh)?;
+    let header = journal_header(&job, args, &scene_digest);
+    let (journal, entries) = Journal::open(&jpath, &header, args.fresh)?;
     let journaled = index(entries);
-    let job_id = digest(format!("{:?}{scene_digest}", journal_header(&job, args, &scene_digest)).as_bytes());
+    // the header already holds the scene digest and every setting
+    let job_id = digest(format!("{header:?}").as_bytes());
     let spec = job_to_wire(&job, &job_id, args.camera.as_deref());
     let progress = Progress::new(args.quiet);
     let table = LeaseTable::new(Duration::from_secs_f64(args.lease_timeout));
@@ -310,8 +296,7 @@ pub fn run_distributed(args: &RenderArgs) -> anyhow::Result<DistributedReport> {
         workers,
     };
     if let Some(p) = &args.report {
-        std::fs::write(p, serde_json::to_string_pretty(&dreport)? + "\n")
-            .with_context(|| format!("cannot write report {}", p.display()))?;
+        write_report(p, &dreport)?;
     }
     Ok(dreport)
 }

@@ -271,24 +271,6 @@ impl LeaseTable {
         }
     }
 
-    /// Forgets every lease `worker` holds (it left), re-queueing its items.
-    pub fn worker_gone(&mut self, worker: WorkerId) {
-        let mut requeue = Vec::new();
-        for &i in &self.leased {
-            if let ItemState::Leased(holders) = &mut self.state[i] {
-                holders.retain(|h| h.worker != worker);
-                if holders.is_empty() {
-                    requeue.push(i);
-                }
-            }
-        }
-        for i in requeue {
-            self.leased.remove(&i);
-            self.state[i] = ItemState::Queued;
-            self.queue.push_front(i);
-        }
-    }
-
     /// A result for `attempt`. `decode` validates it against the item it
     /// was leased for; it runs only when the result could be accepted.
     pub fn submit(

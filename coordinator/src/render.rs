@@ -70,9 +70,10 @@ pub fn output_path(args: &RenderArgs) -> PathBuf {
     })
 }
 
-/// The loaded scene and what identifies it.
+/// The loaded (validated) scene, its file's bytes and their digest. The
+/// BVH is built only by whoever renders: `World::new(loaded.scene)`.
 pub struct LoadedScene {
-    pub world: World,
+    pub scene: worker::Scene,
     pub digest: String,
     pub bytes: Vec<u8>,
 }
@@ -93,7 +94,7 @@ pub fn load_scene(args: &RenderArgs, job: &JobSettings) -> anyhow::Result<Loaded
             );
         }
     }
-    Ok(LoadedScene { world: World::new(scene), digest, bytes })
+    Ok(LoadedScene { scene, digest, bytes })
 }
 
 /// Header attributes of the EXR (DESIGN §7).
@@ -228,7 +229,14 @@ pub fn summary_line(r: &Report) -> String {
     )
 }
 
-/// Writes the EXR and whatever else was asked for; returns the report.
+/// Writes a report as pretty JSON.
+pub fn write_report(path: &Path, report: &impl serde::Serialize) -> anyhow::Result<()> {
+    let json = serde_json::to_string_pretty(report)?;
+    std::fs::write(path, json + "\n").with_context(|| format!("cannot write report {}", path.display()))
+}
+
+/// Writes the EXR and the pictures that were asked for; returns the report
+/// (the caller writes it with `--report`, with whatever it adds).
 pub fn write_outputs(
     args: &RenderArgs,
     job: &JobSettings,
@@ -245,12 +253,7 @@ pub fn write_outputs(
         let (lo, hi) = heat_scale(job, &outcome.image);
         write_heatmap(h, &outcome.image, lo, hi).map_err(anyhow::Error::msg)?;
     }
-    let rep = report(job, args, &out, digest, outcome);
-    if let Some(p) = &args.report {
-        let json = serde_json::to_string_pretty(&rep)?;
-        std::fs::write(p, json + "\n").with_context(|| format!("cannot write report {}", p.display()))?;
-    }
-    Ok(rep)
+    Ok(report(job, args, &out, digest, outcome))
 }
 
 /// The heat map's fixed scale: ns … 4^L·ns for the trees (so maps of
@@ -271,8 +274,12 @@ pub fn heat_scale(job: &JobSettings, image: &crate::assemble::Image) -> (u32, u3
 pub fn run_local(args: &RenderArgs) -> anyhow::Result<Report> {
     let job = job_from_args(args)?;
     let loaded = load_scene(args, &job)?;
-    let renderer = Arc::new(Renderer::new(Arc::new(loaded.world), job.clone()));
+    let renderer = Arc::new(Renderer::new(Arc::new(World::new(loaded.scene)), job.clone()));
     let mut exec = LocalExecutor::new(renderer, args.threads, Progress::new(args.quiet))?;
     let outcome = render_job(&job, &tiles(job.width, job.height, args.tile_size), &mut exec)?;
-    write_outputs(args, &job, &loaded.digest, &outcome)
+    let report = write_outputs(args, &job, &loaded.digest, &outcome)?;
+    if let Some(p) = &args.report {
+        write_report(p, &report)?;
+    }
+    Ok(report)
 }

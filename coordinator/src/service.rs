@@ -254,9 +254,10 @@ impl Render for RenderService {
             item.map(|item| output_from_wire(r.result.as_ref(), &item, &st.job, &st.pilot_pixels).map_err(|e| e.0));
         let (outcome, complete) = {
             let mut table = st.table.lock().map_err(internal)?;
-            let outcome = table.submit(r.worker_id, r.attempt, r.tile, |item| match decoded {
-                Some(d) => d,
-                None => output_from_wire(r.result.as_ref(), item, &st.job, &st.pilot_pixels).map_err(|e| e.0),
+            // `submit` decodes only attempts of the current phase, and those
+            // have an item, so `decoded` is there whenever it is asked for
+            let outcome = table.submit(r.worker_id, r.attempt, r.tile, |_| {
+                decoded.unwrap_or_else(|| Err(format!("attempt {} is not of the current phase", r.attempt)))
             });
             (outcome, table.is_complete())
         };

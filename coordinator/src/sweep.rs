@@ -172,7 +172,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
         .collect::<Result<_, _>>()?;
     let configs = configurations(&samplers, a.variants);
     let first = job_from_args(&base_args(a, "uniform", 1))?;
-    let world = Arc::new(load_scene(&base_args(a, "uniform", 1), &first)?.world);
+    let world = Arc::new(worker::World::new(load_scene(&base_args(a, "uniform", 1), &first)?.scene));
     let total = (configs.len() * budgets.len()) as u64;
     let bar = Progress::new(a.quiet);
     bar.start_phase("sweep", total);

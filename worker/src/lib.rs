@@ -22,7 +22,7 @@
 //! - [`variance`]: the variance-driven per-pixel baseline sampler.
 //! - [`testing`]: small glTF scenes built in code, for tests and benchmarks.
 //! - [`work`]: the work items a worker executes (pilot, pass) and the
-//!   [`Renderer`] that keeps tile trees between them.
+//!   [`Renderer`] that keeps each tile's cache between them.
 
 pub mod allocate;
 pub mod bvh;
@@ -47,7 +47,7 @@ pub mod work;
 pub use integrator::{PathSample, PathStats, World};
 pub use job::{Budget, JobSettings, Rect, SamplerKind};
 pub use scene::{Scene, SceneError};
-pub use tile::{render_tile, TileResult, TileTrees};
+pub use tile::{render_tile, TileCache, TileResult};
 pub use work::{PilotPixel, PilotResult, Renderer, Work, WorkItem, WorkOutput};
 
 /// The version recorded in outputs and checked between coordinator and workers.

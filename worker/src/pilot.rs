@@ -30,6 +30,24 @@ pub fn pilot_pixels(width: u32, height: u32) -> Vec<(u32, u32)> {
     ys.iter().flat_map(|&y| xs.iter().map(move |&x| (x, y))).collect()
 }
 
+/// The pilot pixels inside `rect`, row-major: every pixel for entropy-pilot
+/// (its pilot covers the image), else the sparse subset `pilot` that falls
+/// inside. Workers render these; the coordinator expects exactly these.
+pub fn tile_pilot_pixels(
+    job: &crate::job::JobSettings,
+    pilot: &[(u32, u32)],
+    rect: crate::job::Rect,
+) -> Vec<(u32, u32)> {
+    if job.sampler == crate::job::SamplerKind::EntropyPilot {
+        return (rect.y0..rect.y0 + rect.height)
+            .flat_map(|y| (rect.x0..rect.x0 + rect.width).map(move |x| (x, y)))
+            .collect();
+    }
+    let inside =
+        |&(x, y): &(u32, u32)| x >= rect.x0 && y >= rect.y0 && x < rect.x0 + rect.width && y < rect.y0 + rect.height;
+    pilot.iter().copied().filter(inside).collect()
+}
+
 /// m and m_g from the pilot's pixel values, summed in pilot order.
 pub fn image_means(values: &[PixelValue]) -> ImageMeans {
     let n = values.len().max(1) as f64;

@@ -44,8 +44,31 @@ fn pixel_scramble(job: &JobSettings, x: u32, y: u32) -> u64 {
     crate::rng::hash_words(&[job.seed, ((x as u64) << 32) | y as u64, 0x5c7a_3b1e])
 }
 
-/// Sum of the radiance of paths `from..to` of pixel (x, y)'s progressive
-/// sequence (scrambled Sobol positions, keys (seed, pixel, 0, index)).
+/// Traces paths `from..to` of pixel (x, y)'s progressive sequence
+/// (scrambled Sobol positions, keys (seed, pixel, 0, index)), in order.
+fn for_each_progressive(
+    world: &World,
+    job: &JobSettings,
+    (x, y): (u32, u32),
+    (from, to): (u32, u32),
+    stats: &mut PathStats,
+    mut f: impl FnMut([f32; 3]),
+) {
+    let scramble = pixel_scramble(job, x, y);
+    for s in from..to {
+        let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: s };
+        let (fx, fy) = crate::sequence::sample_2d(s, scramble);
+        f(trace_key(world, job, &key, fx as f64, fy as f64, stats).radiance);
+    }
+}
+
+fn add(sum: &mut [f64; 3], c: [f32; 3]) {
+    for (acc, v) in sum.iter_mut().zip(c) {
+        *acc += v as f64;
+    }
+}
+
+/// Sum of the radiance of paths `from..to` of pixel (x, y)'s sequence.
 pub fn progressive_sum(
     world: &World,
     job: &JobSettings,
@@ -55,16 +78,8 @@ pub fn progressive_sum(
     to: u32,
     stats: &mut PathStats,
 ) -> [f64; 3] {
-    let scramble = pixel_scramble(job, x, y);
     let mut sum = [0.0f64; 3];
-    for s in from..to {
-        let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: s };
-        let (fx, fy) = crate::sequence::sample_2d(s, scramble);
-        let p = trace_key(world, job, &key, fx as f64, fy as f64, stats);
-        for (acc, c) in sum.iter_mut().zip(p.radiance) {
-            *acc += c as f64;
-        }
-    }
+    for_each_progressive(world, job, (x, y), (from, to), stats, |c| add(&mut sum, c));
     sum
 }
 
@@ -77,18 +92,10 @@ pub fn uniform_pixel(world: &World, job: &JobSettings, spp: u32, x: u32, y: u32,
 /// entropy-pilot's pilot of one pixel: the sum of its first K paths and
 /// its raw noise score.
 pub fn pilot_pixel(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], f64) {
-    let scramble = pixel_scramble(job, x, y);
     let mut values = Vec::with_capacity(PILOT_SAMPLES as usize);
+    for_each_progressive(world, job, (x, y), (0, PILOT_SAMPLES), stats, |c| values.push(c));
     let mut sum = [0.0f64; 3];
-    for s in 0..PILOT_SAMPLES {
-        let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: s };
-        let (fx, fy) = crate::sequence::sample_2d(s, scramble);
-        let p = trace_key(world, job, &key, fx as f64, fy as f64, stats);
-        for (acc, c) in sum.iter_mut().zip(p.radiance) {
-            *acc += c as f64;
-        }
-        values.push(p.radiance);
-    }
+    values.iter().for_each(|&c| add(&mut sum, c));
     (sum, noise_score(&values, job.score))
 }
 
@@ -128,10 +135,11 @@ pub fn variance_pixel(
     cache.get_or_insert_with(VariancePixel::default).evaluate(&job.variance, tau, &mut trace)
 }
 
-/// Per-pixel state of one tile (trees, or variance rounds), kept between
+/// Per-pixel state of one tile (trees, variance rounds or entropy-pilot
+/// pilots), kept between
 /// rounds of the threshold search so that lowering it only traces new paths.
 #[derive(Clone, Debug, Default)]
-pub struct TileTrees {
+pub struct TileCache {
     pub trees: Vec<Option<PixelTree>>,
     pub variance: Vec<Option<VariancePixel>>,
     /// entropy-pilot: each pixel's pilot sum and raw score.
@@ -140,7 +148,7 @@ pub struct TileTrees {
     pub ep_traced: u64,
 }
 
-impl TileTrees {
+impl TileCache {
     pub fn traced(&self) -> u64 {
         self.trees.iter().flatten().map(|t| t.traced()).sum::<u64>()
             + self.variance.iter().flatten().map(|v| v.traced()).sum::<u64>()
@@ -166,7 +174,7 @@ pub fn render_tile(
     job: &JobSettings,
     rect: Rect,
     rule: Option<SplitRule>,
-    cache: &mut TileTrees,
+    cache: &mut TileCache,
 ) -> TileResult {
     let n = rect.pixels();
     let mut radiance = Vec::with_capacity(n);
@@ -237,7 +245,7 @@ fn raw_score(
     world: &World,
     job: &JobSettings,
     rect: Rect,
-    cache: &mut TileTrees,
+    cache: &mut TileCache,
     x: u32,
     y: u32,
     halo: &mut std::collections::HashMap<(u32, u32), f64>,
@@ -270,7 +278,7 @@ fn entropy_pilot_pixel(
     world: &World,
     job: &JobSettings,
     rect: Rect,
-    cache: &mut TileTrees,
+    cache: &mut TileCache,
     px: u32,
     py: u32,
     spp: u32,

@@ -229,20 +229,7 @@ pub fn output_from_wire(
             Ok(WorkOutput::Tile(TileResult { rect, radiance, samples: t.samples.clone(), traced, stats }))
         }
         (Some(pb::submit_request::Result::PilotResult(p)), Work::Pilot) => {
-            let expected: Vec<(u32, u32)> = if job.sampler == SamplerKind::EntropyPilot {
-                // every pixel of the tile, row-major
-                (rect.y0..rect.y0 + rect.height)
-                    .flat_map(|y| (rect.x0..rect.x0 + rect.width).map(move |x| (x, y)))
-                    .collect()
-            } else {
-                pilot_pixels
-                    .iter()
-                    .copied()
-                    .filter(|&(x, y)| {
-                        x >= rect.x0 && y >= rect.y0 && x < rect.x0 + rect.width && y < rect.y0 + rect.height
-                    })
-                    .collect()
-            };
+            let expected = crate::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
             let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
             if got != expected {
                 return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));

@@ -10,11 +10,13 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
+use crate::allocate::PILOT_SAMPLES;
 use crate::integrator::{PathStats, World};
+use crate::job::SamplerKind;
 use crate::job::{JobSettings, Rect};
-use crate::pilot::pilot_pixels;
+use crate::pilot::{pilot_pixels, tile_pilot_pixels};
 use crate::refine::{ImageMeans, NodeSummary, SplitRule};
-use crate::tile::{pilot_pixel, render_tile, tree_pixel, variance_pixel, TileResult, TileTrees};
+use crate::tile::{pilot_pixel, render_tile, tree_pixel, variance_pixel, TileCache, TileResult};
 
 /// What to do with a tile.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -69,7 +71,7 @@ pub struct Renderer {
     pub world: Arc<World>,
     pub job: JobSettings,
     pilot: Vec<(u32, u32)>,
-    caches: Mutex<HashMap<u32, TileTrees>>,
+    caches: Mutex<HashMap<u32, TileCache>>,
 }
 
 impl Renderer {
@@ -83,11 +85,11 @@ impl Renderer {
         &self.pilot
     }
 
-    fn take_cache(&self, tile: u32) -> TileTrees {
+    fn take_cache(&self, tile: u32) -> TileCache {
         self.caches.lock().map(|mut c| c.remove(&tile).unwrap_or_default()).unwrap_or_default()
     }
 
-    fn put_cache(&self, tile: u32, trees: TileTrees) {
+    fn put_cache(&self, tile: u32, trees: TileCache) {
         if let Ok(mut c) = self.caches.lock() {
             c.insert(tile, trees);
         }
@@ -104,7 +106,7 @@ impl Renderer {
         let rect = item.rect;
         match item.work {
             Work::Uniform => {
-                WorkOutput::Tile(render_tile(&self.world, &self.job, rect, None, &mut TileTrees::default()))
+                WorkOutput::Tile(render_tile(&self.world, &self.job, rect, None, &mut TileCache::default()))
             }
             Work::Pass { delta, means } => {
                 let mut cache = self.take_cache(item.tile);
@@ -119,54 +121,37 @@ impl Renderer {
                 let before = cache.traced();
                 let mut stats = PathStats::default();
                 let mut pixels = Vec::new();
-                if self.job.sampler == crate::job::SamplerKind::EntropyPilot {
-                    for y in rect.y0..rect.y0 + rect.height {
-                        for x in rect.x0..rect.x0 + rect.width {
-                            let i = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
-                            let (sum, score) = pilot_pixel(&self.world, &self.job, x, y, &mut stats);
-                            cache.pilot[i] = Some((sum, score));
-                            cache.ep_traced += crate::allocate::PILOT_SAMPLES as u64;
-                            let k = crate::allocate::PILOT_SAMPLES as f64;
-                            let colour = sum.map(|c| c / k);
-                            pixels.push(PilotPixel {
-                                x,
-                                y,
-                                colour,
-                                g: 0.0,
-                                count: 16,
-                                nodes: Vec::new(),
-                                steps: Vec::new(),
-                                score,
-                            });
-                        }
-                    }
-                }
-                for &(x, y) in self.pilot.iter().filter(|_| self.job.sampler != crate::job::SamplerKind::EntropyPilot) {
-                    if x < rect.x0 || y < rect.y0 || x >= rect.x0 + rect.width || y >= rect.y0 + rect.height {
-                        continue;
-                    }
+                for (x, y) in tile_pilot_pixels(&self.job, &self.pilot, rect) {
                     let local = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
+                    let none = PilotPixel {
+                        x,
+                        y,
+                        colour: [0.0; 3],
+                        g: 0.0,
+                        count: 0,
+                        nodes: Vec::new(),
+                        steps: Vec::new(),
+                        score: 0.0,
+                    };
                     let px = match self.job.sampler {
-                        crate::job::SamplerKind::Variance => {
+                        SamplerKind::EntropyPilot => {
+                            let (sum, score) = pilot_pixel(&self.world, &self.job, x, y, &mut stats);
+                            cache.pilot[local] = Some((sum, score));
+                            cache.ep_traced += PILOT_SAMPLES as u64;
+                            let colour = sum.map(|c| c / PILOT_SAMPLES as f64);
+                            PilotPixel { colour, count: PILOT_SAMPLES, score, ..none }
+                        }
+                        SamplerKind::Variance => {
                             let slot = &mut cache.variance[local];
                             let (colour, count) = variance_pixel(&self.world, &self.job, slot, x, y, None, &mut stats);
                             let steps = slot.as_ref().map(|v| v.steps()).unwrap_or_default();
-                            PilotPixel { x, y, colour, g: 0.0, count, nodes: Vec::new(), steps, score: 0.0 }
+                            PilotPixel { colour, count, steps, ..none }
                         }
                         _ => {
                             let slot = &mut cache.trees[local];
                             let v = tree_pixel(&self.world, &self.job, slot, x, y, SplitRule::Full, &mut stats);
                             let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
-                            PilotPixel {
-                                x,
-                                y,
-                                colour: v.colour,
-                                g: v.g,
-                                count: v.count,
-                                nodes,
-                                steps: Vec::new(),
-                                score: 0.0,
-                            }
+                            PilotPixel { colour: v.colour, g: v.g, count: v.count, nodes, ..none }
                         }
                     };
                     pixels.push(px);

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use worker::scene::{load_bytes, CameraChoice, SceneError};
 use worker::testing::{GltfBuilder, TestMaterial};
-use worker::{render_tile, Budget, JobSettings, Rect, SamplerKind, TileTrees, World};
+use worker::{render_tile, Budget, JobSettings, Rect, SamplerKind, TileCache, World};
 
 /// Quaternion for a camera looking down −Z (glTF's default).
 const LOOK_DOWN_MINUS_Z: [f32; 4] = [0.0, 0.0, 0.0, 1.0];
@@ -24,7 +24,7 @@ fn render(world: &World, job: &JobSettings) -> worker::TileResult {
         job,
         Rect { x0: 0, y0: 0, width: job.width, height: job.height },
         None,
-        &mut TileTrees::default(),
+        &mut TileCache::default(),
     )
 }
 
@@ -140,7 +140,7 @@ fn camera_inside_geometry_and_degenerate_triangles_are_sound() {
             means: worker::refine::ImageMeans { luminance: 1.0, g: 1.0 },
         };
         let r =
-            render_tile(&w, &job, Rect { x0: 0, y0: 0, width: 6, height: 6 }, Some(rule), &mut TileTrees::default());
+            render_tile(&w, &job, Rect { x0: 0, y0: 0, width: 6, height: 6 }, Some(rule), &mut TileCache::default());
         assert!(r.radiance.iter().flatten().all(|c| c.is_finite() && *c >= 0.0));
     }
 }

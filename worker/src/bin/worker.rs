@@ -6,10 +6,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use worker::session::{run, SessionConfig};
-
-/// Environment variable holding the shared token, if not given by flag or file.
-const TOKEN_ENV: &str = "ENTROPY_TREE_TOKEN";
+use worker::session::{resolve_token, run, SessionConfig};
 
 #[derive(Parser, Debug)]
 #[command(name = "worker", version, about = "Render tiles for an entropy-tree coordinator")]
@@ -56,15 +53,7 @@ fn main() -> ExitCode {
 }
 
 fn start(cli: Cli) -> anyhow::Result<()> {
-    let token = match (&cli.token, &cli.token_file) {
-        (Some(t), _) => Some(t.clone()),
-        (None, Some(f)) => {
-            let s = std::fs::read_to_string(f)
-                .map_err(|e| anyhow::anyhow!("cannot read --token-file {}: {e}", f.display()))?;
-            Some(s.lines().next().unwrap_or("").trim().to_string())
-        }
-        (None, None) => std::env::var(TOKEN_ENV).ok().filter(|t| !t.is_empty()),
-    };
+    let token = resolve_token(cli.token.as_deref(), cli.token_file.as_deref()).map_err(anyhow::Error::msg)?;
     let cache_dir = cli.cache_dir.or_else(|| {
         std::env::var_os("XDG_CACHE_HOME")
             .map(PathBuf::from)
