@@ -36,6 +36,19 @@ impl Image {
         self.samples.iter().map(|&s| s as u64).sum()
     }
 
+    /// SHA-256 over the RGB bits and the counts, in image order: two
+    /// renders are bit-identical exactly when their digests are equal.
+    pub fn digest(&self) -> String {
+        let mut bytes = Vec::with_capacity(self.rgb.len() * 16);
+        for (c, n) in self.rgb.iter().zip(&self.samples) {
+            for v in c {
+                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+            bytes.extend_from_slice(&n.to_le_bytes());
+        }
+        worker::session::digest(&bytes)
+    }
+
     pub fn mean_spp(&self) -> f64 {
         self.total_samples() as f64 / self.samples.len().max(1) as f64
     }

@@ -154,6 +154,8 @@ pub struct Report {
     pub threshold: Option<f64>,
     pub delta: Option<f64>,
     pub average_spp: f64,
+    /// SHA-256 of the image's RGB bits and sample counts.
+    pub image_digest: String,
     pub total_samples: u64,
     pub traced_paths: u64,
     pub pilot_paths: u64,
@@ -189,6 +191,7 @@ pub fn report(job: &JobSettings, args: &RenderArgs, out: &Path, digest: &str, o:
         },
         delta: o.delta,
         average_spp: o.image.mean_spp(),
+        image_digest: o.image.digest(),
         total_samples: o.image.total_samples(),
         traced_paths: o.traced,
         pilot_paths: o.pilot_traced,
