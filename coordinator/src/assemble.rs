@@ -46,7 +46,7 @@ impl Image {
             }
             bytes.extend_from_slice(&n.to_le_bytes());
         }
-        worker::session::digest(&bytes)
+        worker::digest::digest(&bytes)
     }
 
     pub fn mean_spp(&self) -> f64 {

@@ -3,7 +3,7 @@
 //! next δ rescales the pilot curve to the image (bracketed, so it converges).
 //! Lowering δ extends the cached trees without discarding a sample.
 
-use worker::pilot::DeltaCurve;
+use worker::sampler::pilot::DeltaCurve;
 
 /// Accept a pass whose average is within this fraction of the target
 /// (half the promised ±5 %).

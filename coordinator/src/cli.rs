@@ -1,9 +1,20 @@
-//! Command-line definitions (clap derive). Parsing only; `render` and
-//! `compare` do the work.
+//! Command-line definitions (clap derive) and their one conversion into a
+//! [`RenderConfig`]: every default lives here (clap) or in `Default` impls,
+//! so `render` and `sweep` cannot drift apart.
 
+use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
+use anyhow::{bail, Context};
 use clap::{Args, Parser, Subcommand};
+use worker::refine::TreeParams;
+use worker::{Budget, JobSettings, SamplerKind};
+
+use crate::config::{Outputs, RenderConfig, ServeConfig, TlsFiles};
+
+/// Default average spp when neither --spp nor --threshold is given.
+pub const DEFAULT_SPP: u32 = 64;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -208,4 +219,107 @@ pub fn parse_rgb(s: &str) -> Result<[f32; 3], String> {
         *o = v;
     }
     Ok(out)
+}
+
+impl RenderArgs {
+    /// Validated settings, or an error naming the flag to fix.
+    pub fn config(&self) -> anyhow::Result<RenderConfig> {
+        let job = self.job()?;
+        if self.tile_size == 0 {
+            bail!("--tile-size must be at least 1 pixel");
+        }
+        let serve = if self.direct { self.serve_default()? } else { self.serve()? };
+        Ok(RenderConfig {
+            job,
+            scene: self.scene.clone(),
+            camera: self.camera.clone(),
+            output: self.output.clone().unwrap_or_else(|| {
+                let stem = self.scene.file_stem().map(|s| s.to_string_lossy().to_string());
+                PathBuf::from(format!("{}.exr", stem.unwrap_or_else(|| "render".into())))
+            }),
+            tile_size: self.tile_size,
+            threads: self.threads,
+            outputs: Outputs { png: self.png, heatmap: self.heatmap.clone(), report: self.report.clone() },
+            quiet: self.quiet,
+            direct: self.direct,
+            serve,
+        })
+    }
+
+    fn job(&self) -> anyhow::Result<JobSettings> {
+        let sampler = SamplerKind::parse(&self.sampler).map_err(anyhow::Error::msg)?;
+        let budget = match (self.spp, self.threshold) {
+            (Some(_), Some(_)) => bail!("--spp and --threshold are mutually exclusive"),
+            (_, Some(d)) => Budget::Threshold(d),
+            (Some(n), None) => Budget::Spp(n),
+            (None, None) => Budget::Spp(DEFAULT_SPP),
+        };
+        let criterion = match sampler {
+            SamplerKind::Tree(c) => c,
+            _ => worker::refine::Criterion::Entropy,
+        };
+        if self.unbiased && !matches!(sampler, SamplerKind::Tree(_)) {
+            bail!("--unbiased applies to the tree samplers (entropy, binary-entropy, classic), not {}", sampler.name());
+        }
+        let job = JobSettings {
+            width: self.width,
+            height: self.height,
+            seed: self.seed,
+            max_depth: self.max_depth,
+            background: parse_rgb(&self.background).map_err(anyhow::Error::msg)?,
+            sampler,
+            budget,
+            tree: TreeParams {
+                node_samples: self.node_samples,
+                max_level: self.max_level,
+                alpha: self.alpha,
+                criterion,
+                unbiased: self.unbiased,
+            },
+            variance: worker::sampler::variance::VarianceParams { min_spp: self.min_spp, max_spp: self.max_spp },
+            score: worker::sampler::adaptive::ScoreKind::parse(&self.score).map_err(anyhow::Error::msg)?,
+        };
+        job.validate().map_err(anyhow::Error::msg)?;
+        Ok(job)
+    }
+
+    fn serve_default(&self) -> anyhow::Result<ServeConfig> {
+        Ok(ServeConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            local_workers: 0,
+            token: None,
+            tls: None,
+            lease_timeout: Duration::from_secs(30),
+            fresh: self.fresh,
+        })
+    }
+
+    fn serve(&self) -> anyhow::Result<ServeConfig> {
+        use worker::net::token::{resolve_token, TOKEN_ENV};
+        let listen: SocketAddr = self.listen.parse().with_context(|| {
+            format!("--listen {:?} is not HOST:PORT with a numeric IP (e.g. 127.0.0.1:0 or 0.0.0.0:7000)", self.listen)
+        })?;
+        let token = resolve_token(self.token.as_deref(), self.token_file.as_deref()).map_err(anyhow::Error::msg)?;
+        if !listen.ip().is_loopback() && token.is_none() && !self.insecure {
+            bail!(
+                "--listen {listen} admits other machines, so workers must authenticate: give --token, --token-file or ${TOKEN_ENV} \
+                 (or --insecure to run without one on a trusted network)"
+            );
+        }
+        if !(self.lease_timeout.is_finite() && self.lease_timeout >= 0.05) {
+            bail!("--lease-timeout {} must be at least 0.05 seconds", self.lease_timeout);
+        }
+        let tls = match (&self.tls_cert, &self.tls_key) {
+            (Some(cert), Some(key)) => Some(TlsFiles { cert: cert.clone(), key: key.clone() }),
+            _ => None,
+        };
+        Ok(ServeConfig {
+            listen,
+            local_workers: self.local_workers,
+            token,
+            tls,
+            lease_timeout: Duration::from_secs_f64(self.lease_timeout),
+            fresh: self.fresh,
+        })
+    }
 }

@@ -8,28 +8,27 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context};
-use proto::render_server::RenderServer;
-use proto::MAX_MESSAGE_BYTES;
-use tonic::service::interceptor::InterceptedService;
-use tonic::transport::{Identity, Server, ServerTlsConfig};
-use worker::session::{digest, resolve_token, SessionConfig, TOKEN_ENV};
-use worker::wire::{job_to_wire, lease_from_wire, lease_to_wire, output_from_wire};
-use worker::{Budget, JobSettings, WorkItem, WorkOutput};
+use anyhow::Context;
+use tokio::runtime::Runtime;
+use worker::digest::digest;
+use worker::net::session::SessionConfig;
+use worker::net::wire::{job_to_wire, lease_from_wire, lease_to_wire, output_from_wire};
+use worker::{Budget, WorkItem, WorkOutput};
 
-use crate::cli::RenderArgs;
-use crate::engine::{render_job, EngineError, Executor};
+use crate::config::RenderConfig;
+use crate::engine::{render_job, EngineError, Executor, RenderOutcome};
 use crate::journal::{index, journal_path, Entry, Journal};
 use crate::lease::{LeaseCounters, LeaseTable};
 use crate::progress::Progress;
-use crate::render::{job_from_args, load_scene, output_path, write_outputs, write_report, Report};
-use crate::service::{JobState, JobStatus, RenderService, TokenCheck, WorkerRecord};
+use crate::render::{load_scene, write_outputs};
+use crate::report::{write_report, Report};
+use crate::service::{JobState, JobStatus, WorkerRecord};
 use crate::tiling::tiles;
 
 /// Runs phases on the lease table and waits for workers to finish them.
 pub struct GrpcExecutor {
     state: Arc<JobState>,
-    journaled: HashMap<(u32, u32), Entry>,
+    journaled: Journaled,
     pub from_journal: u64,
 }
 
@@ -91,7 +90,8 @@ impl Executor for GrpcExecutor {
 }
 
 /// Settings that make a journal belong to a job.
-fn journal_header(job: &JobSettings, args: &RenderArgs, digest: &str) -> BTreeMap<String, String> {
+fn journal_header(cfg: &RenderConfig, digest: &str) -> BTreeMap<String, String> {
+    let job = &cfg.job;
     let mut h = BTreeMap::new();
     let mut put = |k: &str, v: String| {
         h.insert(k.to_string(), v);
@@ -117,8 +117,8 @@ fn journal_header(job: &JobSettings, args: &RenderArgs, digest: &str) -> BTreeMa
     put("unbiased", job.tree.unbiased.to_string());
     put("score", job.score.name().to_string());
     put("variance-spp", format!("{}..{}", job.variance.min_spp, job.variance.max_spp));
-    put("tile-size", args.tile_size.to_string());
-    put("camera", args.camera.clone().unwrap_or_default());
+    put("tile-size", cfg.tile_size.to_string());
+    put("camera", cfg.camera.clone().unwrap_or_default());
     h
 }
 
@@ -135,154 +135,179 @@ pub struct DistributedReport {
     pub workers: Vec<WorkerRecord>,
 }
 
-pub fn run_distributed(args: &RenderArgs) -> anyhow::Result<DistributedReport> {
-    let job = job_from_args(args)?;
+/// The render was stopped by SIGINT/SIGTERM; the journal holds its tiles.
+#[derive(Debug, thiserror::Error)]
+#[error("interrupted: {tiles} accepted tiles are in the journal {journal}; run the same command again to resume")]
+pub struct Interrupted {
+    pub tiles: u64,
+    pub journal: String,
+}
+
+/// Journal entries of an earlier run by (phase, tile).
+type Journaled = HashMap<(u32, u32), Entry>;
+/// An in-process worker's task.
+type LocalWorker =
+    tokio::task::JoinHandle<Result<worker::net::session::SessionSummary, worker::net::session::SessionError>>;
+
+/// The job's shared state, with its journal opened (or resumed).
+fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
+    let job = &cfg.job;
     // the scene is loaded (and refused if malformed) before anything is served
-    let loaded = load_scene(args, &job)?;
-    let package = crate::scene_package::package(&args.scene, loaded.bytes).map_err(anyhow::Error::msg)?;
+    let loaded = load_scene(cfg)?;
+    let package = crate::scene_package::package(&cfg.scene, loaded.bytes).map_err(anyhow::Error::msg)?;
     let scene_digest = digest(&package);
-    let addr: SocketAddr = args.listen.parse().with_context(|| {
-        format!("--listen {:?} is not HOST:PORT with a numeric IP (e.g. 127.0.0.1:0 or 0.0.0.0:7000)", args.listen)
-    })?;
-    let token = resolve_token(args.token.as_deref(), args.token_file.as_deref()).map_err(anyhow::Error::msg)?;
-    if !addr.ip().is_loopback() && token.is_none() && !args.insecure {
-        bail!(
-            "--listen {addr} admits other machines, so workers must authenticate: give --token, --token-file or ${TOKEN_ENV} \
-             (or --insecure to run without one on a trusted network)"
-        );
-    }
-    if !(args.lease_timeout.is_finite() && args.lease_timeout >= 0.05) {
-        bail!("--lease-timeout {} must be at least 0.05 seconds", args.lease_timeout);
-    }
-    let out = output_path(args);
-    let jpath = journal_path(&out);
-    let header = journal_header(&job, args, &scene_digest);
-    let (journal, entries) = Journal::open(&jpath, &header, args.fresh)?;
-    let journaled = index(entries);
+    let header = journal_header(cfg, &scene_digest);
+    let (journal, entries) = Journal::open(&journal_path(&cfg.output), &header, cfg.serve.fresh)?;
     // the header already holds the scene digest and every setting
     let job_id = digest(format!("{header:?}").as_bytes());
-    let spec = job_to_wire(&job, &job_id, args.camera.as_deref());
-    let progress = Progress::new(args.quiet);
-    let table = LeaseTable::new(Duration::from_secs_f64(args.lease_timeout));
-    let state = Arc::new(JobState::new(
+    let spec = job_to_wire(job, &job_id, cfg.camera.as_deref());
+    let table = LeaseTable::new(cfg.serve.lease_timeout);
+    let state = JobState::new(
         job.clone(),
         spec,
         Arc::new(package),
-        scene_digest.clone(),
+        scene_digest,
         table,
         Some(journal),
-        progress,
-    ));
+        Progress::new(cfg.quiet),
+    );
+    Ok((Arc::new(state), index(entries)))
+}
 
+/// Starts the in-process workers; each talks to `url` like a remote one.
+fn start_local_workers(rt: &Runtime, cfg: &RenderConfig, url: &str, state: &Arc<JobState>) -> Vec<LocalWorker> {
+    let n = cfg.serve.local_workers;
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let per_worker = if cfg.threads > 0 { cfg.threads } else { (cores / n.max(1)).max(1) };
+    (0..n)
+        .map(|i| {
+            let session = SessionConfig {
+                coordinator: url.to_string(),
+                threads: per_worker,
+                token: cfg.serve.token.clone(),
+                name: format!("local-{i}"),
+                stay: false,
+                cache_dir: None,
+                tls_ca: None,
+                give_up_after: Duration::from_secs(10),
+            };
+            let st = state.clone();
+            rt.spawn(async move {
+                let r = worker::net::session::run(session, std::future::pending()).await;
+                if let Err(e) = &r {
+                    // our own worker failing is a bug or a setup problem: stop
+                    // the job rather than wait for work that will never come
+                    st.fail(format!("the in-process worker failed: {e}"));
+                }
+                r
+            })
+        })
+        .collect()
+}
+
+/// `render` over gRPC: serve the job, run the engine on the lease table,
+/// write the outputs once the image is complete.
+pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> {
+    let job = cfg.job.clone();
+    let (state, journaled) = job_state(cfg)?;
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let addr = cfg.serve.listen;
     let listener =
         rt.block_on(tokio::net::TcpListener::bind(addr)).with_context(|| format!("cannot listen on {addr}"))?;
     let bound = listener.local_addr()?;
-    let scheme = if args.tls_cert.is_some() { "https" } else { "http" };
-    eprintln!("listening on {scheme}://{bound}");
-
-    // the server: health + the render service behind the token check
+    eprintln!("listening on {}://{bound}", cfg.scheme());
+    let tls = cfg.serve.tls.as_ref().map(crate::server::tls_config).transpose()?;
     let (shutdown_tx, shutdown_rx) = tokio::sync::oneshot::channel::<()>();
-    let render = RenderServer::new(RenderService { state: state.clone() })
-        .max_decoding_message_size(MAX_MESSAGE_BYTES)
-        .max_encoding_message_size(MAX_MESSAGE_BYTES);
-    let render = InterceptedService::new(render, TokenCheck(token.clone().map(Arc::new)));
-    let mut builder = Server::builder();
-    if let (Some(c), Some(k)) = (&args.tls_cert, &args.tls_key) {
-        let cert = std::fs::read(c).with_context(|| format!("cannot read --tls-cert {}", c.display()))?;
-        let key = std::fs::read(k).with_context(|| format!("cannot read --tls-key {}", k.display()))?;
-        builder = builder
-            .tls_config(ServerTlsConfig::new().identity(Identity::from_pem(cert, key)))
-            .context("TLS setup failed")?;
-    }
-    let server = rt.spawn(async move {
-        let (reporter, health) = tonic_health::server::health_reporter();
-        reporter.set_serving::<RenderServer<RenderService>>().await;
-        builder
-            .add_service(health)
-            .add_service(render)
-            .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), async {
-                let _ = shutdown_rx.await;
-            })
-            .await
+    let server = rt.spawn(crate::server::run(listener, state.clone(), cfg.serve.token.clone(), tls, async {
+        let _ = shutdown_rx.await;
+    }));
+    let local = if bound.ip().is_unspecified() { SocketAddr::from(([127, 0, 0, 1], bound.port())) } else { bound };
+    let sessions = start_local_workers(&rt, cfg, &format!("{}://{local}", cfg.scheme()), &state);
+
+    // a signal flushes the journal and stops the engine, which returns
+    let interrupted = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (signal_state, flag) = (state.clone(), interrupted.clone());
+    rt.spawn(async move {
+        crate::server::signal().await;
+        flag.store(true, Ordering::SeqCst);
+        signal_state.fail("interrupted".into());
     });
-
-    // in-process workers, over the same API
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let per_worker = if args.threads > 0 { args.threads } else { (cores / args.local_workers.max(1)).max(1) };
-    let local_url = format!(
-        "{scheme}://{}",
-        if bound.ip().is_unspecified() { SocketAddr::from(([127, 0, 0, 1], bound.port())) } else { bound }
-    );
-    let mut sessions = Vec::new();
-    for i in 0..args.local_workers {
-        let cfg = SessionConfig {
-            coordinator: local_url.clone(),
-            threads: per_worker,
-            token: token.clone(),
-            name: format!("local-{i}"),
-            stay: false,
-            cache_dir: None,
-            tls_ca: None,
-            give_up_after: Duration::from_secs(10),
-        };
-        let st = state.clone();
-        sessions.push(rt.spawn(async move {
-            let r = worker::session::run(cfg, std::future::pending()).await;
-            if let Err(e) = &r {
-                // our own worker failing is a bug or a setup problem: stop
-                // the job rather than wait for work that will never come
-                st.fail(format!("the in-process worker failed: {e}"));
-            }
-            r
-        }));
-    }
-
-    // the engine on its own thread; this thread watches for signals
-    let tiles = tiles(job.width, job.height, args.tile_size);
+    let tiles = tiles(job.width, job.height, cfg.tile_size);
     let engine_state = state.clone();
-    let engine_job = job.clone();
     let engine = std::thread::spawn(move || {
         let mut exec = GrpcExecutor { state: engine_state, journaled, from_journal: 0 };
-        let r = render_job(&engine_job, &tiles, &mut exec);
+        let r = render_job(&job, &tiles, &mut exec);
         (r, exec.from_journal)
     });
-    let signal_state = state.clone();
-    rt.spawn(async move {
-        wait_for_signal().await;
-        if let Some(j) = &signal_state.journal {
-            if let Ok(mut j) = j.lock() {
-                let _ = j.sync();
-                eprintln!(
-                    "interrupted: {} accepted tiles are in the journal {}; run the same command again to resume",
-                    j.appended,
-                    j.path().display()
-                );
+    let (outcome, from_journal) = engine.join().map_err(|_| anyhow::anyhow!("the render engine panicked"))?;
+    let outcome = match outcome {
+        Ok(o) => o,
+        Err(e) => {
+            let stopped = stop_journal(&state);
+            rt.shutdown_timeout(Duration::from_secs(2));
+            if interrupted.load(Ordering::SeqCst) {
+                return Err(stopped.into());
+            }
+            return Err(e.into());
+        }
+    };
+    state.set_status(JobStatus::Done);
+    finish_serving(&rt, &state, sessions, shutdown_tx, server);
+    rt.shutdown_timeout(Duration::from_secs(2));
+    write_distributed(cfg, &state, &outcome, bound, from_journal)
+}
+
+/// Flushes the journal of a job that stops before its end.
+fn stop_journal(state: &JobState) -> Interrupted {
+    let mut stopped = Interrupted { tiles: 0, journal: String::new() };
+    if let Some(j) = &state.journal {
+        if let Ok(mut j) = j.lock() {
+            let _ = j.sync();
+            stopped = Interrupted { tiles: j.appended, journal: j.path().display().to_string() };
+        }
+    }
+    stopped
+}
+
+/// Lets workers hear that the job is done before the server goes away.
+fn finish_serving(
+    rt: &Runtime,
+    state: &JobState,
+    sessions: Vec<
+        tokio::task::JoinHandle<Result<worker::net::session::SessionSummary, worker::net::session::SessionError>>,
+    >,
+    shutdown: tokio::sync::oneshot::Sender<()>,
+    server: tokio::task::JoinHandle<anyhow::Result<()>>,
+) {
+    rt.block_on(async {
+        let grace = tokio::time::Instant::now() + Duration::from_millis(proto::MAX_HEARTBEAT_MS + 1000);
+        while !state.all_workers_told() && tokio::time::Instant::now() < grace {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        for s in sessions {
+            match tokio::time::timeout(Duration::from_secs(5), s).await {
+                Ok(Ok(Ok(_))) => {}
+                Ok(Ok(Err(e))) => tracing::warn!("in-process worker ended with: {e}"),
+                _ => tracing::warn!("in-process worker did not stop in time"),
             }
         }
-        std::process::exit(130);
-    });
-    let (outcome, from_journal) = engine.join().map_err(|_| anyhow::anyhow!("the render engine panicked"))?;
-    let outcome = outcome?;
-    state.set_status(JobStatus::Done);
-
-    // let workers hear that the job is done before the server goes away
-    let grace = Instant::now() + Duration::from_millis(proto::MAX_HEARTBEAT_MS + 1000);
-    while !state.all_workers_told() && Instant::now() < grace {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    for s in sessions {
-        match rt.block_on(async { tokio::time::timeout(Duration::from_secs(5), s).await }) {
-            Ok(Ok(Ok(_))) => {}
-            Ok(Ok(Err(e))) => tracing::warn!("in-process worker ended with: {e}"),
-            _ => tracing::warn!("in-process worker did not stop in time"),
+        let _ = shutdown.send(());
+        if let Ok(Ok(Err(e))) = tokio::time::timeout(Duration::from_secs(2), server).await {
+            tracing::warn!("{e:#}");
         }
-    }
-    let _ = shutdown_tx.send(());
-    let _ = rt.block_on(async { tokio::time::timeout(Duration::from_secs(2), server).await });
+    });
+}
 
-    let report = write_outputs(args, &job, &scene_digest, &outcome)?;
-    // the image is safely written: the journal has done its job
+/// Writes the outputs, then removes the journal (the image is durable).
+fn write_distributed(
+    cfg: &RenderConfig,
+    state: &JobState,
+    outcome: &RenderOutcome,
+    bound: SocketAddr,
+    from_journal: u64,
+) -> anyhow::Result<DistributedReport> {
+    let report = write_outputs(cfg, &state.digest, outcome)?;
+    let jpath = journal_path(&cfg.output);
     let _ = std::fs::remove_file(&jpath);
     let counters = state.table.lock().map(|t| t.counters.clone()).unwrap_or_default();
     let workers = state.workers.lock().map(|w| w.values().cloned().collect()).unwrap_or_default();
@@ -295,30 +320,8 @@ pub fn run_distributed(args: &RenderArgs) -> anyhow::Result<DistributedReport> {
         nondeterministic_duplicates: state.nondeterministic.load(Ordering::Relaxed),
         workers,
     };
-    if let Some(p) = &args.report {
+    if let Some(p) = &cfg.outputs.report {
         write_report(p, &dreport)?;
     }
     Ok(dreport)
-}
-
-async fn wait_for_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
 }

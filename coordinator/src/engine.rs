@@ -7,9 +7,10 @@
 
 use std::time::{Duration, Instant};
 
-use worker::allocate::{pooled_score, solve_lambda};
-use worker::pilot::{image_means, DeltaCurve};
 use worker::refine::{split_thresholds, ImageMeans, PixelValue};
+use worker::sampler::adaptive::{pooled_score, solve_lambda};
+use worker::sampler::pilot::{image_means, DeltaCurve};
+use worker::sampler::PassParams;
 use worker::{Budget, JobSettings, PathStats, Rect, SamplerKind, Work, WorkItem, WorkOutput};
 
 use crate::assemble::Image;
@@ -61,137 +62,170 @@ impl RenderOutcome {
     }
 }
 
-pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) -> Result<RenderOutcome, EngineError> {
-    let start = Instant::now();
-    let items = |work: Work| -> Vec<WorkItem> {
-        tiles.iter().enumerate().map(|(i, &rect)| WorkItem { tile: i as u32, rect, work }).collect()
-    };
-    let mut stats = PathStats::default();
-    let mut traced = 0u64;
-    let mut work_items = 0u64;
-    let mut image = Image::new(job.width, job.height);
-    let fold = |outputs: Vec<WorkOutput>,
-                image: &mut Image,
-                stats: &mut PathStats,
-                traced: &mut u64|
-     -> Result<u64, EngineError> {
+/// The work items of one phase: every tile, the same work.
+fn items(tiles: &[Rect], work: Work) -> Vec<WorkItem> {
+    tiles.iter().enumerate().map(|(i, &rect)| WorkItem { tile: i as u32, rect, work }).collect()
+}
+
+/// What the phases of a job have produced so far.
+struct Progress {
+    image: Image,
+    stats: PathStats,
+    traced: u64,
+    work_items: u64,
+}
+
+impl Progress {
+    /// Runs one phase of tile results and places them, in tile order.
+    fn pass(&mut self, exec: &mut dyn Executor, tiles: &[Rect], phase: &str, work: Work) -> Result<u64, EngineError> {
+        let out = exec.run(phase, items(tiles, work))?;
+        self.work_items += tiles.len() as u64;
         let mut t = 0;
-        for o in outputs {
+        for o in out {
             match o {
                 WorkOutput::Tile(r) => {
-                    image.place(&r);
-                    stats.add(&r.stats);
+                    self.image.place(&r);
+                    self.stats.add(&r.stats);
                     t += r.traced;
                 }
                 WorkOutput::Pilot(p) => return Err(EngineError::WrongOutput { tile: p.tile }),
             }
         }
-        *traced += t;
+        self.traced += t;
         Ok(t)
-    };
-
-    if !job.sampler.is_adaptive() {
-        let out = exec.run("render", items(Work::Uniform))?;
-        work_items += tiles.len() as u64;
-        fold(out, &mut image, &mut stats, &mut traced)?;
-        return Ok(RenderOutcome {
-            image,
-            delta: None,
-            means: None,
-            passes: Vec::new(),
-            traced,
-            pilot_traced: 0,
-            pilot_pixels: 0,
-            stats,
-            work_items,
-            elapsed: start.elapsed(),
-        });
     }
+}
 
-    // pilot: the fixed subset of pixels, refined fully
-    let pilot_out = exec.run("pilot", items(Work::Pilot))?;
-    work_items += tiles.len() as u64;
-    let mut pilot_pixels = Vec::new();
-    let mut pilot_traced = 0;
-    for o in pilot_out {
+/// The pilot phase's pixels (in image order) and their cost.
+struct Pilot {
+    pixels: Vec<worker::PilotPixel>,
+    values: Vec<PixelValue>,
+    means: ImageMeans,
+    traced: u64,
+}
+
+fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -> Result<Pilot, EngineError> {
+    let out = exec.run("pilot", items(tiles, Work::Pilot))?;
+    progress.work_items += tiles.len() as u64;
+    let mut pixels = Vec::new();
+    let mut traced = 0;
+    for o in out {
         let WorkOutput::Pilot(p) = o else {
             return Err(EngineError::WrongOutput { tile: u32::MAX });
         };
-        pilot_traced += p.traced;
-        stats.add(&p.stats);
-        pilot_pixels.extend(p.pixels);
+        traced += p.traced;
+        progress.stats.add(&p.stats);
+        pixels.extend(p.pixels);
     }
+    progress.traced += traced;
     // image order, not tile order: m and m_g are sums whose rounding must
     // not depend on how the image was cut
-    pilot_pixels.sort_by_key(|p| (p.y, p.x));
+    pixels.sort_by_key(|p| (p.y, p.x));
     let values: Vec<PixelValue> =
-        pilot_pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
-    traced += pilot_traced;
+        pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
     let means = image_means(&values);
-    let (delta, passes) = if let (SamplerKind::EntropyPilot, Budget::Spp(n)) = (job.sampler, job.budget) {
-        // λ over every pixel's pooled score, then one pass
-        let (w, h) = (job.width, job.height);
-        let mut raw = vec![0.0f64; (w * h) as usize];
-        for p in &pilot_pixels {
-            raw[(p.y * w + p.x) as usize] = p.score;
+    Ok(Pilot { pixels, values, means, traced })
+}
+
+/// entropy-pilot's plan: λ over every pixel's pooled score, for `spp`.
+fn plan_lambda(job: &JobSettings, pilot: &Pilot, spp: u32) -> f64 {
+    let (w, h) = (job.width, job.height);
+    let mut raw = vec![0.0f64; (w * h) as usize];
+    for p in &pilot.pixels {
+        raw[(p.y * w + p.x) as usize] = p.score;
+    }
+    let at = |x: u32, y: u32| raw[(y * w + x) as usize];
+    let scores: Vec<(f64, u32, u32)> =
+        (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| (pooled_score(&at, x, y, w, h), x, y)).collect();
+    solve_lambda(&scores, spp, job.seed)
+}
+
+/// The tree and variance samplers' exact spp(δ) (or spp(τ)) of the pilot.
+fn pilot_curve(job: &JobSettings, pilot: &Pilot) -> DeltaCurve {
+    match job.sampler {
+        SamplerKind::Variance => DeltaCurve::from_steps(
+            pilot.pixels.iter().flat_map(|p| p.steps.iter().copied()).collect(),
+            pilot.values.len() as u64,
+            job.variance.min_spp as f64,
+        ),
+        _ => {
+            let mut thresholds = Vec::new();
+            for p in &pilot.pixels {
+                split_thresholds(&p.nodes, &job.tree, &pilot.means, &mut thresholds);
+            }
+            DeltaCurve::new(thresholds, pilot.values.len() as u64, &job.tree_params())
         }
-        let at = |x: u32, y: u32| raw[(y * w + x) as usize];
-        let scores: Vec<(f64, u32, u32)> = (0..h)
-            .flat_map(|y| (0..w).map(move |x| (x, y)))
-            .map(|(x, y)| (pooled_score(&at, x, y, w, h), x, y))
-            .collect();
-        let lambda = solve_lambda(&scores, n, job.seed);
-        let out = exec.run("pass", items(Work::Pass { delta: lambda, means }))?;
-        work_items += tiles.len() as u64;
-        let t = fold(out, &mut image, &mut stats, &mut traced)?;
-        (lambda, vec![PassRecord { delta: lambda, spp: image.mean_spp(), traced: t }])
-    } else {
-        let curve = match job.sampler {
-            SamplerKind::Variance => DeltaCurve::from_steps(
-                pilot_pixels.iter().flat_map(|p| p.steps.iter().copied()).collect(),
-                values.len() as u64,
-                job.variance.min_spp as f64,
-            ),
-            _ => {
-                let mut thresholds = Vec::new();
-                for p in &pilot_pixels {
-                    split_thresholds(&p.nodes, &job.tree, &means, &mut thresholds);
-                }
-                DeltaCurve::new(thresholds, values.len() as u64, &job.tree_params())
-            }
-        };
-        let mut passes = Vec::new();
-        let (mut delta, mut search) = match job.budget {
-            Budget::Threshold(d) => (d, None),
-            Budget::Spp(n) => {
-                let s = DeltaSearch::new(curve, n as f64);
-                (s.first(), Some(s))
-            }
-        };
-        loop {
-            let out = exec.run("pass", items(Work::Pass { delta, means }))?;
-            work_items += tiles.len() as u64;
-            let t = fold(out, &mut image, &mut stats, &mut traced)?;
-            let spp = image.mean_spp();
-            passes.push(PassRecord { delta, spp, traced: t });
-            tracing::info!(pass = passes.len(), delta, spp, "pass done");
-            match search.as_mut().and_then(|s| s.next(delta, spp)) {
-                Some(next) => delta = next,
-                None => break,
-            }
+    }
+}
+
+/// Passes at δ (τ) until the budget search accepts the average.
+fn search_passes(
+    job: &JobSettings,
+    tiles: &[Rect],
+    exec: &mut dyn Executor,
+    pilot: &Pilot,
+    progress: &mut Progress,
+) -> Result<(f64, Vec<PassRecord>), EngineError> {
+    let mut passes = Vec::new();
+    let (mut value, mut search) = match job.budget {
+        Budget::Threshold(d) => (d, None),
+        Budget::Spp(n) => {
+            let s = DeltaSearch::new(pilot_curve(job, pilot), n as f64);
+            (s.first(), Some(s))
         }
-        (delta, passes)
+    };
+    while let Some(pass) = job.sampler.pass(value, pilot.means) {
+        let t = progress.pass(exec, tiles, "pass", Work::Pass(pass))?;
+        let spp = progress.image.mean_spp();
+        passes.push(PassRecord { delta: value, spp, traced: t });
+        tracing::info!(pass = passes.len(), delta = value, spp, "pass done");
+        match search.as_mut().and_then(|s| s.next(value, spp)) {
+            Some(next) => value = next,
+            None => break,
+        }
+    }
+    Ok((value, passes))
+}
+
+/// A job's phases: (uniform: one pass) or pilot → plan → pass → adjust.
+pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) -> Result<RenderOutcome, EngineError> {
+    let start = Instant::now();
+    let mut progress =
+        Progress { image: Image::new(job.width, job.height), stats: PathStats::default(), traced: 0, work_items: 0 };
+    if !job.sampler.is_adaptive() {
+        progress.pass(exec, tiles, "render", Work::Uniform)?;
+        return Ok(RenderOutcome {
+            image: progress.image,
+            delta: None,
+            means: None,
+            passes: Vec::new(),
+            traced: progress.traced,
+            pilot_traced: 0,
+            pilot_pixels: 0,
+            stats: progress.stats,
+            work_items: progress.work_items,
+            elapsed: start.elapsed(),
+        });
+    }
+    let pilot = run_pilot(exec, tiles, &mut progress)?;
+    let (value, passes) = match (job.sampler, job.budget) {
+        (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
+            let lambda = plan_lambda(job, &pilot, n);
+            let t = progress.pass(exec, tiles, "pass", Work::Pass(PassParams::Adaptive { lambda }))?;
+            (lambda, vec![PassRecord { delta: lambda, spp: progress.image.mean_spp(), traced: t }])
+        }
+        _ => search_passes(job, tiles, exec, &pilot, &mut progress)?,
     };
     Ok(RenderOutcome {
-        image,
-        delta: Some(delta),
-        means: Some(means),
+        image: progress.image,
+        delta: Some(value),
+        means: Some(pilot.means),
         passes,
-        traced,
-        pilot_traced,
-        pilot_pixels: values.len(),
-        stats,
-        work_items,
+        traced: progress.traced,
+        pilot_traced: pilot.traced,
+        pilot_pixels: pilot.values.len(),
+        stats: progress.stats,
+        work_items: progress.work_items,
         elapsed: start.elapsed(),
     })
 }

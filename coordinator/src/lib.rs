@@ -9,6 +9,7 @@
 pub mod assemble;
 pub mod budget;
 pub mod cli;
+pub mod config;
 pub mod distributed;
 pub mod engine;
 pub mod journal;
@@ -19,7 +20,9 @@ pub mod output;
 pub mod preview;
 pub mod progress;
 pub mod render;
+pub mod report;
 pub mod scene_package;
+pub mod server;
 pub mod service;
 pub mod sweep;
 pub mod tiling;

@@ -8,13 +8,10 @@ fn main() -> std::process::ExitCode {
     worker::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(args) if args.direct => coordinator::render::run_local(&args).map(|r| {
-            println!("{}", coordinator::render::summary_line(&r));
+        Command::Render(args) => render(&args),
+        Command::Compare(args) => coordinator::metrics::compare_files(&args.a, &args.b, args.max_relmse).map(|line| {
+            println!("{line}");
         }),
-        Command::Render(args) => coordinator::distributed::run_distributed(&args).map(|r| {
-            println!("{}", coordinator::render::summary_line(&r.render));
-        }),
-        Command::Compare(args) => compare(&args),
         Command::Sweep(args) => coordinator::sweep::run(&args).map(|rows| {
             println!("swept {} renders -> {}", rows.len(), args.output.display());
         }),
@@ -24,30 +21,22 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
+            if e.downcast_ref::<coordinator::distributed::Interrupted>().is_some() {
+                // the shell's convention for "stopped by a signal"
+                return std::process::ExitCode::from(130);
+            }
             std::process::ExitCode::FAILURE
         }
     }
 }
 
-fn compare(args: &coordinator::cli::CompareArgs) -> anyhow::Result<()> {
-    let (a, _) = coordinator::output::read_exr(&args.a)?;
-    let (b, _) = coordinator::output::read_exr(&args.b)?;
-    let m = coordinator::metrics::compare(&a, &b).map_err(anyhow::Error::msg)?;
-    println!(
-        "relMSE {:.6e} (eps {})  RMSE {:.6e}  MAE {:.6e}  mean A/B {:.5} {:.5} {:.5}  stuck-black {}",
-        m.relmse,
-        coordinator::metrics::RELMSE_EPSILON,
-        m.rmse,
-        m.mae,
-        m.mean_ratio[0],
-        m.mean_ratio[1],
-        m.mean_ratio[2],
-        m.stuck_black
-    );
-    if let Some(max) = args.max_relmse {
-        if !(m.relmse <= max) {
-            anyhow::bail!("relMSE {:.6e} exceeds --max-relmse {max}", m.relmse);
-        }
-    }
+fn render(args: &coordinator::cli::RenderArgs) -> anyhow::Result<()> {
+    let cfg = args.config()?;
+    let report = if cfg.direct {
+        coordinator::render::run_local(&cfg)?
+    } else {
+        coordinator::distributed::run_distributed(&cfg)?.render
+    };
+    println!("{}", coordinator::report::summary_line(&report));
     Ok(())
 }

@@ -1,6 +1,8 @@
 //! Error of an image against a reference (DESIGN §8): relMSE with ε = 0.01,
 //! RMSE, MAE, per-channel mean ratio (bias).
 
+use std::path::Path;
+
 use crate::assemble::Image;
 
 /// ε in relMSE = mean over pixels and channels of (a − r)² / (r² + ε).
@@ -42,4 +44,23 @@ pub fn compare(a: &Image, r: &Image) -> Result<Metrics, String> {
     }
     let ratio = [0, 1, 2].map(|c| if sr[c] > 0.0 { sa[c] / sr[c] } else { f64::NAN });
     Ok(Metrics { relmse: rel / n, rmse: (se / n).sqrt(), mae: ae / n, mean_ratio: ratio, stuck_black: stuck })
+}
+
+/// `coordinator compare`: the metrics of EXR `a` against reference `b` as
+/// one line; an error when relMSE exceeds `max_relmse` (or is NaN).
+pub fn compare_files(a: &Path, b: &Path, max_relmse: Option<f64>) -> anyhow::Result<String> {
+    let (a, _) = crate::output::read_exr(a)?;
+    let (b, _) = crate::output::read_exr(b)?;
+    let m = compare(&a, &b).map_err(anyhow::Error::msg)?;
+    let line = format!(
+        "relMSE {:.6e} (eps {RELMSE_EPSILON})  RMSE {:.6e}  MAE {:.6e}  mean A/B {:.5} {:.5} {:.5}  stuck-black {}",
+        m.relmse, m.rmse, m.mae, m.mean_ratio[0], m.mean_ratio[1], m.mean_ratio[2], m.stuck_black
+    );
+    if let Some(max) = max_relmse {
+        if !(m.relmse <= max) {
+            println!("{line}");
+            anyhow::bail!("relMSE {:.6e} exceeds --max-relmse {max}", m.relmse);
+        }
+    }
+    Ok(line)
 }

@@ -11,6 +11,8 @@ use exr::prelude::{
 };
 
 use crate::assemble::Image;
+use crate::engine::RenderOutcome;
+use worker::{Budget, JobSettings, SamplerKind};
 
 /// A header attribute value.
 #[derive(Clone, Debug, PartialEq)]
@@ -101,4 +103,47 @@ pub fn read_exr(path: &Path) -> Result<(Image, BTreeMap<String, String>), Output
     }
     let rgb = (0..w * h).map(|i| [r[i], g[i], b[i]]).collect();
     Ok((Image { width: w as u32, height: h as u32, rgb, samples }, attrs))
+}
+
+/// Header attributes of the EXR (DESIGN §7).
+pub fn exr_attributes(
+    job: &JobSettings,
+    scene: &Path,
+    digest: &str,
+    outcome: &RenderOutcome,
+) -> BTreeMap<String, Attr> {
+    let mut a = BTreeMap::new();
+    let t = |s: &str| Attr::Text(s.to_string());
+    a.insert("renderer".into(), t(&format!("entropy-tree coordinator {}", worker::VERSION)));
+    a.insert("sampler".into(), t(job.sampler.name()));
+    a.insert("seed".into(), t(&job.seed.to_string()));
+    a.insert("maxDepth".into(), Attr::I32(job.max_depth));
+    a.insert("sceneFile".into(), t(&scene.display().to_string()));
+    a.insert("sceneDigest".into(), t(digest));
+    a.insert("averageSpp".into(), Attr::F64(outcome.image.mean_spp()));
+    a.insert("renderTime".into(), Attr::F64(outcome.elapsed.as_secs_f64()));
+    a.insert("background".into(), t(&format!("{:?}", job.background)));
+    match job.budget {
+        Budget::Spp(n) => a.insert("targetSpp".into(), Attr::I32(n as i32)),
+        Budget::Threshold(d) => a.insert("threshold".into(), Attr::F64(d)),
+    };
+    if job.sampler == SamplerKind::EntropyPilot {
+        a.insert("lambda".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
+        a.insert("score".into(), t(job.score.name()));
+    } else if job.sampler == SamplerKind::Variance {
+        a.insert("varianceThreshold".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
+        a.insert("minSpp".into(), Attr::I32(job.variance.min_spp as i32));
+        a.insert("maxSpp".into(), Attr::I32(job.variance.max_spp as i32));
+    } else if job.sampler.is_adaptive() {
+        a.insert("unbiased".into(), Attr::I32(job.tree.unbiased as i32));
+        a.insert("delta".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
+        a.insert("alpha".into(), Attr::F64(job.tree.alpha));
+        a.insert("maxLevel".into(), Attr::I32(job.tree.max_level as i32));
+        a.insert("nodeSamples".into(), Attr::I32(job.tree.node_samples as i32));
+        if let Some(m) = outcome.means {
+            a.insert("imageMeanLuminance".into(), Attr::F64(m.luminance));
+            a.insert("imageMeanG".into(), Attr::F64(m.g));
+        }
+    }
+    a
 }

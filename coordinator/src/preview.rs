@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use crate::assemble::Image;
+use worker::{Budget, JobSettings, SamplerKind};
 
 /// Linear → sRGB-encoded 8 bit, clamped (no tone mapping).
 pub fn srgb8(linear: f32) -> u8 {
@@ -77,6 +78,25 @@ pub fn write_heatmap(path: &Path, image: &Image, lo: u32, hi: u32) -> Result<(),
         ),
     ];
     write_png(path, w, h + bar, &data, &text)
+}
+
+/// The heat map's fixed scale, the range a sampler's counts can take (so
+/// maps of different renders compare): ns … 4^L·ns for the trees, min … max
+/// for variance, K … K + cap for entropy-pilot; the image's own range for
+/// uniform.
+pub fn heat_scale(job: &JobSettings, image: &crate::assemble::Image) -> (u32, u32) {
+    if let (SamplerKind::EntropyPilot, Budget::Spp(n)) = (job.sampler, job.budget) {
+        let k = worker::sampler::adaptive::PILOT_SAMPLES;
+        (k, k + worker::sampler::adaptive::cap(n) as u32)
+    } else if job.sampler == SamplerKind::Variance {
+        (job.variance.min_spp, job.variance.max_spp)
+    } else if job.sampler.is_adaptive() {
+        (job.tree.min_count() as u32, job.tree.max_count() as u32)
+    } else {
+        let lo = image.samples.iter().copied().min().unwrap_or(1).max(1);
+        let hi = image.samples.iter().copied().max().unwrap_or(1).max(lo);
+        (lo, hi)
+    }
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ use std::time::Instant;
 use proto::render_server::Render;
 use proto::{self as pb, PROTOCOL_VERSION, SCENE_CHUNK_BYTES};
 use tonic::{Request, Response, Status};
-use worker::wire::{lease_to_wire, output_from_wire};
+use worker::net::wire::{lease_to_wire, output_from_wire};
 use worker::JobSettings;
 
 use crate::journal::Journal;
@@ -78,7 +78,7 @@ impl JobState {
         progress: Progress,
     ) -> Self {
         Self {
-            pilot_pixels: worker::pilot::pilot_pixels(job.width, job.height),
+            pilot_pixels: worker::sampler::pilot::pilot_pixels(job.width, job.height),
             job,
             spec,
             scene,

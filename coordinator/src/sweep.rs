@@ -8,15 +8,18 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{bail, Context};
-use worker::{JobSettings, Renderer};
+use clap::Parser;
+use worker::Renderer;
 
 use crate::assemble::Image;
-use crate::cli::{RenderArgs, SweepArgs};
+use crate::cli::{Cli, Command, RenderArgs, SweepArgs};
+use crate::config::RenderConfig;
 use crate::engine::render_job;
 use crate::local::LocalExecutor;
 use crate::metrics::{compare, Metrics, RELMSE_EPSILON};
+use crate::preview::heat_scale;
 use crate::progress::Progress;
-use crate::render::{heat_scale, job_from_args, load_scene};
+use crate::render::load_scene;
 use crate::tiling::tiles;
 
 /// One render of the sweep.
@@ -88,60 +91,43 @@ pub fn configurations(samplers: &[String], variants: bool) -> Vec<Config> {
     out
 }
 
-fn base_args(a: &SweepArgs, sampler: &str, spp: u32) -> RenderArgs {
-    RenderArgs {
-        scene: a.scene.clone(),
-        output: None,
-        width: a.width,
-        height: a.height,
-        sampler: sampler.to_string(),
-        spp: Some(spp),
-        threshold: None,
-        max_depth: a.max_depth,
-        seed: a.seed,
-        threads: a.threads,
-        camera: None,
-        background: "0,0,0".into(),
-        png: false,
-        heatmap: None,
-        max_level: 4,
-        node_samples: 4,
-        alpha: 0.9,
-        unbiased: false,
-        min_spp: 16,
-        max_spp: 1024,
-        score: "entropy".into(),
-        tile_size: 32,
-        report: None,
-        quiet: true,
-        listen: "127.0.0.1:0".into(),
-        local_workers: 1,
-        token: None,
-        token_file: None,
-        insecure: false,
-        tls_cert: None,
-        tls_key: None,
-        lease_timeout: 30.0,
-        fresh: false,
-        direct: true,
+/// The `render` arguments of one sweep point, parsed by clap from the same
+/// definition as `render` itself, so every default is `render`'s.
+fn base_args(a: &SweepArgs, sampler: &str, spp: u32) -> anyhow::Result<RenderArgs> {
+    let argv: Vec<String> = vec![
+        "coordinator".into(),
+        "render".into(),
+        a.scene.display().to_string(),
+        format!("--sampler={sampler}"),
+        format!("--spp={spp}"),
+        format!("--width={}", a.width),
+        format!("--height={}", a.height),
+        format!("--max-depth={}", a.max_depth),
+        format!("--seed={}", a.seed),
+        format!("--threads={}", a.threads),
+        "--direct".into(),
+        "--quiet".into(),
+    ];
+    match Cli::try_parse_from(argv)?.command {
+        Command::Render(r) => Ok(*r),
+        _ => unreachable!("the argument list starts with `render`"),
     }
 }
 
 /// Renders one configuration in-process; returns the image and its row.
-fn render_one(
-    args: &RenderArgs,
-    job: &JobSettings,
-    world: Arc<worker::World>,
-    reference: &Image,
-) -> anyhow::Result<(Image, Row)> {
+fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) -> anyhow::Result<(Image, Row)> {
+    let job = &cfg.job;
     let renderer = Arc::new(Renderer::new(world, job.clone()));
-    let mut exec = LocalExecutor::new(renderer, args.threads, Progress::hidden())?;
-    let o = render_job(job, &tiles(job.width, job.height, args.tile_size), &mut exec)?;
+    let mut exec = LocalExecutor::new(renderer, cfg.threads, Progress::hidden())?;
+    let o = render_job(job, &tiles(job.width, job.height, cfg.tile_size), &mut exec)?;
     let metrics = compare(&o.image, reference).map_err(anyhow::Error::msg)?;
     let row = Row {
-        sampler: args.sampler.clone(),
+        sampler: job.sampler.name().to_string(),
         variant: String::new(),
-        target_spp: args.spp.unwrap_or(0),
+        target_spp: match job.budget {
+            worker::Budget::Spp(n) => n,
+            worker::Budget::Threshold(_) => 0,
+        },
         achieved_spp: o.image.mean_spp(),
         delta: o.delta,
         seconds: o.elapsed.as_secs_f64(),
@@ -171,8 +157,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
         .map(|s| s.trim().parse::<u32>().with_context(|| format!("--spp {:?}: {s:?} is not a whole number", a.spp)))
         .collect::<Result<_, _>>()?;
     let configs = configurations(&samplers, a.variants);
-    let first = job_from_args(&base_args(a, "uniform", 1))?;
-    let world = Arc::new(worker::World::new(load_scene(&base_args(a, "uniform", 1), &first)?.scene));
+    let world = Arc::new(worker::World::new(load_scene(&base_args(a, "uniform", 1)?.config()?)?.scene));
     let total = (configs.len() * budgets.len()) as u64;
     let bar = Progress::new(a.quiet);
     bar.start_phase("sweep", total);
@@ -182,13 +167,13 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
     }
     for Config { sampler, variant, unbiased, node_samples } in &configs {
         for &spp in &budgets {
-            let mut args = base_args(a, sampler, spp);
+            let mut args = base_args(a, sampler, spp)?;
             args.node_samples = *node_samples;
             args.unbiased = *unbiased;
             if variant == "score-variance" {
                 args.score = "variance".into();
             }
-            let row = match job_from_args(&args) {
+            let row = match args.config() {
                 Err(e) => Row {
                     sampler: sampler.clone(),
                     variant: variant.clone(),
@@ -200,8 +185,8 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
                     metrics: None,
                     note: format!("skipped: {e}"),
                 },
-                Ok(job) => {
-                    let (image, mut row) = render_one(&args, &job, world.clone(), &reference)?;
+                Ok(cfg) => {
+                    let (image, mut row) = render_one(&cfg, world.clone(), &reference)?;
                     row.variant = variant.clone();
                     if let Some(d) = &a.images {
                         let stem = format!(
@@ -210,7 +195,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
                         );
                         crate::preview::write_preview(&d.join(format!("{stem}.png")), &image)
                             .map_err(anyhow::Error::msg)?;
-                        let (lo, hi) = heat_scale(&job, &image);
+                        let (lo, hi) = heat_scale(&cfg.job, &image);
                         crate::preview::write_heatmap(&d.join(format!("{stem}-heat.png")), &image, lo, hi)
                             .map_err(anyhow::Error::msg)?;
                     }

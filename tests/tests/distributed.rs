@@ -214,7 +214,7 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
             .unwrap()
             .into_inner();
         let wid = j.worker_id;
-        let job = worker::wire::job_from_wire(j.job.as_ref().unwrap()).unwrap();
+        let job = worker::net::wire::job_from_wire(j.job.as_ref().unwrap()).unwrap();
         let lease = loop {
             let r = cl.lease(proto::LeaseRequest { worker_id: wid, max_items: 1 }).await.unwrap().into_inner();
             if let Some(proto::lease_reply::Reply::Leases(l)) = r.reply {
@@ -222,13 +222,13 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         };
-        let item = worker::wire::lease_from_wire(&lease, &job).unwrap();
+        let item = worker::net::wire::lease_from_wire(&lease, &job).unwrap();
         // the true result, rendered with the library
         let world = std::sync::Arc::new(worker::World::new(
             worker::scene::load(&scene_path, &worker::scene::CameraChoice::First).unwrap(),
         ));
         let good = worker::Renderer::new(world, job.clone()).run(&item);
-        let good_wire = worker::wire::output_to_wire(&good);
+        let good_wire = worker::net::wire::output_to_wire(&good);
         let submit = |attempt: u64, tile: u32, result: proto::submit_request::Result| proto::SubmitRequest {
             worker_id: wid,
             attempt,

@@ -4,54 +4,11 @@
 
 use glam::Vec3A;
 
-use crate::allocate::{ScoreKind, PILOT_SAMPLES};
-use crate::integrator::TraceSettings;
-use crate::refine::{Criterion, TreeParams};
-use crate::variance::VarianceParams;
-
-/// Which sampler distributes the camera paths over the image.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum SamplerKind {
-    /// N paths per pixel: stratified k×k when N = k², else independent.
-    Uniform,
-    /// The paper's quadtree with the given homogeneity measure.
-    Tree(Criterion),
-    /// Rounds of paths per pixel until |I − A|₁/√I is below a threshold.
-    Variance,
-    /// Entropy-scored pilot, neighbour-pooled allocation (unbiased).
-    EntropyPilot,
-}
-
-impl SamplerKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            SamplerKind::Uniform => "uniform",
-            SamplerKind::Tree(c) => c.name(),
-            SamplerKind::Variance => "variance",
-            SamplerKind::EntropyPilot => "entropy-pilot",
-        }
-    }
-
-    pub fn parse(s: &str) -> Result<Self, String> {
-        Ok(match s {
-            "uniform" => SamplerKind::Uniform,
-            "entropy" => SamplerKind::Tree(Criterion::Entropy),
-            "binary-entropy" => SamplerKind::Tree(Criterion::BinaryEntropy),
-            "classic" => SamplerKind::Tree(Criterion::Classic),
-            "variance" => SamplerKind::Variance,
-            "entropy-pilot" => SamplerKind::EntropyPilot,
-            other => {
-                return Err(format!(
-                    "unknown sampler {other:?}; choose one of entropy-pilot, uniform, entropy, binary-entropy, classic, variance"
-                ))
-            }
-        })
-    }
-
-    pub fn is_adaptive(self) -> bool {
-        !matches!(self, SamplerKind::Uniform)
-    }
-}
+use crate::refine::TreeParams;
+use crate::sampler::adaptive::{ScoreKind, PILOT_SAMPLES};
+use crate::sampler::variance::VarianceParams;
+pub use crate::sampler::SamplerKind;
+use crate::trace::integrator::TraceSettings;
 
 /// How an adaptive sampler's threshold δ is set.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -217,6 +174,7 @@ impl Rect {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::refine::Criterion;
 
     #[test]
     fn validation_names_the_flag() {

@@ -24,39 +24,35 @@
 //! - [`work`]: the work items a worker executes (pilot, pass) and the
 //!   [`Renderer`] that keeps each tile's cache between them.
 
-pub mod allocate;
-pub mod bvh;
-pub mod camera;
-pub mod integrator;
+pub mod digest;
 pub mod job;
-pub mod light;
-pub mod material;
-pub mod pilot;
+pub mod net;
 pub mod refine;
 pub mod rng;
-pub mod sampling;
+pub mod sampler;
 pub mod scene;
 pub mod sequence;
-pub mod session;
 pub mod testing;
-pub mod tile;
-pub mod variance;
-pub mod wire;
+pub mod trace;
 pub mod work;
 
-pub use integrator::{PathSample, PathStats, World};
 pub use job::{Budget, JobSettings, Rect, SamplerKind};
+pub use sampler::{render_tile, TileCache, TileResult};
 pub use scene::{Scene, SceneError};
-pub use tile::{render_tile, TileCache, TileResult};
+pub use trace::{PathSample, PathStats, World};
 pub use work::{PilotPixel, PilotResult, Renderer, Work, WorkItem, WorkOutput};
 
 /// The version recorded in outputs and checked between coordinator and workers.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// Logging for the binaries: `tracing` lines on stderr, level from
-/// `RUST_LOG` (default `info`).
+/// `RUST_LOG` (default `info`). Colour only on a terminal, and never with
+/// `NO_COLOR` set (log files and `slurm-*.out` stay plain text).
 pub fn init_logging() {
+    use std::io::IsTerminal;
+    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     tracing_subscriber::fmt()
+        .with_ansi(colour)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),

@@ -10,13 +10,11 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
-use crate::allocate::PILOT_SAMPLES;
-use crate::integrator::{PathStats, World};
-use crate::job::SamplerKind;
 use crate::job::{JobSettings, Rect};
-use crate::pilot::{pilot_pixels, tile_pilot_pixels};
-use crate::refine::{ImageMeans, NodeSummary, SplitRule};
-use crate::tile::{pilot_pixel, render_tile, tree_pixel, variance_pixel, TileCache, TileResult};
+use crate::refine::NodeSummary;
+use crate::sampler::pilot::pilot_pixels;
+use crate::sampler::{pilot_tile, render_tile, PassParams, TileCache, TileResult};
+use crate::trace::{PathStats, World};
 
 /// What to do with a tile.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -25,8 +23,8 @@ pub enum Work {
     Uniform,
     /// Refine the tile's pilot pixels fully and summarise their trees.
     Pilot,
-    /// Render every pixel of the tile with threshold δ under the image means.
-    Pass { delta: f64, means: ImageMeans },
+    /// Render every pixel of the tile with the pass's δ, τ or λ.
+    Pass(PassParams),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,6 +48,13 @@ pub struct PilotPixel {
     pub steps: Vec<(f64, u64)>,
     /// entropy-pilot: the raw noise score.
     pub score: f64,
+}
+
+impl PilotPixel {
+    /// A pilot pixel with nothing measured yet.
+    pub fn empty(x: u32, y: u32) -> Self {
+        Self { x, y, colour: [0.0; 3], g: 0.0, count: 0, nodes: Vec::new(), steps: Vec::new(), score: 0.0 }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -108,54 +113,17 @@ impl Renderer {
             Work::Uniform => {
                 WorkOutput::Tile(render_tile(&self.world, &self.job, rect, None, &mut TileCache::default()))
             }
-            Work::Pass { delta, means } => {
+            Work::Pass(pass) => {
                 let mut cache = self.take_cache(item.tile);
-                let r =
-                    render_tile(&self.world, &self.job, rect, Some(SplitRule::Threshold { delta, means }), &mut cache);
+                let r = render_tile(&self.world, &self.job, rect, Some(pass), &mut cache);
                 self.put_cache(item.tile, cache);
                 WorkOutput::Tile(r)
             }
             Work::Pilot => {
                 let mut cache = self.take_cache(item.tile);
-                cache.resize(rect.pixels());
                 let before = cache.traced();
                 let mut stats = PathStats::default();
-                let mut pixels = Vec::new();
-                for (x, y) in tile_pilot_pixels(&self.job, &self.pilot, rect) {
-                    let local = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
-                    let none = PilotPixel {
-                        x,
-                        y,
-                        colour: [0.0; 3],
-                        g: 0.0,
-                        count: 0,
-                        nodes: Vec::new(),
-                        steps: Vec::new(),
-                        score: 0.0,
-                    };
-                    let px = match self.job.sampler {
-                        SamplerKind::EntropyPilot => {
-                            let (sum, score) = pilot_pixel(&self.world, &self.job, x, y, &mut stats);
-                            cache.pilot[local] = Some((sum, score));
-                            cache.ep_traced += PILOT_SAMPLES as u64;
-                            let colour = sum.map(|c| c / PILOT_SAMPLES as f64);
-                            PilotPixel { colour, count: PILOT_SAMPLES, score, ..none }
-                        }
-                        SamplerKind::Variance => {
-                            let slot = &mut cache.variance[local];
-                            let (colour, count) = variance_pixel(&self.world, &self.job, slot, x, y, None, &mut stats);
-                            let steps = slot.as_ref().map(|v| v.steps()).unwrap_or_default();
-                            PilotPixel { colour, count, steps, ..none }
-                        }
-                        _ => {
-                            let slot = &mut cache.trees[local];
-                            let v = tree_pixel(&self.world, &self.job, slot, x, y, SplitRule::Full, &mut stats);
-                            let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
-                            PilotPixel { colour: v.colour, g: v.g, count: v.count, nodes, ..none }
-                        }
-                    };
-                    pixels.push(px);
-                }
+                let pixels = pilot_tile(&self.world, &self.job, &self.pilot, rect, &mut cache, &mut stats);
                 let traced = cache.traced() - before;
                 self.put_cache(item.tile, cache);
                 WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats })

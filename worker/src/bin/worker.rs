@@ -1,12 +1,13 @@
 //! `worker`: joins a coordinator and renders the tiles it leases. Parses the
-//! command line, sets up logging and hands off to `worker::session::run`.
+//! command line, sets up logging and hands off to `worker::net::session::run`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use worker::session::{resolve_token, run, SessionConfig};
+use worker::net::session::{run, SessionConfig};
+use worker::net::token::resolve_token;
 
 #[derive(Parser, Debug)]
 #[command(name = "worker", version, about = "Render tiles for an entropy-tree coordinator")]

@@ -22,7 +22,7 @@ pub fn luminance(c: [f64; 3]) -> f64 {
 }
 
 /// Image-wide normalisers of the importance, known before the final pass.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct ImageMeans {
     /// m: mean luminance of the image.
     pub luminance: f64,

@@ -3,7 +3,7 @@
 use proptest::prelude::*;
 
 use super::*;
-use crate::integrator::PathSample;
+use crate::trace::integrator::PathSample;
 
 /// A synthetic "scene": radiance is a function of the position in the pixel.
 fn field(kind: u8, x: f64, _y: f64, key_noise: u64) -> PathSample {
@@ -108,7 +108,7 @@ fn split_thresholds_predict_counts() {
     let (t, _, _) = build(3, &p, SplitRule::Full);
     let mut th = Vec::new();
     tree::split_thresholds(&t.summary(), &p, &means, &mut th);
-    let curve = crate::pilot::DeltaCurve::new(th, 1, &p);
+    let curve = crate::sampler::pilot::DeltaCurve::new(th, 1, &p);
     for delta in [0.0, 0.001, 0.01, 0.05, 0.2, 1.0] {
         let (_, v, _) = build(3, &p, SplitRule::Threshold { delta, means });
         assert_eq!(curve.spp(delta), v.count as f64, "δ = {delta}");

@@ -11,9 +11,9 @@
 //! The tree is a cache: evaluating it at a threshold traces only the nodes it
 //! has not built yet, and evaluating at a higher threshold traces nothing.
 
-use crate::integrator::PathSample;
 use crate::refine::contrast::{ContrastParts, ImageMeans};
 use crate::refine::criteria::{colour_defect, geometry_defect, Criterion};
+use crate::trace::integrator::PathSample;
 
 /// The highest supported `max_level`: a pixel then holds at most 4⁸·ns
 /// samples, which keeps counts exact in the f32 `samples` channel.

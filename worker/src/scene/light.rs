@@ -5,8 +5,8 @@
 
 use glam::Vec3A;
 
-use crate::sampling::sample_uniform_triangle;
 use crate::scene::Scene;
+use crate::trace::sampling::sample_uniform_triangle;
 
 #[derive(Clone, Copy, Debug)]
 struct Emitter {

@@ -4,10 +4,10 @@
 
 use proto as pb;
 
-use crate::integrator::PathStats;
 use crate::job::{Budget, JobSettings, Rect, SamplerKind};
 use crate::refine::{ContrastParts, ImageMeans, NodeSummary, TreeParams};
-use crate::tile::TileResult;
+use crate::sampler::TileResult;
+use crate::trace::integrator::PathStats;
 use crate::work::{PilotPixel, PilotResult, Work, WorkItem, WorkOutput};
 
 /// A message that does not describe a valid value; the text says why.
@@ -73,8 +73,11 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
             criterion,
             unbiased: spec.unbiased,
         },
-        variance: crate::variance::VarianceParams { min_spp: spec.variance_min_spp, max_spp: spec.variance_max_spp },
-        score: crate::allocate::ScoreKind::parse(if spec.score.is_empty() { "entropy" } else { &spec.score })
+        variance: crate::sampler::variance::VarianceParams {
+            min_spp: spec.variance_min_spp,
+            max_spp: spec.variance_max_spp,
+        },
+        score: crate::sampler::adaptive::ScoreKind::parse(if spec.score.is_empty() { "entropy" } else { &spec.score })
             .map_err(WireError)?,
     };
     job.validate().map_err(WireError)?;
@@ -101,8 +104,9 @@ pub fn lease_to_wire(attempt: u64, item: &WorkItem, expires_in_ms: u64) -> pb::L
     let work = match item.work {
         Work::Uniform => pb::lease::Work::Uniform(true),
         Work::Pilot => pb::lease::Work::Pilot(true),
-        Work::Pass { delta, means } => {
-            pb::lease::Work::Pass(pb::Pass { delta, mean_luminance: means.luminance, mean_g: means.g })
+        Work::Pass(pass) => {
+            let means = pass.means();
+            pb::lease::Work::Pass(pb::Pass { delta: pass.value(), mean_luminance: means.luminance, mean_g: means.g })
         }
     };
     pb::Lease { attempt, tile: item.tile, rect: Some(rect_to_wire(item.rect)), work: Some(work), expires_in_ms }
@@ -117,7 +121,11 @@ pub fn lease_from_wire(l: &pb::Lease, job: &JobSettings) -> Result<WorkItem, Wir
             if !(p.delta >= 0.0) || !p.mean_luminance.is_finite() || !p.mean_g.is_finite() {
                 return err(format!("pass parameters {p:?} are not finite and non-negative"));
             }
-            Work::Pass { delta: p.delta, means: ImageMeans { luminance: p.mean_luminance, g: p.mean_g } }
+            let means = ImageMeans { luminance: p.mean_luminance, g: p.mean_g };
+            match job.sampler.pass(p.delta, means) {
+                Some(pass) => Work::Pass(pass),
+                None => return err(format!("a pass was leased for a {} job, which has none", job.sampler.name())),
+            }
         }
         None => return err("lease carries no work"),
     };
@@ -187,7 +195,7 @@ pub fn output_from_wire(
 ) -> Result<WorkOutput, WireError> {
     let rect = item.rect;
     match (r, item.work) {
-        (Some(pb::submit_request::Result::TileResult(t)), Work::Uniform | Work::Pass { .. }) => {
+        (Some(pb::submit_request::Result::TileResult(t)), Work::Uniform | Work::Pass(_)) => {
             let n = rect.pixels();
             if t.radiance.len() != n * 12 || t.samples.len() != n {
                 return err(format!(
@@ -213,8 +221,8 @@ pub fn output_from_wire(
                     (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
                     (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
                     (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
-                        let k = crate::allocate::PILOT_SAMPLES as u64;
-                        s >= k && s as f64 <= k as f64 + crate::allocate::cap(n) + 1.0
+                        let k = crate::sampler::adaptive::PILOT_SAMPLES as u64;
+                        s >= k && s as f64 <= k as f64 + crate::sampler::adaptive::cap(n) + 1.0
                     }
                     _ => {
                         let (lo, hi) = (job.tree.min_count(), job.tree.max_count());
@@ -229,7 +237,7 @@ pub fn output_from_wire(
             Ok(WorkOutput::Tile(TileResult { rect, radiance, samples: t.samples.clone(), traced, stats }))
         }
         (Some(pb::submit_request::Result::PilotResult(p)), Work::Pilot) => {
-            let expected = crate::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
+            let expected = crate::sampler::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
             let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
             if got != expected {
                 return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));

@@ -10,13 +10,13 @@
 
 use glam::Vec3A;
 
-use crate::bvh::Bvh;
-use crate::camera::Ray;
-use crate::light::Lights;
-use crate::material::{reflect, BsdfKind};
 use crate::rng::SampleRng;
-use crate::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
+use crate::scene::camera::Ray;
+use crate::scene::light::Lights;
+use crate::scene::material::{reflect, BsdfKind};
 use crate::scene::Scene;
+use crate::trace::bvh::Bvh;
+use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
 
 /// Paths never have more segments than this, whatever `max_depth` says.
 pub const HARD_MAX_DEPTH: u32 = 1024;

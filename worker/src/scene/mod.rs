@@ -11,8 +11,12 @@ use std::path::{Path, PathBuf};
 
 use glam::{DMat4, DVec3, Vec3A};
 
-use crate::camera::Camera;
-use crate::material::Material;
+pub mod camera;
+pub mod light;
+pub mod material;
+
+use camera::Camera;
+use material::Material;
 
 /// A world-space triangle with its front-face (counter-clockwise) normal.
 #[derive(Clone, Copy, Debug)]

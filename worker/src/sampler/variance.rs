@@ -13,6 +13,11 @@
 //! Samples are keyed (seed, pixel, node 0, index), so a pixel's k-th path
 //! is the same whatever τ is, and lowering τ only adds paths.
 
+use super::{jitter, trace_key};
+use crate::job::JobSettings;
+use crate::rng::SampleKey;
+use crate::trace::{PathStats, World};
+
 /// ε in the error's denominator: keeps e finite for black pixels.
 pub const ERROR_EPSILON: f64 = 1e-4;
 
@@ -135,6 +140,26 @@ impl VariancePixel {
     }
 }
 
+/// The variance sampler for one pixel at threshold τ (None: to max).
+/// Round k's paths are keyed (seed, pixel, node 0, k) and jittered
+/// independently, so a pixel's paths do not depend on τ.
+pub fn variance_pixel(
+    world: &World,
+    job: &JobSettings,
+    cache: &mut Option<VariancePixel>,
+    x: u32,
+    y: u32,
+    tau: Option<f64>,
+    stats: &mut PathStats,
+) -> ([f64; 3], u32) {
+    let mut trace = |k: u32| {
+        let key = SampleKey { seed: job.seed, x, y, node: 0, stratum: k };
+        let (u, v) = jitter(&key);
+        trace_key(world, job, &key, u as f64, v as f64, stats).radiance
+    };
+    cache.get_or_insert_with(VariancePixel::default).evaluate(&job.variance, tau, &mut trace)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -168,7 +193,7 @@ mod tests {
         let mut full = VariancePixel::default();
         let (_, n) = full.evaluate(&p, None, &mut |k| noise(k));
         assert_eq!(n, 64);
-        let curve = crate::pilot::DeltaCurve::from_steps(full.steps(), 1, 4.0);
+        let curve = crate::sampler::pilot::DeltaCurve::from_steps(full.steps(), 1, 4.0);
         for tau in [0.0, 0.01, 0.05, 0.1, 0.3, 1.0] {
             let mut px = VariancePixel::default();
             let (_, n) = px.evaluate(&p, Some(tau), &mut |k| noise(k));

@@ -18,8 +18,12 @@
 //!    sum over the whole image it depends on any one pixel by O(1/pixels).
 //! 5. Estimate: the plain mean of all K + n_p samples of the sequence.
 
+use super::cache::TileCache;
+use super::uniform::{add, for_each_progressive, progressive_sum};
+use crate::job::{JobSettings, Rect};
 use crate::refine::criteria::entropy_defect;
 use crate::rng::{hash_words, SampleRng};
+use crate::trace::{PathStats, World};
 
 /// K, the pilot's samples per pixel.
 pub const PILOT_SAMPLES: u32 = 16;
@@ -139,6 +143,93 @@ pub fn solve_lambda(scores: &[(f64, u32, u32)], target_spp: u32, seed: u64) -> f
     } else {
         lo
     }
+}
+
+/// Raw pilot scores of pixels just outside a tile (its halo), traced by the
+/// tile's worker: the keyed RNG makes them identical to their own tile's.
+pub type Halo = std::collections::HashMap<(u32, u32), f64>;
+
+/// entropy-pilot's pilot of one pixel: the sum of its first K paths and
+/// its raw noise score.
+pub fn pilot_pixel(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], f64) {
+    let mut values = Vec::with_capacity(PILOT_SAMPLES as usize);
+    for_each_progressive(world, job, (x, y), (0, PILOT_SAMPLES), stats, |c| values.push(c));
+    let mut sum = [0.0f64; 3];
+    values.iter().for_each(|&c| add(&mut sum, c));
+    (sum, noise_score(&values, job.score))
+}
+
+/// Pixel (x, y)'s raw pilot score, from the cache (inside the tile) or the
+/// halo (outside), tracing its pilot when neither has it.
+fn raw_score(
+    tile: &mut TileContext<'_>,
+    cache: &mut TileCache,
+    x: u32,
+    y: u32,
+    halo: &mut Halo,
+    stats: &mut PathStats,
+) -> f64 {
+    let rect = tile.rect;
+    let inside = x >= rect.x0 && y >= rect.y0 && x < rect.x0 + rect.width && y < rect.y0 + rect.height;
+    if inside {
+        let i = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
+        if let Some((_, s)) = cache.pilot[i] {
+            return s;
+        }
+        let v = pilot_pixel(tile.world, tile.job, x, y, stats);
+        cache.pilot[i] = Some(v);
+        cache.ep_traced += PILOT_SAMPLES as u64;
+        return v.1;
+    }
+    if let Some(&s) = halo.get(&(x, y)) {
+        return s;
+    }
+    let (_, s) = pilot_pixel(tile.world, tile.job, x, y, stats);
+    cache.ep_traced += PILOT_SAMPLES as u64;
+    halo.insert((x, y), s);
+    s
+}
+
+/// What every pixel of a tile shares.
+pub struct TileContext<'a> {
+    pub world: &'a World,
+    pub job: &'a JobSettings,
+    pub rect: Rect,
+}
+
+/// entropy-pilot's final estimate of tile pixel (px, py): its pilot plus
+/// n_p more paths of its sequence, n_p from the neighbours' pooled score.
+pub fn entropy_pilot_pixel(
+    tile: &mut TileContext<'_>,
+    cache: &mut TileCache,
+    (px, py): (u32, u32),
+    (spp, lambda): (u32, f64),
+    halo: &mut Halo,
+    stats: &mut PathStats,
+) -> ([f64; 3], u32) {
+    let (world, job, rect) = (tile.world, tile.job, tile.rect);
+    let (x, y) = (rect.x0 + px, rect.y0 + py);
+    // own pilot (cached by the pilot phase when this worker ran it)
+    raw_score(tile, cache, x, y, halo, stats);
+    let Some((pilot_sum, _)) = cache.pilot[(py * rect.width + px) as usize] else {
+        unreachable!("raw_score fills the tile's own pilot entry")
+    };
+    let mut scores = std::collections::HashMap::new();
+    for dy in -1i64..=1 {
+        for dx in -1i64..=1 {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            if (dx, dy) != (0, 0) && nx >= 0 && ny >= 0 && nx < job.width as i64 && ny < job.height as i64 {
+                let s = raw_score(tile, cache, nx as u32, ny as u32, halo, stats);
+                scores.insert((nx as u32, ny as u32), s);
+            }
+        }
+    }
+    let pooled = pooled_score(&|a, b| scores.get(&(a, b)).copied().unwrap_or(0.0), x, y, job.width, job.height);
+    let n = extra_samples(lambda, pooled, cap(spp), job.seed, x, y);
+    let extra = progressive_sum(world, job, x, y, PILOT_SAMPLES, PILOT_SAMPLES + n, stats);
+    cache.ep_traced += n as u64;
+    let total = PILOT_SAMPLES + n;
+    ([0, 1, 2].map(|c| (pilot_sum[c] + extra[c]) / total as f64), total)
 }
 
 #[cfg(test)]

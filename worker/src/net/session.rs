@@ -17,16 +17,16 @@ use std::time::Duration;
 
 use proto::render_client::RenderClient;
 use proto::{self as pb, MAX_MESSAGE_BYTES, PROTOCOL_VERSION};
-use sha2::Digest;
 use tokio::sync::mpsc;
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 use tonic::{Code, Request, Status};
 
-use crate::integrator::World;
+use crate::digest::digest;
+use crate::net::wire::{job_from_wire, lease_from_wire, output_to_wire};
 use crate::scene::CameraChoice;
-use crate::wire::{job_from_wire, lease_from_wire, output_to_wire};
+use crate::trace::integrator::World;
 use crate::work::{Renderer, WorkOutput};
 
 /// The features this worker can render (checked by the coordinator on join).
@@ -358,29 +358,6 @@ async fn fetch_scene(client: &mut Client, worker_id: u64, digest: &str, size: u6
         bytes.extend_from_slice(&chunk.data);
     }
     Ok(bytes)
-}
-
-/// Environment variable holding the shared token (both binaries).
-pub const TOKEN_ENV: &str = "ENTROPY_TREE_TOKEN";
-
-/// The shared token from `--token`, else the first line of `--token-file`,
-/// else `$ENTROPY_TREE_TOKEN`; an empty token counts as none.
-pub fn resolve_token(flag: Option<&str>, file: Option<&Path>) -> Result<Option<String>, String> {
-    let token = match (flag, file) {
-        (Some(t), _) => Some(t.to_string()),
-        (None, Some(f)) => {
-            let s = std::fs::read_to_string(f).map_err(|e| format!("cannot read --token-file {}: {e}", f.display()))?;
-            Some(s.lines().next().unwrap_or("").trim().to_string())
-        }
-        (None, None) => std::env::var(TOKEN_ENV).ok(),
-    };
-    Ok(token.filter(|t| !t.is_empty()))
-}
-
-/// "sha256:<hex>" of some bytes.
-pub fn digest(bytes: &[u8]) -> String {
-    let d = sha2::Sha256::digest(bytes);
-    format!("sha256:{}", d.iter().map(|b| format!("{b:02x}")).collect::<String>())
 }
 
 fn cache_file(dir: &Path, digest: &str) -> PathBuf {

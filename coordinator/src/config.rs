@@ -1,0 +1,68 @@
+//! A render's settings, built once from the command line (`cli.rs`) and
+//! passed by reference to `render`, `distributed` and `sweep`. The
+//! worker-side part, [`JobSettings`], is what every worker must agree on
+//! (image, sampler and its parameters, depth, seed); the rest is this
+//! machine's business (files, tiles, threads, the server).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use worker::JobSettings;
+
+#[derive(Clone, Debug)]
+pub struct RenderConfig {
+    /// What every worker renders by (the render spec).
+    pub job: JobSettings,
+    pub scene: PathBuf,
+    /// `--camera`: a node or camera name, or a depth-first index.
+    pub camera: Option<String>,
+    /// The EXR to write.
+    pub output: PathBuf,
+    pub tile_size: u32,
+    /// Render threads of this process (0 = every core).
+    pub threads: usize,
+    pub outputs: Outputs,
+    pub quiet: bool,
+    /// Render on this process's threads without the gRPC layer.
+    pub direct: bool,
+    pub serve: ServeConfig,
+}
+
+/// What is written beside the EXR.
+#[derive(Clone, Debug, Default)]
+pub struct Outputs {
+    pub png: bool,
+    pub heatmap: Option<PathBuf>,
+    pub report: Option<PathBuf>,
+}
+
+/// How the coordinator serves workers (unused with `--direct`).
+#[derive(Clone, Debug)]
+pub struct ServeConfig {
+    pub listen: SocketAddr,
+    pub local_workers: usize,
+    /// The shared token, resolved from the flag, the file or the environment.
+    pub token: Option<String>,
+    pub tls: Option<TlsFiles>,
+    pub lease_timeout: Duration,
+    /// Discard a journal of an earlier run instead of resuming.
+    pub fresh: bool,
+}
+
+#[derive(Clone, Debug)]
+pub struct TlsFiles {
+    pub cert: PathBuf,
+    pub key: PathBuf,
+}
+
+impl RenderConfig {
+    /// The URL scheme workers use.
+    pub fn scheme(&self) -> &'static str {
+        if self.serve.tls.is_some() {
+            "https"
+        } else {
+            "http"
+        }
+    }
+}

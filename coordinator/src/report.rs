@@ -1,0 +1,104 @@
+//! The run's figures: the JSON report (`--report`) and the one-line summary.
+
+use std::path::Path;
+
+use anyhow::Context;
+use worker::{Budget, SamplerKind};
+
+use crate::config::RenderConfig;
+use crate::engine::{PassRecord, RenderOutcome};
+
+/// The machine-readable report (`--report`).
+#[derive(serde::Serialize)]
+pub struct Report {
+    pub version: String,
+    pub scene: String,
+    pub scene_digest: String,
+    pub output: String,
+    pub width: u32,
+    pub height: u32,
+    pub sampler: String,
+    pub target_spp: Option<u32>,
+    pub threshold: Option<f64>,
+    pub delta: Option<f64>,
+    pub average_spp: f64,
+    /// SHA-256 of the image's RGB bits and sample counts.
+    pub image_digest: String,
+    pub total_samples: u64,
+    pub traced_paths: u64,
+    pub pilot_paths: u64,
+    pub pilot_pixels: usize,
+    /// Paths traced that the image does not use, as a share of all traced.
+    pub waste_share: f64,
+    pub discarded_paths: u64,
+    pub closest_rays: u64,
+    pub shadow_rays: u64,
+    pub work_items: u64,
+    pub passes: Vec<PassRecord>,
+    pub seconds: f64,
+    pub paths_per_second: f64,
+}
+
+pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
+    let job = &cfg.job;
+    let secs = o.elapsed.as_secs_f64();
+    Report {
+        version: worker::VERSION.to_string(),
+        scene: cfg.scene.display().to_string(),
+        scene_digest: digest.to_string(),
+        output: cfg.output.display().to_string(),
+        width: job.width,
+        height: job.height,
+        sampler: job.sampler.name().to_string(),
+        target_spp: match job.budget {
+            Budget::Spp(n) => Some(n),
+            _ => None,
+        },
+        threshold: match job.budget {
+            Budget::Threshold(d) => Some(d),
+            _ => None,
+        },
+        delta: o.delta,
+        average_spp: o.image.mean_spp(),
+        image_digest: o.image.digest(),
+        total_samples: o.image.total_samples(),
+        traced_paths: o.traced,
+        pilot_paths: o.pilot_traced,
+        pilot_pixels: o.pilot_pixels,
+        waste_share: if o.traced > 0 { o.wasted() as f64 / o.traced as f64 } else { 0.0 },
+        discarded_paths: o.stats.discarded,
+        closest_rays: o.stats.closest_rays,
+        shadow_rays: o.stats.shadow_rays,
+        work_items: o.work_items,
+        passes: o.passes.clone(),
+        seconds: secs,
+        paths_per_second: o.traced as f64 / secs.max(1e-9),
+    }
+}
+
+pub fn summary_line(r: &Report) -> String {
+    // the sampler's own name for the value its budget chose
+    let symbol = SamplerKind::parse(&r.sampler).map(|s| s.budget_symbol()).unwrap_or("δ");
+    let delta = r.delta.map(|d| format!(" {symbol}={d:.6e}")).unwrap_or_default();
+    let target = r.target_spp.map(|n| format!(" (target {n})")).unwrap_or_default();
+    format!(
+        "rendered {} {}x{} sampler={}{delta} spp={:.2}{target} paths={} waste={:.1}% discarded={} in {:.2} s ({:.2} M paths/s) -> {}",
+        r.scene,
+        r.width,
+        r.height,
+        r.sampler,
+        r.average_spp,
+        r.traced_paths,
+        100.0 * r.waste_share,
+        r.discarded_paths,
+        r.seconds,
+        r.paths_per_second / 1e6,
+        r.output
+    )
+}
+
+/// Writes a report as pretty JSON.
+pub fn write_report(path: &Path, report: &impl serde::Serialize) -> anyhow::Result<()> {
+    let json = serde_json::to_string_pretty(report)?;
+    std::fs::write(path, json + "\n").with_context(|| format!("cannot write report {}", path.display()))
+}

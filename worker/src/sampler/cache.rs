@@ -1,0 +1,37 @@
+//! Per-pixel state of one tile, kept between the phases of a job (pilot,
+//! passes) so that a later pass only traces paths the earlier ones did not.
+//! A tile rendered without it (another worker, after a fault) gives the
+//! same bits at more cost.
+
+use crate::refine::PixelTree;
+use crate::sampler::variance::VariancePixel;
+
+#[derive(Clone, Debug, Default)]
+pub struct TileCache {
+    pub trees: Vec<Option<PixelTree>>,
+    pub variance: Vec<Option<VariancePixel>>,
+    /// entropy-pilot: each pixel's pilot sum and raw score.
+    pub pilot: Vec<Option<([f64; 3], f64)>>,
+    /// entropy-pilot: paths traced (pilot, halo around the tile, extra).
+    pub ep_traced: u64,
+}
+
+impl TileCache {
+    pub fn traced(&self) -> u64 {
+        self.trees.iter().flatten().map(|t| t.traced()).sum::<u64>()
+            + self.variance.iter().flatten().map(|v| v.traced()).sum::<u64>()
+            + self.ep_traced
+    }
+
+    pub fn resize(&mut self, pixels: usize) {
+        if self.trees.len() != pixels {
+            self.trees = vec![None; pixels];
+        }
+        if self.variance.len() != pixels {
+            self.variance = vec![None; pixels];
+        }
+        if self.pilot.len() != pixels {
+            self.pilot = vec![None; pixels];
+        }
+    }
+}

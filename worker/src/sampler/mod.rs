@@ -1,0 +1,259 @@
+//! The samplers: how a job's camera paths are spread over a tile's pixels.
+//!
+//! One enum, [`SamplerKind`], names them; every per-sampler decision is a
+//! `match` on it in this file, and each sampler's pixel code lives in its own
+//! module:
+//!
+//! | sampler | module | phases |
+//! | --- | --- | --- |
+//! | `uniform` | [`uniform`] | one pass |
+//! | `entropy`, `binary-entropy`, `classic` (the paper) | [`tree`] over [`crate::refine`] | pilot, then passes at δ |
+//! | `variance` | [`variance`] | pilot, then passes at τ |
+//! | `entropy-pilot` | [`adaptive`] | pilot, then one pass at λ |
+//!
+//! The pilot pixels of the tree and variance samplers are in [`pilot`];
+//! [`cache`] keeps a tile's per-pixel state between phases.
+
+pub mod adaptive;
+pub mod cache;
+pub mod pilot;
+pub mod tree;
+pub mod uniform;
+pub mod variance;
+
+pub use cache::TileCache;
+
+use crate::job::{Budget, JobSettings, Rect};
+use crate::refine::{Criterion, ImageMeans, SplitRule};
+use crate::rng::{SampleKey, SampleRng};
+use crate::trace::{trace_path, PathSample, PathStats, World};
+use crate::work::PilotPixel;
+
+/// Which sampler distributes the camera paths over the image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SamplerKind {
+    /// N paths per pixel from the pixel's progressive sequence.
+    Uniform,
+    /// The paper's quadtree with the given homogeneity measure.
+    Tree(Criterion),
+    /// Rounds of paths per pixel until |I − A|₁/√I is below a threshold.
+    Variance,
+    /// Entropy-scored pilot, neighbour-pooled allocation (unbiased).
+    EntropyPilot,
+}
+
+/// Every sampler name, in the order the CLI lists them.
+pub const SAMPLER_NAMES: [&str; 6] = ["entropy-pilot", "uniform", "entropy", "binary-entropy", "classic", "variance"];
+
+impl SamplerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SamplerKind::Uniform => "uniform",
+            SamplerKind::Tree(c) => c.name(),
+            SamplerKind::Variance => "variance",
+            SamplerKind::EntropyPilot => "entropy-pilot",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "uniform" => SamplerKind::Uniform,
+            "entropy" => SamplerKind::Tree(Criterion::Entropy),
+            "binary-entropy" => SamplerKind::Tree(Criterion::BinaryEntropy),
+            "classic" => SamplerKind::Tree(Criterion::Classic),
+            "variance" => SamplerKind::Variance,
+            "entropy-pilot" => SamplerKind::EntropyPilot,
+            other => return Err(format!("unknown sampler {other:?}; choose one of {}", SAMPLER_NAMES.join(", "))),
+        })
+    }
+
+    /// Adaptive samplers need a pilot phase before their passes.
+    pub fn is_adaptive(self) -> bool {
+        !matches!(self, SamplerKind::Uniform)
+    }
+
+    /// The symbol of the value a budget chooses for this sampler.
+    pub fn budget_symbol(self) -> &'static str {
+        match self {
+            SamplerKind::EntropyPilot => "λ",
+            SamplerKind::Variance => "τ",
+            _ => "δ",
+        }
+    }
+
+    /// The parameters of a pass of this sampler at the budget's chosen value
+    /// `value` (δ, τ or λ); None for uniform, which has no passes to tune.
+    pub fn pass(self, value: f64, means: ImageMeans) -> Option<PassParams> {
+        match self {
+            SamplerKind::Uniform => None,
+            SamplerKind::Tree(_) => Some(PassParams::Tree { delta: value, means }),
+            SamplerKind::Variance => Some(PassParams::Variance { tau: value }),
+            SamplerKind::EntropyPilot => Some(PassParams::Adaptive { lambda: value }),
+        }
+    }
+}
+
+/// What a pass of an adaptive sampler needs besides the job.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PassParams {
+    /// The paper's trees: split while C > δ under the image means.
+    Tree { delta: f64, means: ImageMeans },
+    /// The variance sampler: stop a pixel once its error ≤ τ.
+    Variance { tau: f64 },
+    /// entropy-pilot: a pixel's extra paths are λ × its pooled score.
+    Adaptive { lambda: f64 },
+}
+
+impl PassParams {
+    /// The value the budget chose (δ, τ or λ), for reports and the wire.
+    pub fn value(&self) -> f64 {
+        match *self {
+            PassParams::Tree { delta, .. } => delta,
+            PassParams::Variance { tau } => tau,
+            PassParams::Adaptive { lambda } => lambda,
+        }
+    }
+
+    pub fn means(&self) -> ImageMeans {
+        match *self {
+            PassParams::Tree { means, .. } => means,
+            _ => ImageMeans::default(),
+        }
+    }
+}
+
+/// Pixels of one tile, row-major within the rectangle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TileResult {
+    pub rect: Rect,
+    /// Linear RGB per pixel.
+    pub radiance: Vec<[f32; 3]>,
+    /// Distinct camera paths that contribute to each pixel.
+    pub samples: Vec<u32>,
+    /// Paths traced for this result (≥ Σ samples when caches were rebuilt).
+    pub traced: u64,
+    pub stats: PathStats,
+}
+
+/// Traces the path named by `key` through pixel point (x + fx, y + fy).
+#[inline]
+pub(crate) fn trace_key(
+    world: &World,
+    job: &JobSettings,
+    key: &SampleKey,
+    fx: f64,
+    fy: f64,
+    stats: &mut PathStats,
+) -> PathSample {
+    let mut rng = SampleRng::new(key);
+    rng.set_dimension(2);
+    let ray = world.scene.camera.generate_ray(job.width, job.height, key.x as f64 + fx, key.y as f64 + fy);
+    trace_path(world, &job.trace_settings(), ray, &mut rng, stats)
+}
+
+/// The jitter of sample `key` inside its cell: its dimensions 0 and 1.
+#[inline]
+pub(crate) fn jitter(key: &SampleKey) -> (f32, f32) {
+    let mut rng = SampleRng::new(key);
+    rng.next_2d()
+}
+
+/// Renders a tile: the one pass of uniform, or a pass of an adaptive
+/// sampler (`pass` None refines the trees fully and runs variance to max).
+pub fn render_tile(
+    world: &World,
+    job: &JobSettings,
+    rect: Rect,
+    pass: Option<PassParams>,
+    cache: &mut TileCache,
+) -> TileResult {
+    let n = rect.pixels();
+    let mut radiance = Vec::with_capacity(n);
+    let mut samples = Vec::with_capacity(n);
+    let mut stats = PathStats::default();
+    let traced_before = cache.traced();
+    cache.resize(n);
+    let mut tile = adaptive::TileContext { world, job, rect };
+    let mut halo = adaptive::Halo::new();
+    let spp = match job.budget {
+        Budget::Spp(n) => n,
+        Budget::Threshold(_) => 0,
+    };
+    for py in 0..rect.height {
+        for px in 0..rect.width {
+            let (x, y) = (rect.x0 + px, rect.y0 + py);
+            let local = (py * rect.width + px) as usize;
+            let (c, count) = match (job.sampler, pass) {
+                (SamplerKind::Uniform, _) => (uniform::uniform_pixel(world, job, spp, x, y, &mut stats), spp),
+                (SamplerKind::EntropyPilot, p) => {
+                    let lambda = match p {
+                        Some(PassParams::Adaptive { lambda }) => lambda,
+                        _ => 0.0,
+                    };
+                    adaptive::entropy_pilot_pixel(&mut tile, cache, (px, py), (spp, lambda), &mut halo, &mut stats)
+                }
+                (SamplerKind::Variance, p) => {
+                    let tau = match p {
+                        Some(PassParams::Variance { tau }) => Some(tau),
+                        _ => None,
+                    };
+                    variance::variance_pixel(world, job, &mut cache.variance[local], x, y, tau, &mut stats)
+                }
+                (SamplerKind::Tree(_), p) => {
+                    let rule = match p {
+                        Some(PassParams::Tree { delta, means }) => SplitRule::Threshold { delta, means },
+                        _ => SplitRule::Full,
+                    };
+                    let v = tree::tree_pixel(world, job, &mut cache.trees[local], x, y, rule, &mut stats);
+                    (v.colour, v.count)
+                }
+            };
+            radiance.push(c.map(|v| v as f32));
+            samples.push(count);
+        }
+    }
+    let traced = if job.sampler.is_adaptive() { cache.traced() - traced_before } else { spp as u64 * n as u64 };
+    TileResult { rect, radiance, samples, traced, stats }
+}
+
+/// The pilot phase of one tile: each of its pilot pixels (see
+/// [`pilot::tile_pilot_pixels`]) rendered the way the sampler's budget
+/// search needs, with its state kept in `cache` for the passes.
+pub fn pilot_tile(
+    world: &World,
+    job: &JobSettings,
+    pilot_set: &[(u32, u32)],
+    rect: Rect,
+    cache: &mut TileCache,
+    stats: &mut PathStats,
+) -> Vec<PilotPixel> {
+    cache.resize(rect.pixels());
+    let mut pixels = Vec::new();
+    for (x, y) in pilot::tile_pilot_pixels(job, pilot_set, rect) {
+        let local = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
+        let none = PilotPixel::empty(x, y);
+        let px = match job.sampler {
+            SamplerKind::EntropyPilot => {
+                let (sum, score) = adaptive::pilot_pixel(world, job, x, y, stats);
+                cache.pilot[local] = Some((sum, score));
+                cache.ep_traced += adaptive::PILOT_SAMPLES as u64;
+                let colour = sum.map(|c| c / adaptive::PILOT_SAMPLES as f64);
+                PilotPixel { colour, count: adaptive::PILOT_SAMPLES, score, ..none }
+            }
+            SamplerKind::Variance => {
+                let slot = &mut cache.variance[local];
+                let (colour, count) = variance::variance_pixel(world, job, slot, x, y, None, stats);
+                let steps = slot.as_ref().map(|v| v.steps()).unwrap_or_default();
+                PilotPixel { colour, count, steps, ..none }
+            }
+            SamplerKind::Tree(_) | SamplerKind::Uniform => {
+                let slot = &mut cache.trees[local];
+                let v = tree::tree_pixel(world, job, slot, x, y, SplitRule::Full, stats);
+                let nodes = slot.as_ref().map(|t| t.summary()).unwrap_or_default();
+                PilotPixel { colour: v.colour, g: v.g, count: v.count, nodes, ..none }
+            }
+        };
+        pixels.push(px);
+    }
+    pixels
+}

@@ -1,0 +1,8 @@
+//! Light transport: the BVH, one camera path with next-event estimation,
+//! and the sampling warps it draws from.
+
+pub mod bvh;
+pub mod integrator;
+pub mod sampling;
+
+pub use integrator::{trace_path, PathSample, PathStats, TraceSettings, World};
