@@ -14,6 +14,7 @@ use glam::{DMat4, DVec3, Vec3A};
 pub mod camera;
 pub mod light;
 pub mod material;
+pub mod texture;
 
 use camera::Camera;
 use material::Material;

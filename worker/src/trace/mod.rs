@@ -1,8 +1,10 @@
 //! Light transport: the BVH, one camera path with next-event estimation,
 //! and the sampling warps it draws from.
 
+pub mod bsdf;
 pub mod bvh;
 pub mod integrator;
+pub mod microfacet;
 pub mod sampling;
 
 pub use integrator::{trace_path, PathSample, PathStats, TraceSettings, World};

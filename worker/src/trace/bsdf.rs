@@ -1,0 +1,247 @@
+//! The glTF 2.0 metallic-roughness BSDF (specification Appendix B, with
+//! `KHR_materials_ior`, `_specular` and `_transmission`), in the local
+//! shading frame (z = the shading normal, turned to the side `wo` is on).
+//!
+//!   f = (1 − m)·[ (1 − s·F_d)·((1 − t)·diffuse + t·btdf·base) + s·F_d·spec ]
+//!       + m·F_m·spec
+//!
+//! with m = metallic, t = transmission, s = KHR_materials_specular's weight,
+//! spec = D·V (GGX, Smith height-correlated), F_m = Schlick(base colour) and
+//! F_d = Schlick(F0 from the IOR) at v·h, diffuse = base/π. Three lobes are
+//! sampled — microfacet reflection (visible normals), cosine diffuse and
+//! transmission (thin-walled: straight through; with a volume: refracted) —
+//! chosen by probabilities computed from `wo` alone, so `pdf` is the exact
+//! density of `sample` and MIS works. Below α = [`ALPHA_DELTA`] the
+//! microfacet lobes are their delta limits (mirror, straight or refracted
+//! transmission), which `eval`/`pdf` leave out and `sample` flags.
+
+use glam::Vec3A;
+
+use super::microfacet::{
+    ggx_d, refract, sample_visible_normal, schlick, schlick_dielectric, smith_g1, smith_g2, visible_normal_pdf,
+    ALPHA_DELTA,
+};
+use super::sampling::{cosine_hemisphere_pdf, sample_cosine_hemisphere};
+
+/// Luminance weights (the ones DESIGN §3 uses).
+#[inline]
+fn luminance(c: Vec3A) -> f32 {
+    0.299 * c.x + 0.587 * c.y + 0.114 * c.z
+}
+
+/// The BSDF's inputs at one surface point, textures already applied.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PbrParams {
+    pub base: Vec3A,
+    pub metallic: f32,
+    /// roughness².
+    pub alpha: f32,
+    /// Dielectric F0 = ((ior − 1)/(ior + 1))² × specular colour, ≤ 1.
+    pub f0: Vec3A,
+    /// KHR_materials_specular's weight of the dielectric layer (1 without it).
+    pub specular: f32,
+    pub transmission: f32,
+    pub ior: f32,
+    /// Thin-walled transmission (no volume): light passes straight through.
+    pub thin: bool,
+}
+
+/// One scattering direction drawn from the BSDF.
+#[derive(Clone, Copy, Debug)]
+pub struct BsdfSample {
+    pub wi: Vec3A,
+    /// f·|cos θi| / pdf.
+    pub weight: Vec3A,
+    /// Solid-angle density (meaningless for a delta lobe).
+    pub pdf: f32,
+    pub delta: bool,
+}
+
+/// The BSDF at a point, for one outgoing direction `wo` (wo.z > 0).
+#[derive(Clone, Copy, Debug)]
+pub struct Bsdf {
+    p: PbrParams,
+    wo: Vec3A,
+    /// Relative index across the surface seen from `wo` (n_other / n_wo's side).
+    eta: f32,
+    p_spec: f32,
+    p_diff: f32,
+    p_trans: f32,
+}
+
+impl Bsdf {
+    /// `entering`: `wo` is on the outside (front face) of a volume.
+    pub fn new(p: PbrParams, wo: Vec3A, entering: bool) -> Self {
+        let eta = if p.thin || entering { p.ior } else { 1.0 / p.ior };
+        let f_d = Self::dielectric_fresnel_of(&p, wo.z, eta);
+        let layer = 1.0 - p.specular * f_d.max_element();
+        let dielectric = 1.0 - p.metallic;
+        let spec = p.metallic * luminance(schlick(p.base, wo.z)) + dielectric * p.specular * luminance(f_d);
+        let lum = luminance(p.base).max(0.0);
+        let diff = dielectric * layer * (1.0 - p.transmission) * lum;
+        let trans = dielectric * layer * p.transmission * lum;
+        let total = spec + diff + trans;
+        let (p_spec, p_diff, p_trans) = if total > 0.0 && total.is_finite() {
+            (spec / total, diff / total, trans / total)
+        } else {
+            (1.0, 0.0, 0.0)
+        };
+        Self { p, wo, eta, p_spec, p_diff, p_trans }
+    }
+
+    fn dielectric_fresnel_of(p: &PbrParams, cos: f32, eta: f32) -> Vec3A {
+        if p.transmission > 0.0 && !p.thin {
+            // through a volume's boundary: total internal reflection inside
+            let scale = schlick_dielectric(p.f0.max_element(), cos, eta);
+            let m = p.f0.max_element();
+            if m > 0.0 {
+                return (p.f0 / m) * scale;
+            }
+            return Vec3A::splat(scale);
+        }
+        schlick(p.f0, cos)
+    }
+
+    fn delta(&self) -> bool {
+        self.p.alpha < ALPHA_DELTA
+    }
+
+    /// True if some lobe is not a delta (light sampling can reach it).
+    pub fn has_smooth_lobe(&self) -> bool {
+        self.p_diff > 0.0 || !self.delta()
+    }
+
+    /// f·|cos θi| and the solid-angle pdf of `sample` for direction `wi`,
+    /// without delta lobes.
+    pub fn eval(&self, wi: Vec3A) -> (Vec3A, f32) {
+        let (p, wo) = (&self.p, self.wo);
+        let dielectric = 1.0 - p.metallic;
+        if wi.z > 0.0 {
+            let h = (wo + wi).normalize_or_zero();
+            let cos_oh = wo.dot(h);
+            if h == Vec3A::ZERO || cos_oh <= 0.0 {
+                return (Vec3A::ZERO, 0.0);
+            }
+            let f_d = Self::dielectric_fresnel_of(p, cos_oh, self.eta);
+            let layer = 1.0 - p.specular * f_d.max_element();
+            let mut f = p.base * (dielectric * layer * (1.0 - p.transmission) * std::f32::consts::FRAC_1_PI);
+            let mut pdf = self.p_diff * cosine_hemisphere_pdf(wi.z);
+            if !self.delta() {
+                let spec = ggx_d(p.alpha, h.z) * smith_g2(p.alpha, wo.z, wi.z) / (4.0 * wo.z * wi.z);
+                let fresnel = schlick(p.base, cos_oh) * p.metallic + f_d * (dielectric * p.specular);
+                f += fresnel * spec;
+                pdf += self.p_spec * visible_normal_pdf(wo, h, p.alpha) / (4.0 * cos_oh);
+            }
+            return (f * wi.z, pdf);
+        }
+        if wi.z < 0.0 && self.p_trans > 0.0 && !self.delta() {
+            return if p.thin { self.eval_thin(wi) } else { self.eval_refraction(wi) };
+        }
+        (Vec3A::ZERO, 0.0)
+    }
+
+    /// Thin-walled transmission: the reflection lobe mirrored through the surface.
+    fn eval_thin(&self, wi: Vec3A) -> (Vec3A, f32) {
+        let (p, wo) = (&self.p, self.wo);
+        let wr = Vec3A::new(wi.x, wi.y, -wi.z);
+        let h = (wo + wr).normalize_or_zero();
+        let cos_oh = wo.dot(h);
+        if h == Vec3A::ZERO || cos_oh <= 0.0 {
+            return (Vec3A::ZERO, 0.0);
+        }
+        let layer = 1.0 - p.specular * Self::dielectric_fresnel_of(p, cos_oh, self.eta).max_element();
+        let spec = ggx_d(p.alpha, h.z) * smith_g2(p.alpha, wo.z, wr.z) / (4.0 * wo.z * wr.z);
+        let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * spec * wr.z);
+        (f, self.p_trans * visible_normal_pdf(wo, h, p.alpha) / (4.0 * cos_oh))
+    }
+
+    /// Rough refraction into a volume (Walter et al. 2007), radiance transport.
+    fn eval_refraction(&self, wi: Vec3A) -> (Vec3A, f32) {
+        let (p, wo, eta) = (&self.p, self.wo, self.eta);
+        let mut h = (wo + wi * eta).normalize_or_zero();
+        if h.z < 0.0 {
+            h = -h;
+        }
+        let (cos_oh, cos_ih) = (wo.dot(h), wi.dot(h));
+        if h == Vec3A::ZERO || cos_oh <= 0.0 || cos_ih >= 0.0 {
+            return (Vec3A::ZERO, 0.0);
+        }
+        let layer = 1.0 - p.specular * Self::dielectric_fresnel_of(p, cos_oh, eta).max_element();
+        let denom = cos_ih + cos_oh / eta;
+        let d = ggx_d(p.alpha, h.z);
+        let g = smith_g2(p.alpha, wo.z, wi.z.abs());
+        let ft = d * g * (cos_ih * cos_oh).abs() / (denom * denom * wo.z) / (eta * eta);
+        let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * ft);
+        let dh_dwi = cos_ih.abs() / (denom * denom);
+        (f, self.p_trans * visible_normal_pdf(wo, h, p.alpha) * dh_dwi)
+    }
+
+    /// Draws a direction: `u_lobe` picks the lobe, (u, v) the direction.
+    pub fn sample(&self, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
+        let (p, wo) = (&self.p, self.wo);
+        if u_lobe < self.p_spec {
+            if self.delta() {
+                let wi = Vec3A::new(-wo.x, -wo.y, wo.z);
+                let f = schlick(p.base, wo.z) * p.metallic
+                    + Self::dielectric_fresnel_of(p, wo.z, self.eta) * ((1.0 - p.metallic) * p.specular);
+                return Some(BsdfSample { wi, weight: f / self.p_spec, pdf: self.p_spec, delta: true });
+            }
+            let h = sample_visible_normal(wo, p.alpha, u, v);
+            let wi = h * (2.0 * wo.dot(h)) - wo;
+            // a reflection below the surface is lost (single scattering)
+            return if wi.z > 0.0 { self.smooth(wi) } else { None };
+        }
+        if u_lobe < self.p_spec + self.p_diff || self.p_trans <= 0.0 {
+            return self.smooth(sample_cosine_hemisphere(u, v));
+        }
+        if self.delta() {
+            let f_d = Self::dielectric_fresnel_of(p, wo.z, self.eta);
+            let layer = 1.0 - p.specular * f_d.max_element();
+            let (wi, scale) =
+                if p.thin { (-wo, 1.0) } else { (refract(wo, Vec3A::Z, self.eta)?, 1.0 / (self.eta * self.eta)) };
+            let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * scale);
+            return Some(BsdfSample { wi, weight: f / self.p_trans, pdf: self.p_trans, delta: true });
+        }
+        let h = sample_visible_normal(wo, p.alpha, u, v);
+        let wi = if p.thin {
+            let wr = h * (2.0 * wo.dot(h)) - wo;
+            Vec3A::new(wr.x, wr.y, -wr.z)
+        } else {
+            refract(wo, h, self.eta)?
+        };
+        if wi.z < 0.0 {
+            self.smooth(wi)
+        } else {
+            None
+        }
+    }
+
+    fn smooth(&self, wi: Vec3A) -> Option<BsdfSample> {
+        let (f, pdf) = self.eval(wi);
+        if !(pdf > 0.0) || !f.is_finite() {
+            return None;
+        }
+        Some(BsdfSample { wi, weight: f / pdf, pdf, delta: false })
+    }
+
+    /// The lobe probabilities (specular, diffuse, transmission), for tests.
+    pub fn lobe_probabilities(&self) -> [f32; 3] {
+        [self.p_spec, self.p_diff, self.p_trans]
+    }
+}
+
+/// Sanity of the parameters: finite, in range (the loader clamps them).
+pub fn alpha_from_roughness(roughness: f32) -> f32 {
+    let r = if roughness.is_finite() { roughness.clamp(0.0, 1.0) } else { 1.0 };
+    r * r
+}
+
+/// The dielectric F0 of an IOR (glTF: ((ior − 1)/(ior + 1))²).
+pub fn f0_from_ior(ior: f32) -> f32 {
+    let r = (ior - 1.0) / (ior + 1.0);
+    r * r
+}
+
+#[cfg(test)]
+#[path = "bsdf_tests.rs"]
+mod tests;
