@@ -70,15 +70,18 @@ def build(mirror):
         ("tall_block", TALL, "mirror" if mirror else "white"),
         ("light", [QUADS["light"]], "light"),
     ]
+    # The paper's box is Lambertian: glTF says so with KHR_materials_specular
+    # at specularFactor 0 (no dielectric layer over the diffuse base).
+    lambert = {"KHR_materials_specular": {"specularFactor": 0.0}}
     mats = {
-        "white": {"name": "white", "pbrMetallicRoughness": {"baseColorFactor": WHITE, "metallicFactor": 0.0, "roughnessFactor": 1.0}},
-        "red": {"name": "red", "pbrMetallicRoughness": {"baseColorFactor": RED, "metallicFactor": 0.0, "roughnessFactor": 1.0}},
-        "green": {"name": "green", "pbrMetallicRoughness": {"baseColorFactor": GREEN, "metallicFactor": 0.0, "roughnessFactor": 1.0}},
+        "white": {"name": "white", "pbrMetallicRoughness": {"baseColorFactor": WHITE, "metallicFactor": 0.0, "roughnessFactor": 1.0}, "extensions": lambert},
+        "red": {"name": "red", "pbrMetallicRoughness": {"baseColorFactor": RED, "metallicFactor": 0.0, "roughnessFactor": 1.0}, "extensions": lambert},
+        "green": {"name": "green", "pbrMetallicRoughness": {"baseColorFactor": GREEN, "metallicFactor": 0.0, "roughnessFactor": 1.0}, "extensions": lambert},
         "light": {
             "name": "light",
             "pbrMetallicRoughness": {"baseColorFactor": [0.78, 0.78, 0.78, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0},
             "emissiveFactor": [c / max(LIGHT_RADIANCE) for c in LIGHT_RADIANCE],
-            "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": max(LIGHT_RADIANCE)}},
+            "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": max(LIGHT_RADIANCE)}, **lambert},
         },
         "mirror": {"name": "mirror", "pbrMetallicRoughness": {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.0}},
     }
@@ -120,7 +123,7 @@ def build(mirror):
     nodes.append({"name": "camera", "camera": 0, "translation": [0.278, 0.273, -0.8], "rotation": [0.0, 1.0, 0.0, 0.0]})
     doc = {
         "asset": {"version": "2.0", "generator": "scenes/make_cornell.py"},
-        "extensionsUsed": ["KHR_materials_emissive_strength"],
+        "extensionsUsed": ["KHR_materials_emissive_strength", "KHR_materials_specular"],
         "scene": 0,
         "scenes": [{"name": "cornell-mirror" if mirror else "cornell-box", "nodes": list(range(len(nodes)))}],
         "nodes": nodes,

@@ -11,7 +11,9 @@ use clap::{Args, Parser, Subcommand};
 use worker::refine::TreeParams;
 use worker::{Budget, JobSettings, SamplerKind};
 
-use crate::config::{Outputs, RenderConfig, ServeConfig, TlsFiles};
+use crate::config::{EnvironmentSpec, Outputs, RenderConfig, ServeConfig, TlsFiles};
+use worker::scene::camera::{parse_vec3, LookAt};
+use worker::scene::CameraChoice;
 
 /// Default average spp when neither --spp nor --threshold is given.
 pub const DEFAULT_SPP: u32 = 64;
@@ -114,9 +116,30 @@ pub struct RenderArgs {
     /// Render threads (0 = every core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Camera to render: node or camera name, or index in depth-first order [default: the first].
-    #[arg(long)]
+    /// Camera to render: node or camera name, or index in depth-first order [default: the first; without one, a default framing].
+    #[arg(long, conflicts_with = "look_from")]
     pub camera: Option<String>,
+    /// A camera from the command line: its position X,Y,Z (with --look-at).
+    #[arg(long, requires = "look_at", allow_hyphen_values = true)]
+    pub look_from: Option<String>,
+    /// The point the command-line camera looks at, X,Y,Z.
+    #[arg(long, requires = "look_from", allow_hyphen_values = true)]
+    pub look_at: Option<String>,
+    /// The command-line camera's up direction, X,Y,Z.
+    #[arg(long, default_value = "0,1,0", allow_hyphen_values = true)]
+    pub up: String,
+    /// The command-line camera's vertical field of view in degrees.
+    #[arg(long, default_value_t = worker::scene::camera::DEFAULT_FOV_DEG)]
+    pub fov: f64,
+    /// Equirectangular environment map lighting the scene (.exr or .hdr; +X faces the image's centre column).
+    #[arg(long)]
+    pub environment: Option<PathBuf>,
+    /// Multiplies the environment map's radiance.
+    #[arg(long, default_value_t = 1.0)]
+    pub environment_strength: f32,
+    /// Turns the environment map about +Y, in degrees (90: what faced +X faces −Z).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub environment_rotation: f32,
     /// Radiance of rays that leave the scene, as R,G,B.
     #[arg(long, default_value = "0,0,0")]
     pub background: String,
@@ -232,7 +255,8 @@ impl RenderArgs {
         Ok(RenderConfig {
             job,
             scene: self.scene.clone(),
-            camera: self.camera.clone(),
+            camera: self.camera_choice()?,
+            environment: self.environment_spec()?,
             output: self.output.clone().unwrap_or_else(|| {
                 let stem = self.scene.file_stem().map(|s| s.to_string_lossy().to_string());
                 PathBuf::from(format!("{}.exr", stem.unwrap_or_else(|| "render".into())))
@@ -244,6 +268,38 @@ impl RenderArgs {
             direct: self.direct,
             serve,
         })
+    }
+
+    fn camera_choice(&self) -> anyhow::Result<CameraChoice> {
+        if let (Some(from), Some(at)) = (&self.look_from, &self.look_at) {
+            let look = LookAt {
+                from: parse_vec3(from, "--look-from").map_err(anyhow::Error::msg)?,
+                at: parse_vec3(at, "--look-at").map_err(anyhow::Error::msg)?,
+                up: parse_vec3(&self.up, "--up").map_err(anyhow::Error::msg)?,
+                fov_deg: self.fov,
+            };
+            look.camera().map_err(anyhow::Error::msg)?;
+            return Ok(CameraChoice::LookAt(look));
+        }
+        Ok(match &self.camera {
+            None => CameraChoice::First,
+            Some(c) => c.parse().map_err(anyhow::Error::msg)?,
+        })
+    }
+
+    fn environment_spec(&self) -> anyhow::Result<Option<EnvironmentSpec>> {
+        let Some(path) = &self.environment else { return Ok(None) };
+        if !(self.environment_strength.is_finite() && self.environment_strength >= 0.0) {
+            bail!("--environment-strength {} must be a finite number ≥ 0", self.environment_strength);
+        }
+        if !self.environment_rotation.is_finite() {
+            bail!("--environment-rotation {} must be a finite number of degrees", self.environment_rotation);
+        }
+        Ok(Some(EnvironmentSpec {
+            path: path.clone(),
+            strength: self.environment_strength,
+            rotation_deg: self.environment_rotation,
+        }))
     }
 
     fn job(&self) -> anyhow::Result<JobSettings> {

@@ -15,8 +15,10 @@ pub struct RenderConfig {
     /// What every worker renders by (the render spec).
     pub job: JobSettings,
     pub scene: PathBuf,
-    /// `--camera`: a node or camera name, or a depth-first index.
-    pub camera: Option<String>,
+    /// `--camera` or `--look-from/--look-at`.
+    pub camera: worker::scene::CameraChoice,
+    /// `--environment` and its strength and rotation.
+    pub environment: Option<EnvironmentSpec>,
     /// The EXR to write.
     pub output: PathBuf,
     pub tile_size: u32,
@@ -27,6 +29,13 @@ pub struct RenderConfig {
     /// Render on this process's threads without the gRPC layer.
     pub direct: bool,
     pub serve: ServeConfig,
+}
+
+#[derive(Clone, Debug)]
+pub struct EnvironmentSpec {
+    pub path: PathBuf,
+    pub strength: f32,
+    pub rotation_deg: f32,
 }
 
 /// What is written beside the EXR.

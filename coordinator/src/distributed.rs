@@ -118,7 +118,10 @@ fn journal_header(cfg: &RenderConfig, digest: &str) -> BTreeMap<String, String> 
     put("score", job.score.name().to_string());
     put("variance-spp", format!("{}..{}", job.variance.min_spp, job.variance.max_spp));
     put("tile-size", cfg.tile_size.to_string());
-    put("camera", cfg.camera.clone().unwrap_or_default());
+    put("camera", cfg.camera.to_string());
+    if let Some(e) = &cfg.environment {
+        put("environment", format!("{} ×{} {}°", e.path.display(), e.strength, e.rotation_deg));
+    }
     h
 }
 
@@ -154,13 +157,14 @@ fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
     let job = &cfg.job;
     // the scene is loaded (and refused if malformed) before anything is served
     let loaded = load_scene(cfg)?;
-    let package = crate::scene_package::package(&cfg.scene, loaded.bytes).map_err(anyhow::Error::msg)?;
+    let package = crate::scene_package::package(&cfg.scene, loaded.bytes, None).map_err(anyhow::Error::msg)?;
     let scene_digest = digest(&package);
     let header = journal_header(cfg, &scene_digest);
     let (journal, entries) = Journal::open(&journal_path(&cfg.output), &header, cfg.serve.fresh)?;
     // the header already holds the scene digest and every setting
     let job_id = digest(format!("{header:?}").as_bytes());
-    let spec = job_to_wire(job, &job_id, cfg.camera.as_deref());
+    let camera = cfg.camera.to_string();
+    let spec = job_to_wire(job, &job_id, (!camera.is_empty()).then_some(camera.as_str()));
     let table = LeaseTable::new(cfg.serve.lease_timeout);
     let state = JobState::new(
         job.clone(),

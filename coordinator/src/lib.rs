@@ -12,6 +12,7 @@ pub mod cli;
 pub mod config;
 pub mod distributed;
 pub mod engine;
+pub mod environment_file;
 pub mod journal;
 pub mod lease;
 pub mod local;

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use anyhow::Context;
-use worker::scene::CameraChoice;
+use worker::scene::LoadOptions;
 use worker::{Renderer, World};
 
 use crate::config::RenderConfig;
@@ -26,10 +26,18 @@ pub struct LoadedScene {
 
 pub fn load_scene(cfg: &RenderConfig) -> anyhow::Result<LoadedScene> {
     let (path, job) = (&cfg.scene, &cfg.job);
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read scene {}", path.display()))?;
+    let mut bytes = std::fs::read(path).with_context(|| format!("cannot read scene {}", path.display()))?;
+    let mut base = path.parent();
+    if let Some(env) = &cfg.environment {
+        // the map travels inside the scene package, so workers and the
+        // digest see it; the package is self-contained
+        let map = crate::environment_file::read(env)?;
+        bytes = crate::scene_package::package(path, bytes, Some(&map)).map_err(anyhow::Error::msg)?;
+        base = None;
+    }
     let digest = worker::digest::digest(&bytes);
-    let choice: CameraChoice = cfg.camera.as_deref().map(|c| c.parse().unwrap_or_default()).unwrap_or_default();
-    let scene = worker::scene::load_bytes(&bytes, path.parent(), path, &choice)?;
+    let opts = LoadOptions { camera: cfg.camera.clone(), aspect: (job.width, job.height) };
+    let scene = worker::scene::load_with(&bytes, base, path, &opts)?;
     for w in &scene.warnings {
         tracing::warn!("{}: {w}", path.display());
     }

@@ -56,7 +56,9 @@ fn percent_decode(s: &str) -> String {
     let mut i = 0;
     while i < b.len() {
         if b[i] == b'%' && i + 2 < b.len() {
-            if let Ok(v) = u8::from_str_radix(&s[i + 1..i + 3], 16) {
+            // bytes, not a str slice: a multi-byte character after % must not panic
+            let hex = std::str::from_utf8(&b[i + 1..i + 3]).ok();
+            if let Some(v) = hex.and_then(|h| u8::from_str_radix(h, 16).ok()) {
                 out.push(v);
                 i += 3;
                 continue;
@@ -68,8 +70,21 @@ fn percent_decode(s: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
-/// The bytes to serve for the scene file `path` (already read as `bytes`).
-pub fn package(path: &Path, bytes: Vec<u8>) -> Result<Vec<u8>, String> {
+/// An environment map to carry inside the package (see
+/// `worker::scene::ENVIRONMENT_EXTRA`).
+#[derive(Clone, Debug)]
+pub struct EnvironmentMap {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major linear RGB, row 0 at the top.
+    pub rgb: Vec<[f32; 3]>,
+    pub strength: f32,
+    pub rotation_deg: f32,
+}
+
+/// The bytes to serve for the scene file `path` (already read as `bytes`),
+/// with the environment map inside when there is one.
+pub fn package(path: &Path, bytes: Vec<u8>, environment: Option<&EnvironmentMap>) -> Result<Vec<u8>, String> {
     let (mut doc, glb_bin) = match split_glb(&bytes) {
         Some(x) => x,
         None => (serde_json::from_slice(&bytes).map_err(|e| format!("{}: not glTF JSON: {e}", path.display()))?, None),
@@ -83,7 +98,7 @@ pub fn package(path: &Path, bytes: Vec<u8>) -> Result<Vec<u8>, String> {
             .collect()
     };
     let external = uris("buffers").iter().chain(uris("images").iter()).any(|u| is_external(u));
-    if !external {
+    if !external && environment.is_none() {
         return Ok(bytes);
     }
     let base = path.parent();
@@ -135,6 +150,30 @@ pub fn package(path: &Path, bytes: Vec<u8>) -> Result<Vec<u8>, String> {
     if !new_images.is_empty() {
         doc["images"] = Value::Array(new_images);
     }
+    if let Some(env) = environment {
+        while !blob.len().is_multiple_of(4) {
+            blob.push(0);
+        }
+        let start = blob.len();
+        for c in &env.rgb {
+            for v in c {
+                blob.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        if doc.get("bufferViews").and_then(Value::as_array).is_none() {
+            doc["bufferViews"] = json!([]);
+        }
+        let views = doc["bufferViews"].as_array_mut().ok_or("bufferViews is not an array")?;
+        views.push(json!({"buffer": 0, "byteOffset": start, "byteLength": blob.len() - start}));
+        let view = views.len() - 1;
+        if !doc.get("extras").is_some_and(Value::is_object) {
+            doc["extras"] = json!({});
+        }
+        doc["extras"][worker::scene::ENVIRONMENT_EXTRA] = json!({"environment": {
+            "bufferView": view, "width": env.width, "height": env.height,
+            "strength": env.strength, "rotation": env.rotation_deg,
+        }});
+    }
     while !blob.len().is_multiple_of(4) {
         blob.push(0);
     }
@@ -164,7 +203,7 @@ mod tests {
     fn external_buffers_become_one_glb_that_loads_identically() {
         let shipped = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/cornell-box.gltf")).unwrap();
         // self-contained: served as is
-        assert_eq!(package(Path::new("x.gltf"), shipped.clone()).unwrap(), shipped);
+        assert_eq!(package(Path::new("x.gltf"), shipped.clone(), None).unwrap(), shipped);
         // move its buffer to a .bin beside it
         let mut doc: Value = serde_json::from_slice(&shipped).unwrap();
         let uri = doc["buffers"][0]["uri"].as_str().unwrap().to_string();
@@ -176,7 +215,7 @@ mod tests {
         let path = dir.join("box.gltf");
         let bytes = serde_json::to_vec(&doc).unwrap();
         std::fs::write(&path, &bytes).unwrap();
-        let glb = package(&path, bytes).unwrap();
+        let glb = package(&path, bytes, None).unwrap();
         assert_eq!(&glb[0..4], b"glTF");
         let a = load_bytes(&shipped, None, Path::new("a"), &CameraChoice::First).unwrap();
         let b = load_bytes(&glb, None, Path::new("b"), &CameraChoice::First).unwrap();
@@ -184,7 +223,7 @@ mod tests {
         assert_eq!(a.triangles[5].v1, b.triangles[5].v1);
         // a path escaping the folder is refused
         doc["buffers"][0]["uri"] = json!("../../etc/passwd");
-        assert!(package(&path, serde_json::to_vec(&doc).unwrap()).unwrap_err().contains("outside"));
+        assert!(package(&path, serde_json::to_vec(&doc).unwrap(), None).unwrap_err().contains("outside"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -13,17 +13,24 @@ pub struct TestMaterial {
     pub roughness: f32,
     pub emission: [f32; 3],
     pub strength: f32,
+    /// KHR_materials_specular's factor: 0 makes a diffuse material Lambertian.
+    pub specular: f32,
 }
 
 impl TestMaterial {
+    /// Lambertian (no specular layer).
     pub fn diffuse(base: [f32; 3]) -> Self {
-        Self { base, metallic: 0.0, roughness: 1.0, emission: [0.0; 3], strength: 1.0 }
+        Self { base, metallic: 0.0, roughness: 1.0, emission: [0.0; 3], strength: 1.0, specular: 0.0 }
     }
     pub fn emitter(base: [f32; 3], emission: [f32; 3], strength: f32) -> Self {
-        Self { base, metallic: 0.0, roughness: 1.0, emission, strength }
+        Self { base, metallic: 0.0, roughness: 1.0, emission, strength, specular: 0.0 }
     }
     pub fn mirror(base: [f32; 3]) -> Self {
-        Self { base, metallic: 1.0, roughness: 0.0, emission: [0.0; 3], strength: 1.0 }
+        Self { base, metallic: 1.0, roughness: 0.0, emission: [0.0; 3], strength: 1.0, specular: 1.0 }
+    }
+    /// The glTF material as written: metallic-roughness with its dielectric layer.
+    pub fn pbr(base: [f32; 3], metallic: f32, roughness: f32) -> Self {
+        Self { base, metallic, roughness, emission: [0.0; 3], strength: 1.0, specular: 1.0 }
     }
 }
 
@@ -180,14 +187,14 @@ impl GltfBuilder {
             .iter()
             .map(|m| {
                 format!(
-                    "{{\"pbrMetallicRoughness\":{{\"baseColorFactor\":[{},{},{},1],\"metallicFactor\":{},\"roughnessFactor\":{}}},\"emissiveFactor\":[{},{},{}],\"extensions\":{{\"KHR_materials_emissive_strength\":{{\"emissiveStrength\":{}}}}}}}",
-                    m.base[0], m.base[1], m.base[2], m.metallic, m.roughness, m.emission[0], m.emission[1], m.emission[2], m.strength
+                    "{{\"pbrMetallicRoughness\":{{\"baseColorFactor\":[{},{},{},1],\"metallicFactor\":{},\"roughnessFactor\":{}}},\"emissiveFactor\":[{},{},{}],\"extensions\":{{\"KHR_materials_emissive_strength\":{{\"emissiveStrength\":{}}},\"KHR_materials_specular\":{{\"specularFactor\":{}}}}}}}",
+                    m.base[0], m.base[1], m.base[2], m.metallic, m.roughness, m.emission[0], m.emission[1], m.emission[2], m.strength, m.specular
                 )
             })
             .collect();
         let scene_nodes: Vec<String> = (0..node_count).map(|i| i.to_string()).collect();
         format!(
-            "{{\"asset\":{{\"version\":\"2.0\"}},\"extensionsUsed\":[\"KHR_materials_emissive_strength\"],\"scene\":0,\"scenes\":[{{\"nodes\":[{}]}}],\"nodes\":[{nodes}],{cameras}\"meshes\":[{meshes}],\"materials\":[{}],\"accessors\":[{accessors}],\"bufferViews\":[{views}],\"buffers\":[{{\"byteLength\":{},\"uri\":\"data:application/octet-stream;base64,{}\"}}]}}",
+            "{{\"asset\":{{\"version\":\"2.0\"}},\"extensionsUsed\":[\"KHR_materials_emissive_strength\",\"KHR_materials_specular\"],\"scene\":0,\"scenes\":[{{\"nodes\":[{}]}}],\"nodes\":[{nodes}],{cameras}\"meshes\":[{meshes}],\"materials\":[{}],\"accessors\":[{accessors}],\"bufferViews\":[{views}],\"buffers\":[{{\"byteLength\":{},\"uri\":\"data:application/octet-stream;base64,{}\"}}]}}",
             scene_nodes.join(","),
             mats.join(","),
             blob.len(),

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use worker::scene::{load_bytes, CameraChoice, SceneError};
+use worker::scene::{load_bytes, CameraChoice};
 use worker::testing::{GltfBuilder, TestMaterial};
 use worker::{render_tile, Budget, JobSettings, Rect, SamplerKind, TileCache, World};
 
@@ -185,13 +185,15 @@ fn malformed_scenes_name_the_problem() {
     b.meshes[0].1[0][0][0] = f32::NAN;
     let e = load_err(&b.to_json());
     assert!(e.contains("NaN"), "{e}");
-    // no camera
+    // no camera: a default one frames the scene, with a warning that says how to add one
     let mut b = simple();
     b.camera = None;
-    assert!(matches!(
-        load_bytes(b.to_json().as_bytes(), None, Path::new("x.gltf"), &CameraChoice::First),
-        Err(SceneError::NoCamera { .. })
-    ));
+    let s = load_bytes(b.to_json().as_bytes(), None, Path::new("x.gltf"), &CameraChoice::First).unwrap();
+    assert!(
+        s.warnings.iter().any(|w| w.contains("no camera") && w.contains("Export › Include › Cameras")),
+        "{:?}",
+        s.warnings
+    );
     // no geometry
     let mut b = simple();
     b.meshes.clear();
@@ -215,11 +217,16 @@ fn out_of_range_index_is_an_error() {
 
 #[test]
 fn unmodelled_features_warn_once() {
-    let mut b = simple();
-    b.materials[0].metallic = 0.5;
-    let json = b.to_json().replace("\"extensionsUsed\":[", "\"extensionsUsed\":[\"KHR_lights_punctual\",");
+    let b = simple();
+    let json = b
+        .to_json()
+        .replace("\"extensionsUsed\":[", "\"extensionsUsed\":[\"EXT_lights_image_based\",\"KHR_materials_sheen\",")
+        .replacen("\"extensions\":{", "\"extensions\":{\"KHR_materials_sheen\":{},", 2);
     let s = load_bytes(json.as_bytes(), None, Path::new("w.gltf"), &CameraChoice::First).unwrap();
-    assert!(s.warnings.iter().any(|w| w.contains("KHR_lights_punctual")), "{:?}", s.warnings);
-    assert!(s.warnings.iter().any(|w| w.contains("metallic=0.5")), "{:?}", s.warnings);
+    assert!(s.warnings.iter().any(|w| w.contains("EXT_lights_image_based")), "{:?}", s.warnings);
+    // one aggregated line for the feature, with the count
+    let sheen: Vec<_> = s.warnings.iter().filter(|w| w.contains("sheen")).collect();
+    assert_eq!(sheen.len(), 1, "{:?}", s.warnings);
+    assert!(sheen[0].contains("1 material (material 0)"), "{sheen:?}");
     let _ = Arc::new(World::new(s));
 }

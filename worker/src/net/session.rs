@@ -245,11 +245,21 @@ async fn job_once(
             b
         }
     };
-    let choice: CameraChoice =
-        if spec.camera.is_empty() { CameraChoice::First } else { spec.camera.parse().unwrap_or_default() };
-    let scene = crate::scene::load_bytes(&bytes, None, Path::new(&format!("scene {}", join.scene_digest)), &choice)
-        .map_err(|e| SessionError::Job(e.to_string()))?;
-    let renderer = Arc::new(Renderer::new(Arc::new(World::new(scene)), job.clone()));
+    let choice: CameraChoice = if spec.camera.is_empty() {
+        CameraChoice::First
+    } else {
+        spec.camera.parse().map_err(|e| SessionError::Job(format!("the job's camera: {e}")))?
+    };
+    // parsing, texture decoding and the BVH build are CPU work: off the runtime's threads
+    let opts = crate::scene::LoadOptions { camera: choice, aspect: (job.width, job.height) };
+    let name = format!("scene {}", join.scene_digest);
+    let world = tokio::task::spawn_blocking(move || {
+        crate::scene::load_with(&bytes, None, Path::new(&name), &opts).map(World::new)
+    })
+    .await
+    .map_err(|e| SessionError::Job(format!("loading the scene failed: {e}")))?
+    .map_err(|e| SessionError::Job(e.to_string()))?;
+    let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));
 
     let max_in_flight = pool.current_num_threads() + 1;
     let heartbeat_every = Duration::from_millis((join.lease_timeout_ms / 3).clamp(50, proto::MAX_HEARTBEAT_MS));

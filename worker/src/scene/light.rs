@@ -1,12 +1,54 @@
-//! Area lights: every triangle whose material emits is an emitter that
-//! radiates from its front (counter-clockwise) face. Emitters are chosen in
-//! proportion to their power (area × mean emitted radiance), then a point is
-//! chosen uniformly on the triangle.
+//! Every light a path can sample by next-event estimation, chosen in
+//! proportion to its power: emissive triangles (front face only, a point
+//! uniform on the triangle; an `emissiveTexture` scales the radiance at that
+//! point), `KHR_lights_punctual` point, spot and directional lights (delta
+//! lights: no MIS), and the environment map (importance-sampled, MIS).
 
-use glam::Vec3A;
+use glam::{Vec2, Vec3A};
 
-use crate::scene::Scene;
+use super::mesh::flags;
+use super::texture::TexRef;
+use super::Scene;
 use crate::trace::sampling::sample_uniform_triangle;
+
+/// A `KHR_lights_punctual` light in world space. Units are the
+/// specification's, read as ours with no extra factor (candela → W/sr,
+/// lux → W/m²); `range` is ignored (inverse-square falloff everywhere).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PunctualLight {
+    pub kind: PunctualKind,
+    pub position: Vec3A,
+    /// The direction the light shines (the node's −Z), unit.
+    pub direction: Vec3A,
+    /// colour × intensity.
+    pub intensity: Vec3A,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PunctualKind {
+    Point,
+    /// The specification's cone: t = clamp((cos θ − cos outer)·scale), I·t²
+    /// with scale = 1/max(0.001, cos inner − cos outer).
+    Spot {
+        cos_outer: f32,
+        scale: f32,
+    },
+    Directional,
+}
+
+impl PunctualLight {
+    /// The spot's angular falloff toward unit direction `towards` (light → point).
+    #[inline]
+    fn falloff(&self, towards: Vec3A) -> f32 {
+        match self.kind {
+            PunctualKind::Spot { cos_outer, scale } => {
+                let t = ((towards.dot(self.direction) - cos_outer) * scale).clamp(0.0, 1.0);
+                t * t
+            }
+            _ => 1.0,
+        }
+    }
+}
 
 #[derive(Clone, Copy, Debug)]
 struct Emitter {
@@ -18,37 +60,47 @@ struct Emitter {
     normal: Vec3A,
     area: f32,
     radiance: Vec3A,
+    texture: Option<TexRef>,
 }
 
-/// A point sampled on an emitter, seen from a shading point.
+/// A point sampled on a light, seen from a shading point.
 #[derive(Clone, Copy, Debug)]
 pub struct LightSample {
-    pub point: Vec3A,
-    /// Unit direction from the shading point to `point`.
+    /// Unit direction from the shading point to the light.
     pub wi: Vec3A,
+    /// Distance to the light (∞ for directional lights and the environment).
     pub distance: f32,
-    /// Emitted radiance towards the shading point (0 if it sees the back).
+    /// Radiance (area, environment) or irradiance-like value (delta lights)
+    /// arriving at the shading point, before the BSDF and cosine.
     pub radiance: Vec3A,
-    /// Solid-angle density of this sample at the shading point.
+    /// Solid-angle density of this sample, or the selection probability of
+    /// a delta light.
     pub pdf: f32,
+    /// A point or directional light: no MIS.
+    pub delta: bool,
 }
 
 pub struct Lights {
     emitters: Vec<Emitter>,
-    /// Cumulative selection probabilities (last = 1).
+    punctual: Vec<PunctualLight>,
+    /// Cumulative selection probabilities over emitters, punctual lights
+    /// and the environment, in that order (last = 1).
     cdf: Vec<f32>,
     /// Scene triangle → selection probability / area (0 for non-emitters).
     pdf_area_of_triangle: Vec<f32>,
+    /// Probability of choosing the environment.
+    env_prob: f32,
 }
 
 impl Lights {
     pub fn new(scene: &Scene) -> Self {
         let mut emitters = Vec::new();
+        let mut weights: Vec<f64> = Vec::new();
         for (i, t) in scene.triangles.iter().enumerate() {
             let m = &scene.materials[t.material as usize];
             if m.is_emissive() {
                 let cross = t.cross();
-                emitters.push(Emitter {
+                let e = Emitter {
                     triangle: i as u32,
                     v0: t.v0,
                     e1: t.v1 - t.v0,
@@ -56,39 +108,84 @@ impl Lights {
                     normal: cross.normalize(),
                     area: 0.5 * cross.length(),
                     radiance: m.emission,
-                });
+                    texture: m.emissive_texture,
+                };
+                let mut w = e.area as f64 * (e.radiance.x + e.radiance.y + e.radiance.z) as f64;
+                if let Some(tex) = e.texture.and_then(|r| scene.textures.get(r.texture as usize)) {
+                    // the texture's mean: any positive weight keeps the
+                    // estimate unbiased, the mean keeps its variance low
+                    let mean = tex.mean(true);
+                    w *= ((mean.x + mean.y + mean.z) / 3.0) as f64;
+                }
+                emitters.push(e);
+                weights.push(w);
             }
         }
-        let weights: Vec<f64> =
-            emitters.iter().map(|e| e.area as f64 * (e.radiance.x + e.radiance.y + e.radiance.z) as f64).collect();
+        let radius = 0.5 * scene.diagonal().max(1e-6) as f64;
+        for l in &scene.punctual {
+            let i = (l.intensity.x + l.intensity.y + l.intensity.z) as f64;
+            // power / π, the emitters' unit: 4I for points and spots, E·r² for the sun
+            weights.push(match l.kind {
+                PunctualKind::Directional => i * radius * radius,
+                _ => 4.0 * i,
+            });
+        }
+        let env_weight = scene
+            .environment
+            .as_ref()
+            .filter(|e| !e.is_black())
+            .map(|e| std::f64::consts::PI * radius * radius * 3.0 * e.mean_radiance() as f64);
+        weights.extend(env_weight);
         let total: f64 = weights.iter().sum();
-        let mut cdf = Vec::with_capacity(emitters.len());
+        let mut cdf = Vec::with_capacity(weights.len());
         let mut acc = 0.0f64;
         let mut pdf_area_of_triangle = vec![0.0f32; scene.triangles.len()];
-        for (e, w) in emitters.iter().zip(&weights) {
+        for (k, w) in weights.iter().enumerate() {
             acc += w;
             cdf.push((acc / total) as f32);
-            pdf_area_of_triangle[e.triangle as usize] = ((w / total) / e.area as f64) as f32;
+            if let Some(e) = emitters.get(k) {
+                pdf_area_of_triangle[e.triangle as usize] = ((w / total) / e.area as f64) as f32;
+            }
         }
         if let Some(last) = cdf.last_mut() {
             *last = 1.0;
         }
-        Self { emitters, cdf, pdf_area_of_triangle }
+        let env_prob = env_weight.map(|w| (w / total) as f32).unwrap_or(0.0);
+        if !(total > 0.0 && total.is_finite()) {
+            // no light with power: nothing to sample
+            cdf.clear();
+        }
+        Self { emitters, punctual: scene.punctual.clone(), cdf, pdf_area_of_triangle, env_prob }
     }
 
     pub fn is_empty(&self) -> bool {
-        self.emitters.is_empty()
+        self.cdf.is_empty()
     }
 
-    /// Samples an emitter point as seen from `p`; None if there are no
-    /// emitters or the sample is unusable (back face, grazing, coincident).
+    /// Samples a light as seen from `p`; None if there are none or the
+    /// sample is unusable (back face, grazing, coincident, outside a cone).
     #[inline]
-    pub fn sample(&self, p: Vec3A, u: f32, v: f32, w: f32) -> Option<LightSample> {
-        if self.emitters.is_empty() {
+    pub fn sample(&self, scene: &Scene, p: Vec3A, u: f32, v: f32, w: f32) -> Option<LightSample> {
+        if self.cdf.is_empty() {
             return None;
         }
-        let i = self.cdf.partition_point(|&c| c <= u).min(self.emitters.len() - 1);
-        let e = &self.emitters[i];
+        let i = self.cdf.partition_point(|&c| c <= u).min(self.cdf.len() - 1);
+        if let Some(e) = self.emitters.get(i) {
+            return self.sample_emitter(scene, e, p, v, w);
+        }
+        let prob = self.cdf[i] - if i == 0 { 0.0 } else { self.cdf[i - 1] };
+        match self.punctual.get(i - self.emitters.len()) {
+            Some(l) => Self::sample_punctual(l, p, prob),
+            None => {
+                let env = scene.environment.as_ref()?;
+                let (wi, radiance, pdf) = env.sample(v, w)?;
+                Some(LightSample { wi, distance: f32::INFINITY, radiance, pdf: pdf * self.env_prob, delta: false })
+            }
+        }
+    }
+
+    #[inline]
+    fn sample_emitter(&self, scene: &Scene, e: &Emitter, p: Vec3A, v: f32, w: f32) -> Option<LightSample> {
         let (b1, b2) = sample_uniform_triangle(v, w);
         let point = e.v0 + e.e1 * b1 + e.e2 * b2;
         let d = point - p;
@@ -106,7 +203,38 @@ impl Lights {
         if !(pdf.is_finite() && pdf > 0.0) {
             return None;
         }
-        Some(LightSample { point, wi, distance, radiance: e.radiance, pdf })
+        let radiance = match e.texture {
+            None => e.radiance,
+            Some(t) => e.radiance * emission_texel(scene, e.triangle, t, b1, b2),
+        };
+        Some(LightSample { wi, distance, radiance, pdf, delta: false })
+    }
+
+    fn sample_punctual(l: &PunctualLight, p: Vec3A, prob: f32) -> Option<LightSample> {
+        if !(prob > 0.0) {
+            return None;
+        }
+        if l.kind == PunctualKind::Directional {
+            return Some(LightSample {
+                wi: -l.direction,
+                distance: f32::INFINITY,
+                radiance: l.intensity,
+                pdf: prob,
+                delta: true,
+            });
+        }
+        let d = l.position - p;
+        let dist2 = d.length_squared();
+        if !(dist2 > 0.0 && dist2.is_finite()) {
+            return None;
+        }
+        let distance = dist2.sqrt();
+        let wi = d / distance;
+        let falloff = l.falloff(-wi);
+        if !(falloff > 0.0) {
+            return None;
+        }
+        Some(LightSample { wi, distance, radiance: l.intensity * (falloff / dist2), pdf: prob, delta: true })
     }
 
     /// Solid-angle density with which `sample` would produce the point at
@@ -118,5 +246,63 @@ impl Lights {
             return 0.0;
         }
         pa * t * t / cos_light
+    }
+
+    /// Solid-angle density of sampling the environment in direction `d`.
+    #[inline]
+    pub fn env_pdf(&self, scene: &Scene, d: Vec3A) -> f32 {
+        match &scene.environment {
+            Some(env) if self.env_prob > 0.0 => self.env_prob * env.pdf(d),
+            _ => 0.0,
+        }
+    }
+}
+
+/// The emissive texture's linear RGB at barycentrics (b1, b2) of a triangle.
+pub fn emission_texel(scene: &Scene, triangle: u32, t: TexRef, b1: f32, b2: f32) -> Vec3A {
+    let Some(tex) = scene.textures.get(t.texture as usize) else { return Vec3A::ONE };
+    let uv = scene.uv_at(triangle, t.tex_coord, b1, b2).unwrap_or(Vec2::ZERO);
+    Vec3A::from(tex.sample(t.uv(uv), true).truncate())
+}
+
+impl Scene {
+    /// Texture coordinates of set `set` at barycentrics (b1, b2), if the
+    /// triangle has them.
+    #[inline]
+    pub fn uv_at(&self, triangle: u32, set: u8, b1: f32, b2: f32) -> Option<Vec2> {
+        let s = self.shading.get(triangle as usize)?;
+        let (bit, uvs) = if set == 0 { (flags::UV0, &self.vertices.uv0) } else { (flags::UV1, &self.vertices.uv1) };
+        if s.flags & bit == 0 {
+            return None;
+        }
+        let [a, b, c] = s.v.map(|i| uvs[i as usize]);
+        Some(a * (1.0 - b1 - b2) + b * b1 + c * b2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spot_falloff_follows_the_specification() {
+        let (inner, outer) = (15f32.to_radians(), 30f32.to_radians());
+        let scale = 1.0 / (inner.cos() - outer.cos()).max(0.001);
+        let l = PunctualLight {
+            kind: PunctualKind::Spot { cos_outer: outer.cos(), scale },
+            position: Vec3A::ZERO,
+            direction: Vec3A::NEG_Y,
+            intensity: Vec3A::ONE,
+        };
+        let at = |deg: f32| l.falloff(Vec3A::new(deg.to_radians().sin(), -deg.to_radians().cos(), 0.0));
+        assert_eq!(at(0.0), 1.0);
+        assert_eq!(at(14.0), 1.0);
+        assert_eq!(at(31.0), 0.0);
+        let mid = 22.5f32.to_radians();
+        let t = (mid.cos() - outer.cos()) * scale;
+        assert!((at(22.5) - t * t).abs() < 1e-5);
+        // inner = outer: a hard edge, still finite
+        let hard = PunctualLight { kind: PunctualKind::Spot { cos_outer: outer.cos(), scale: 1000.0 }, ..l };
+        assert!(hard.falloff(Vec3A::NEG_Y) == 1.0);
     }
 }

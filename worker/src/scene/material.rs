@@ -1,73 +1,271 @@
-//! Materials: two-sided Lambertian diffuse and the ideal mirror (DESIGN §5),
-//! as eval / sample / pdf in the local frame of the side being shaded.
+//! Materials: the glTF metallic-roughness material with the extensions we
+//! model (`KHR_materials_emissive_strength`, `_ior`, `_specular`,
+//! `_transmission`, `_volume`, `_unlit`, `KHR_texture_transform`), read into
+//! plain values. [`BsdfKind`] names the fast paths, so a Lambert-only or a
+//! mirror scene runs the same few instructions as before textures existed.
 
-use glam::Vec3A;
+use glam::{Vec2, Vec3A};
+
+use super::texture::{transform_matrix, TexRef};
+use super::warnings::Warnings;
+use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, PbrParams};
+use crate::trace::microfacet::ALPHA_DELTA;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum BsdfKind {
-    /// BRDF = albedo / π on both sides of the surface.
+    /// BRDF = albedo / π on both sides (metallic 0 and no specular layer:
+    /// `KHR_materials_specular` with specularFactor 0).
     Diffuse,
-    /// Perfect specular reflection, reflectance = base colour, no Fresnel.
+    /// The ideal mirror: metallic 1, roughness 0; reflectance Schlick(base).
     Mirror,
+    /// The full glTF BSDF ([`crate::trace::bsdf::Bsdf`]).
+    Pbr,
+    /// `KHR_materials_unlit`: camera rays see its colour; light ignores it.
+    Unlit,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AlphaMode {
+    Opaque,
+    /// Cut out where alpha < cutoff (shadow rays too).
+    Mask(f32),
+    /// Passed through with probability 1 − alpha.
+    Blend,
 }
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Material {
     pub name: String,
     pub kind: BsdfKind,
-    /// Albedo (diffuse) or reflectance (mirror): glTF baseColorFactor RGB.
+    /// baseColorFactor RGB.
     pub albedo: Vec3A,
-    /// Emitted radiance, emissiveFactor × emissiveStrength (front face only).
+    /// baseColorFactor alpha.
+    pub alpha: f32,
+    pub metallic: f32,
+    pub roughness: f32,
+    pub ior: f32,
+    /// KHR_materials_specular: the dielectric layer's weight and F0 tint.
+    pub specular: f32,
+    pub specular_color: Vec3A,
+    pub transmission: f32,
+    /// No KHR_materials_volume (or thickness 0): thin-walled.
+    pub thin: bool,
+    /// Beer–Lambert σ per unit length inside a volume (0 = clear).
+    pub absorption: Vec3A,
+    /// Emitted radiance factor, emissiveFactor × emissiveStrength (front face only).
     pub emission: Vec3A,
+    pub alpha_mode: AlphaMode,
+    pub base_texture: Option<TexRef>,
+    pub metallic_roughness_texture: Option<TexRef>,
+    pub normal_texture: Option<TexRef>,
+    pub emissive_texture: Option<TexRef>,
 }
 
 impl Material {
     /// glTF's default material (no `material` on the primitive): white,
-    /// metallic 1, roughness 1, which we render as white diffuse.
+    /// metallic 1, roughness 1, as the specification says.
     pub fn default_gltf() -> Self {
-        Self { name: "(default)".into(), kind: BsdfKind::Diffuse, albedo: Vec3A::ONE, emission: Vec3A::ZERO }
+        Self {
+            name: "(default)".into(),
+            kind: BsdfKind::Pbr,
+            albedo: Vec3A::ONE,
+            alpha: 1.0,
+            metallic: 1.0,
+            roughness: 1.0,
+            ior: 1.5,
+            specular: 1.0,
+            specular_color: Vec3A::ONE,
+            transmission: 0.0,
+            thin: true,
+            absorption: Vec3A::ZERO,
+            emission: Vec3A::ZERO,
+            alpha_mode: AlphaMode::Opaque,
+            base_texture: None,
+            metallic_roughness_texture: None,
+            normal_texture: None,
+            emissive_texture: None,
+        }
     }
 
-    /// Maps a glTF material; every feature it cannot model goes to `warn`.
-    pub fn from_gltf(m: &gltf::Material<'_>, warn: &mut dyn FnMut(String)) -> Self {
+    /// A Lambertian material (tests, generated scenes).
+    pub fn lambert(name: &str, albedo: Vec3A) -> Self {
+        Self {
+            name: name.into(),
+            kind: BsdfKind::Diffuse,
+            albedo,
+            metallic: 0.0,
+            specular: 0.0,
+            ..Self::default_gltf()
+        }
+    }
+
+    /// Maps a glTF material; what it cannot model goes to `warn`.
+    pub fn from_gltf(m: &gltf::Material<'_>, warn: &mut Warnings) -> Self {
         let name = m.name().map(str::to_string).unwrap_or_else(|| format!("material {}", m.index().unwrap_or(0)));
         let pbr = m.pbr_metallic_roughness();
+        let finite = |c: f32, default: f32| if c.is_finite() { c } else { default };
+        let unit = |c: f32| finite(c, 0.0).clamp(0.0, 1.0);
         let base = pbr.base_color_factor();
-        let (metallic, roughness) = (pbr.metallic_factor(), pbr.roughness_factor());
-        if pbr.base_color_texture().is_some() || pbr.metallic_roughness_texture().is_some() {
-            warn(format!("material '{name}': textures are not modelled; its factors are used"));
+        let mut mat = Self {
+            name: name.clone(),
+            kind: BsdfKind::Pbr,
+            albedo: Vec3A::new(unit(base[0]), unit(base[1]), unit(base[2])),
+            alpha: unit(base[3]),
+            metallic: unit(pbr.metallic_factor()),
+            roughness: unit(pbr.roughness_factor()),
+            ior: finite(m.ior().unwrap_or(1.5), 1.5).clamp(1.0, 5.0),
+            base_texture: pbr.base_color_texture().map(|t| info_ref(&t)),
+            metallic_roughness_texture: pbr.metallic_roughness_texture().map(|t| info_ref(&t)),
+            normal_texture: m.normal_texture().map(|t| normal_ref(&t)),
+            emissive_texture: m.emissive_texture().map(|t| info_ref(&t)),
+            ..Self::default_gltf()
+        };
+        let strength = finite(m.emissive_strength().unwrap_or(1.0), 0.0).max(0.0);
+        let e = m.emissive_factor();
+        let non_negative = |c: f32| finite(c, 0.0).max(0.0);
+        mat.emission = Vec3A::new(non_negative(e[0]), non_negative(e[1]), non_negative(e[2])) * strength;
+        mat.alpha_mode = match m.alpha_mode() {
+            gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
+            gltf::material::AlphaMode::Mask => AlphaMode::Mask(finite(m.alpha_cutoff().unwrap_or(0.5), 0.5)),
+            gltf::material::AlphaMode::Blend => AlphaMode::Blend,
+        };
+        if let Some(s) = m.specular() {
+            mat.specular = unit(s.specular_factor());
+            let c = s.specular_color_factor();
+            mat.specular_color = Vec3A::new(non_negative(c[0]), non_negative(c[1]), non_negative(c[2]));
+            if s.specular_texture().is_some() || s.specular_color_texture().is_some() {
+                warn.add("KHR_materials_specular textures (their factors are used)", "material", &name);
+            }
         }
-        if m.normal_texture().is_some() || m.occlusion_texture().is_some() || m.emissive_texture().is_some() {
-            warn(format!("material '{name}': normal/occlusion/emissive textures are not modelled"));
+        if let Some(t) = m.transmission() {
+            mat.transmission = unit(t.transmission_factor());
+            if t.transmission_texture().is_some() {
+                warn.add("transmission textures (the factor is used)", "material", &name);
+            }
         }
-        if m.alpha_mode() != gltf::material::AlphaMode::Opaque {
-            warn(format!("material '{name}': alphaMode {:?} is not modelled; rendered opaque", m.alpha_mode()));
+        if let Some(v) = m.volume() {
+            if v.thickness_factor() > 0.0 {
+                mat.thin = false;
+                let d = v.attenuation_distance();
+                if d.is_finite() && d > 0.0 {
+                    // Beer–Lambert: colour c remains after distance d
+                    let c = v.attenuation_color().map(|c| unit(c).max(1e-6));
+                    mat.absorption = Vec3A::new(-c[0].ln(), -c[1].ln(), -c[2].ln()) / d;
+                }
+            }
+            if v.thickness_texture().is_some() {
+                warn.add("volume thickness textures (the volume is used without them)", "material", &name);
+            }
         }
-        let kind = if metallic == 1.0 && roughness == 0.0 {
+        if m.occlusion_texture().is_some() {
+            // ignored on purpose: a path tracer computes occlusion itself
+        }
+        for (ext, what) in [
+            ("KHR_materials_sheen", "sheen"),
+            ("KHR_materials_clearcoat", "clearcoat"),
+            ("KHR_materials_iridescence", "iridescence"),
+            ("KHR_materials_anisotropy", "anisotropy"),
+            ("KHR_materials_dispersion", "dispersion"),
+            ("KHR_materials_pbrSpecularGlossiness", "specular-glossiness (the metallic-roughness values are used)"),
+        ] {
+            if m.extension_value(ext).is_some() {
+                warn.add(format!("{what} is not modelled"), "material", &name);
+            }
+        }
+        mat.kind = mat.classify(m.unlit());
+        mat
+    }
+
+    /// The fast path this material can take.
+    fn classify(&self, unlit: bool) -> BsdfKind {
+        if unlit {
+            return BsdfKind::Unlit;
+        }
+        let plain = self.transmission == 0.0 && self.metallic_roughness_texture.is_none();
+        if plain && self.metallic == 0.0 && self.specular == 0.0 {
+            BsdfKind::Diffuse
+        } else if plain && self.metallic == 1.0 && self.roughness == 0.0 {
             BsdfKind::Mirror
         } else {
-            if metallic != 0.0 {
-                warn(format!(
-                    "material '{name}': metallic={metallic} roughness={roughness} has no exact model; rendered as diffuse base colour"
-                ));
-            }
-            BsdfKind::Diffuse
-        };
-        let clamp = |c: f32| if c.is_finite() { c.max(0.0) } else { 0.0 };
-        let strength = m.emissive_strength().unwrap_or(1.0);
-        let e = m.emissive_factor();
-        let emission = Vec3A::new(clamp(e[0] * strength), clamp(e[1] * strength), clamp(e[2] * strength));
-        Self { name, kind, albedo: Vec3A::new(clamp(base[0]), clamp(base[1]), clamp(base[2])), emission }
+            BsdfKind::Pbr
+        }
     }
 
     pub fn is_emissive(&self) -> bool {
         self.emission.max_element() > 0.0
     }
 
-    /// BRDF value for a diffuse surface (independent of directions).
-    #[inline]
-    pub fn eval_diffuse(&self) -> Vec3A {
-        self.albedo * std::f32::consts::FRAC_1_PI
+    /// Needs texture coordinates at a hit.
+    pub fn is_textured(&self) -> bool {
+        self.base_texture.is_some()
+            || self.metallic_roughness_texture.is_some()
+            || self.normal_texture.is_some()
+            || self.emissive_texture.is_some()
+    }
+
+    /// Some rays may pass through this material (alpha, unlit).
+    pub fn may_pass_through(&self) -> bool {
+        self.kind == BsdfKind::Unlit || self.alpha_mode != AlphaMode::Opaque
+    }
+
+    /// BSDF parameters from the factors and the looked-up texture values
+    /// (`base`: linear RGB, `mr`: the metallic-roughness texel).
+    pub fn pbr_params(&self, base: Vec3A, mr: Option<glam::Vec4>) -> PbrParams {
+        let (metallic, roughness) = match mr {
+            Some(t) => (self.metallic * t.z, self.roughness * t.y),
+            None => (self.metallic, self.roughness),
+        };
+        let mut alpha = alpha_from_roughness(roughness);
+        if alpha < ALPHA_DELTA {
+            alpha = 0.0;
+        }
+        PbrParams {
+            base,
+            metallic: metallic.clamp(0.0, 1.0),
+            alpha,
+            f0: (self.specular_color * f0_from_ior(self.ior)).min(Vec3A::ONE),
+            specular: self.specular,
+            transmission: self.transmission,
+            ior: self.ior,
+            thin: self.thin,
+        }
+    }
+}
+
+/// The KHR_texture_transform of a texture reference, as raw JSON.
+fn transform_of(ext: Option<&serde_json::Value>) -> (Option<[Vec2; 3]>, Option<u32>) {
+    let Some(t) = ext else { return (None, None) };
+    let pair = |k: &str, d: [f32; 2]| -> [f32; 2] {
+        t.get(k)
+            .and_then(|v| v.as_array())
+            .and_then(|a| Some([a.first()?.as_f64()? as f32, a.get(1)?.as_f64()? as f32]))
+            .filter(|p| p.iter().all(|c| c.is_finite()))
+            .unwrap_or(d)
+    };
+    let rotation = t.get("rotation").and_then(|v| v.as_f64()).map(|r| r as f32).filter(|r| r.is_finite());
+    let m = transform_matrix(pair("offset", [0.0; 2]), rotation.unwrap_or(0.0), pair("scale", [1.0; 2]));
+    let tex_coord = t.get("texCoord").and_then(|v| v.as_u64()).map(|c| c as u32);
+    (Some(m), tex_coord)
+}
+
+fn info_ref(t: &gltf::texture::Info<'_>) -> TexRef {
+    let (transform, tc) = transform_of(t.extension_value("KHR_texture_transform"));
+    TexRef {
+        texture: t.texture().index() as u32,
+        tex_coord: tc.unwrap_or(t.tex_coord()).min(255) as u8,
+        transform,
+        scale: 1.0,
+    }
+}
+
+fn normal_ref(t: &gltf::material::NormalTexture<'_>) -> TexRef {
+    let (transform, tc) = transform_of(t.extension_value("KHR_texture_transform"));
+    let scale = if t.scale().is_finite() { t.scale() } else { 1.0 };
+    TexRef {
+        texture: t.texture().index() as u32,
+        tex_coord: tc.unwrap_or(t.tex_coord()).min(255) as u8,
+        transform,
+        scale,
     }
 }
 

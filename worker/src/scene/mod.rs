@@ -1,23 +1,39 @@
-//! glTF 2.0 → triangles, materials, emitters and camera (DESIGN §5).
+//! glTF 2.0 → triangles, shading data, materials, textures, lights and
+//! camera (DESIGN §5).
 //!
-//! The only module that reads scene files. Everything it does not model is
-//! reported here, once per kind, as a warning in [`Scene::warnings`]; every
+//! The only module that reads scene files. What a file uses and we do not
+//! model is reported once per feature, aggregated ([`warnings`]); every
 //! malformed input is a [`SceneError`] naming the file, the element and the
 //! problem. Conventions follow `../shared/oracle/README.md` so that the same
-//! glTF means the same image in both renderers.
+//! glTF means the same image in every renderer.
+//!
+//! - [`document`]: bytes → validated document, buffers, decoded textures
+//! - [`mesh`], [`tangent`]: primitives → triangles and vertex attributes
+//! - [`material`], [`texture`]: the glTF material and its texture lookups
+//! - [`light`], [`environment`]: emitters, punctual lights, the environment
+//! - [`camera`]: the file's camera, a command-line one, or a default framing
 
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use glam::{DMat4, DVec3, Vec3A};
+use glam::{DMat4, Vec3A};
 
 pub mod camera;
+pub mod document;
+pub mod environment;
 pub mod light;
 pub mod material;
+pub mod mesh;
+pub mod tangent;
 pub mod texture;
+pub mod warnings;
 
-use camera::Camera;
+use camera::{Camera, LookAt};
+use environment::Environment;
+use light::{PunctualKind, PunctualLight};
 use material::Material;
+pub use mesh::{TriangleShading, VertexData};
+use texture::Texture;
+use warnings::Warnings;
 
 /// A world-space triangle with its front-face (counter-clockwise) normal.
 #[derive(Clone, Copy, Debug)]
@@ -43,7 +59,14 @@ impl Triangle {
 #[derive(Clone, Debug)]
 pub struct Scene {
     pub triangles: Vec<Triangle>,
+    /// Per triangle: its vertices' attributes (flags 0 = flat, nothing to interpolate).
+    pub shading: Vec<TriangleShading>,
+    pub vertices: VertexData,
     pub materials: Vec<Material>,
+    /// One per glTF texture (image + sampler), decoded once.
+    pub textures: Vec<Texture>,
+    pub punctual: Vec<PunctualLight>,
+    pub environment: Option<Environment>,
     pub camera: Camera,
     pub bounds_min: Vec3A,
     pub bounds_max: Vec3A,
@@ -55,27 +78,64 @@ impl Scene {
     pub fn diagonal(&self) -> f32 {
         (self.bounds_max - self.bounds_min).length()
     }
+
+    /// Some material lets rays through (alpha mask/blend, unlit).
+    pub fn has_pass_through(&self) -> bool {
+        self.materials.iter().any(Material::may_pass_through)
+    }
 }
 
-/// How to choose the camera when the scene has several.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
+/// How to choose the camera.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub enum CameraChoice {
-    /// The first perspective camera in a depth-first walk of the default scene.
+    /// The first camera in a depth-first walk of the default scene (a
+    /// default framing of the scene when there is none).
     #[default]
     First,
     /// The n-th camera node (0-based) in that walk.
     Index(usize),
     /// The camera node whose node name or camera name is this.
     Name(String),
+    /// A camera from the command line (--look-from/--look-at/--up/--fov).
+    LookAt(LookAt),
 }
 
 impl std::str::FromStr for CameraChoice {
-    type Err = std::convert::Infallible;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.starts_with("look-at:") {
+            return s.parse().map(CameraChoice::LookAt);
+        }
         Ok(match s.parse::<usize>() {
             Ok(i) => CameraChoice::Index(i),
             Err(_) => CameraChoice::Name(s.to_string()),
         })
+    }
+}
+
+impl std::fmt::Display for CameraChoice {
+    /// The text form `FromStr` reads back (the wire's `camera` field).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CameraChoice::First => Ok(()),
+            CameraChoice::Index(i) => write!(f, "{i}"),
+            CameraChoice::Name(n) => write!(f, "{n}"),
+            CameraChoice::LookAt(l) => write!(f, "{l}"),
+        }
+    }
+}
+
+/// What loading needs besides the bytes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoadOptions {
+    pub camera: CameraChoice,
+    /// width / height of the image, for the default camera's framing.
+    pub aspect: (u32, u32),
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        Self { camera: CameraChoice::First, aspect: (1, 1) }
     }
 }
 
@@ -85,10 +145,15 @@ pub enum SceneError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path} is not valid glTF 2.0: {message}")]
     Parse { path: PathBuf, message: String },
+    #[error(
+        "{path} requires the glTF extension {extension}{}, which this renderer does not support: the file is valid, \
+         but it cannot be rendered as its author meant. Export it without that feature (in Blender, change the material \
+         or disable the option that adds it), or remove the extension from extensionsRequired if it is optional for your scene",
+        if also.is_empty() { String::new() } else { format!(" (and {also})") }
+    )]
+    UnsupportedExtension { path: PathBuf, extension: String, also: String },
     #[error("{path}: {element}: {problem}")]
     Invalid { path: PathBuf, element: String, problem: String },
-    #[error("{path}: no perspective camera in the default scene's node tree (add one, or pick one with --camera)")]
-    NoCamera { path: PathBuf },
     #[error("{path}: camera {choice} not found; cameras in the scene: {available}")]
     CameraNotFound { path: PathBuf, choice: String, available: String },
     #[error("{path}: the scene has no triangles to render")]
@@ -105,51 +170,70 @@ struct CameraNode<'a> {
     camera: gltf::Camera<'a>,
 }
 
-struct Loader<'a> {
+pub(crate) struct Loader<'a> {
     path: &'a Path,
     doc: &'a gltf::Document,
     buffers: &'a [gltf::buffer::Data],
-    warnings: BTreeSet<String>,
+    warn: Warnings,
     triangles: Vec<Triangle>,
+    shading: Vec<TriangleShading>,
+    vertices: VertexData,
     /// glTF material index → our material index (the default material last).
     material_of: Vec<u32>,
     materials: Vec<Material>,
     cameras: Vec<CameraNode<'a>>,
+    punctual: Vec<PunctualLight>,
+    /// Nodes on the current path of the walk (cycle detection).
+    on_path: Vec<bool>,
 }
+
+/// Deepest node hierarchy accepted (beyond it, a file is hostile or broken).
+const MAX_NODE_DEPTH: usize = 1024;
 
 impl<'a> Loader<'a> {
     fn invalid(&self, element: impl Into<String>, problem: impl Into<String>) -> SceneError {
         SceneError::Invalid { path: self.path.to_path_buf(), element: element.into(), problem: problem.into() }
     }
 
-    fn warn(&mut self, msg: String) {
-        self.warnings.insert(msg);
-    }
-
-    fn load_materials(&mut self) {
+    fn load_materials(&mut self, textures: usize) -> Result<(), SceneError> {
         for m in self.doc.materials() {
-            let mat = Material::from_gltf(&m, &mut |w| {
-                self.warnings.insert(w);
-            });
+            let mat = Material::from_gltf(&m, &mut self.warn);
+            for t in [&mat.base_texture, &mat.metallic_roughness_texture, &mat.normal_texture, &mat.emissive_texture]
+                .into_iter()
+                .flatten()
+            {
+                if t.texture as usize >= textures {
+                    return Err(self.invalid(format!("material '{}'", mat.name), "names a texture that does not exist"));
+                }
+                if t.tex_coord > 1 {
+                    self.warn.add(
+                        format!("TEXCOORD_{} for textures (set 0 is used)", t.tex_coord),
+                        "material",
+                        &mat.name,
+                    );
+                }
+            }
             self.material_of.push(self.materials.len() as u32);
             self.materials.push(mat);
         }
-        // glTF's default material: white, metallic 1, roughness 1 → diffuse.
+        // glTF's default material: white, metallic 1, roughness 1
         self.materials.push(Material::default_gltf());
+        Ok(())
     }
 
-    fn walk(&mut self, node: gltf::Node<'a>, parent: DMat4) -> Result<(), SceneError> {
+    fn walk(&mut self, node: gltf::Node<'a>, parent: DMat4, depth: usize) -> Result<(), SceneError> {
+        let name = node.name().map(str::to_string);
+        let element = || format!("node {} ({})", node.index(), name.as_deref().unwrap_or("unnamed"));
+        if self.on_path[node.index()] || depth > MAX_NODE_DEPTH {
+            return Err(self.invalid(element(), "the node hierarchy has a cycle (a node is its own ancestor)"));
+        }
         let local = DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from)));
         let world = parent * local;
-        let name = node.name().map(str::to_string);
         if !world.is_finite() {
-            return Err(self.invalid(
-                format!("node {} ({})", node.index(), name.as_deref().unwrap_or("unnamed")),
-                "transform has NaN or infinite entries",
-            ));
+            return Err(self.invalid(element(), "transform has NaN or infinite entries"));
         }
         if node.skin().is_some() {
-            self.warn("skins are not modelled: skinned meshes are drawn in their bind pose".into());
+            self.warn.add("skins are not modelled (bind pose drawn)", "node", &element());
         }
         if let Some(cam) = node.camera() {
             self.cameras.push(CameraNode {
@@ -160,172 +244,100 @@ impl<'a> Loader<'a> {
                 camera: cam,
             });
         }
+        if let Some(light) = node.light() {
+            self.add_light(&light, world);
+        }
         if let Some(mesh) = node.mesh() {
-            self.load_mesh(&mesh, world)?;
+            let instances = mesh::instance_transforms(self, &node, world)?;
+            self.load_mesh(&mesh, &instances)?;
         }
+        self.on_path[node.index()] = true;
         for child in node.children() {
-            self.walk(child, world)?;
+            self.walk(child, world, depth + 1)?;
         }
+        self.on_path[node.index()] = false;
         Ok(())
     }
 
-    fn load_mesh(&mut self, mesh: &gltf::Mesh<'a>, world: DMat4) -> Result<(), SceneError> {
-        let flip = world.determinant() < 0.0;
-        let mesh_name = format!("mesh {} ({})", mesh.index(), mesh.name().unwrap_or("unnamed"));
-        if mesh.weights().is_some() {
-            self.warn("morph targets are not modelled: meshes use their base shape".into());
+    fn add_light(&mut self, light: &gltf::khr_lights_punctual::Light<'_>, world: DMat4) {
+        let c = light.color();
+        let i = light.intensity();
+        let ok = |x: f32| if x.is_finite() { x.max(0.0) } else { 0.0 };
+        let intensity = Vec3A::new(ok(c[0]), ok(c[1]), ok(c[2])) * ok(i);
+        let p = world.w_axis.truncate();
+        let d = glam::DMat3::from_mat4(world) * glam::DVec3::NEG_Z;
+        let v = |x: glam::DVec3| Vec3A::new(x.x as f32, x.y as f32, x.z as f32);
+        let direction = v(d).normalize_or_zero();
+        let kind = match light.kind() {
+            gltf::khr_lights_punctual::Kind::Point => PunctualKind::Point,
+            gltf::khr_lights_punctual::Kind::Directional => PunctualKind::Directional,
+            gltf::khr_lights_punctual::Kind::Spot { inner_cone_angle, outer_cone_angle } => {
+                let outer = ok(outer_cone_angle).min(std::f32::consts::FRAC_PI_2);
+                let inner = ok(inner_cone_angle).min(outer);
+                let (co, ci) = (libm::cosf(outer), libm::cosf(inner));
+                PunctualKind::Spot { cos_outer: co, scale: 1.0 / (ci - co).max(0.001) }
+            }
+        };
+        if light.range().is_some() {
+            self.warn.add(
+                "light range is ignored (inverse-square falloff everywhere)",
+                "light",
+                light.name().unwrap_or("unnamed"),
+            );
         }
-        for (pi, prim) in mesh.primitives().enumerate() {
-            let element = format!("{mesh_name}, primitive {pi}");
-            use gltf::mesh::Mode;
-            let mode = prim.mode();
-            if matches!(mode, Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip) {
-                self.warn(format!("{mode:?} primitives are not modelled and were skipped"));
-                continue;
-            }
-            for (sem, _) in prim.attributes() {
-                use gltf::Semantic;
-                match sem {
-                    Semantic::Positions | Semantic::TexCoords(_) => {}
-                    Semantic::Normals => {
-                        self.warn("NORMAL attributes are not modelled: flat face normals are used".into())
-                    }
-                    Semantic::Colors(_) => self.warn("vertex colours are not modelled".into()),
-                    _ => {}
-                }
-            }
-            if prim.morph_targets().next().is_some() {
-                self.warn("morph targets are not modelled: meshes use their base shape".into());
-            }
-            let pos_acc = prim
-                .get(&gltf::Semantic::Positions)
-                .ok_or_else(|| self.invalid(&element, "has no POSITION attribute"))?;
-            check_accessor(self, &pos_acc, &element, "POSITION")?;
-            if pos_acc.dimensions() != gltf::accessor::Dimensions::Vec3
-                || pos_acc.data_type() != gltf::accessor::DataType::F32
-            {
-                return Err(self.invalid(
-                    &element,
-                    format!(
-                        "POSITION accessor {} must be VEC3 of FLOAT, found {:?} of {:?}",
-                        pos_acc.index(),
-                        pos_acc.dimensions(),
-                        pos_acc.data_type()
-                    ),
-                ));
-            }
-            let buffers = self.buffers;
-            let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-            let positions: Vec<[f32; 3]> =
-                reader.read_positions().ok_or_else(|| self.invalid(&element, "POSITION data is missing"))?.collect();
-            if let Some((i, _)) = positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
-                return Err(self.invalid(&element, format!("vertex {i} has a NaN or infinite position")));
-            }
-            let indices: Vec<u32> = match prim.indices() {
-                Some(acc) => {
-                    check_accessor(self, &acc, &element, "indices")?;
-                    if acc.dimensions() != gltf::accessor::Dimensions::Scalar
-                        || !matches!(
-                            acc.data_type(),
-                            gltf::accessor::DataType::U8
-                                | gltf::accessor::DataType::U16
-                                | gltf::accessor::DataType::U32
-                        )
-                    {
-                        return Err(self.invalid(
-                            &element,
-                            format!("indices accessor {} must be SCALAR unsigned integers", acc.index()),
-                        ));
-                    }
-                    reader
-                        .read_indices()
-                        .ok_or_else(|| self.invalid(&element, "index data is missing"))?
-                        .into_u32()
-                        .collect()
-                }
-                None => (0..positions.len() as u32).collect(),
-            };
-            if let Some(bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
-                return Err(self.invalid(
-                    &element,
-                    format!("index {bad} is out of range: the primitive has {} vertices", positions.len()),
-                ));
-            }
-            let tris = assemble_triangles(mode, &indices);
-            let material = match prim.material().index() {
-                Some(i) => self.material_of[i],
-                None => (self.materials.len() - 1) as u32,
-            };
-            let to_world = |i: u32| -> Vec3A {
-                let p = positions[i as usize];
-                let w = world.transform_point3(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
-                Vec3A::new(w.x as f32, w.y as f32, w.z as f32)
-            };
-            for [a, b, c] in tris {
-                let (a, b) = if flip { (b, a) } else { (a, b) };
-                let t = Triangle { v0: to_world(a), v1: to_world(b), v2: to_world(c), material };
-                if !(t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite()) {
-                    return Err(self.invalid(&element, "a vertex is not finite after the node transform"));
-                }
-                // Degenerate triangles have no area: they can never be hit or
-                // sampled, so dropping them keeps NaN out of normals and pdfs.
-                if t.area() > 0.0 && t.cross().normalize_or_zero() != Vec3A::ZERO {
-                    self.triangles.push(t);
-                }
-            }
+        if direction == Vec3A::ZERO && kind != PunctualKind::Point {
+            self.warn.add(
+                "lights with a singular node transform are skipped",
+                "light",
+                light.name().unwrap_or("unnamed"),
+            );
+            return;
+        }
+        if intensity.max_element() > 0.0 && p.is_finite() {
+            self.punctual.push(PunctualLight { kind, position: v(p), direction, intensity });
+        }
+    }
+
+    /// Checks that an accessor's bytes lie inside its buffer view and buffer,
+    /// so that reading it can neither panic nor read garbage.
+    fn check_accessor(&self, acc: &gltf::Accessor<'_>, element: &str, what: &str) -> Result<(), SceneError> {
+        if acc.sparse().is_some() {
+            return Err(
+                self.invalid(element, format!("{what} accessor {} is sparse, which is not supported", acc.index()))
+            );
+        }
+        let view = acc
+            .view()
+            .ok_or_else(|| self.invalid(element, format!("{what} accessor {} has no bufferView", acc.index())))?;
+        let elem = acc.size();
+        let stride = view.stride().unwrap_or(elem);
+        let count = acc.count();
+        let need = if count == 0 { 0 } else { acc.offset() + stride * (count - 1) + elem };
+        if need > view.length() {
+            return Err(self.invalid(
+                element,
+                format!(
+                    "{what} accessor {} needs {need} bytes but bufferView {} has {}",
+                    acc.index(),
+                    view.index(),
+                    view.length()
+                ),
+            ));
+        }
+        let buf = view.buffer().index();
+        let have = self.buffers.get(buf).map(|b| b.0.len()).unwrap_or(0);
+        if view.offset() + view.length() > have {
+            return Err(self.invalid(
+                element,
+                format!(
+                    "bufferView {} ends at byte {} but buffer {buf} has {have} bytes",
+                    view.index(),
+                    view.offset() + view.length()
+                ),
+            ));
         }
         Ok(())
     }
-}
-
-/// Index triples of a triangle list, strip or fan (glTF 2.0 §3.7.2.1).
-fn assemble_triangles(mode: gltf::mesh::Mode, idx: &[u32]) -> Vec<[u32; 3]> {
-    use gltf::mesh::Mode;
-    match mode {
-        Mode::TriangleStrip => (2..idx.len())
-            .map(|i| if i % 2 == 0 { [idx[i - 2], idx[i - 1], idx[i]] } else { [idx[i - 1], idx[i - 2], idx[i]] })
-            .collect(),
-        Mode::TriangleFan => (2..idx.len()).map(|i| [idx[0], idx[i - 1], idx[i]]).collect(),
-        _ => idx.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-    }
-}
-
-/// Checks that an accessor's bytes lie inside its buffer view and buffer,
-/// so that reading it can neither panic nor read garbage.
-fn check_accessor(l: &Loader<'_>, acc: &gltf::Accessor<'_>, element: &str, what: &str) -> Result<(), SceneError> {
-    if acc.sparse().is_some() {
-        return Err(l.invalid(element, format!("{what} accessor {} is sparse, which is not supported", acc.index())));
-    }
-    let view =
-        acc.view().ok_or_else(|| l.invalid(element, format!("{what} accessor {} has no bufferView", acc.index())))?;
-    let elem = acc.size();
-    let stride = view.stride().unwrap_or(elem);
-    let count = acc.count();
-    let need = if count == 0 { 0 } else { acc.offset() + stride * (count - 1) + elem };
-    if need > view.length() {
-        return Err(l.invalid(
-            element,
-            format!(
-                "{what} accessor {} needs {need} bytes but bufferView {} has {}",
-                acc.index(),
-                view.index(),
-                view.length()
-            ),
-        ));
-    }
-    let buf = view.buffer().index();
-    let have = l.buffers.get(buf).map(|b| b.0.len()).unwrap_or(0);
-    if view.offset() + view.length() > have {
-        return Err(l.invalid(
-            element,
-            format!(
-                "bufferView {} ends at byte {} but buffer {buf} has {have} bytes",
-                view.index(),
-                view.offset() + view.length()
-            ),
-        ));
-    }
-    Ok(())
 }
 
 /// Loads a `.gltf` (with `data:` URIs or files beside it) or `.glb` file.
@@ -334,40 +346,42 @@ pub fn load(path: &Path, choice: &CameraChoice) -> Result<Scene, SceneError> {
     load_bytes(&bytes, path.parent(), path, choice)
 }
 
-/// Loads a scene from memory; `base` is where relative buffer URIs resolve
-/// (None for self-contained files). `path` is only used in messages.
+/// [`load_with`] for a square image.
 pub fn load_bytes(bytes: &[u8], base: Option<&Path>, path: &Path, choice: &CameraChoice) -> Result<Scene, SceneError> {
-    let parse = |message: String| SceneError::Parse { path: path.to_path_buf(), message };
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice(bytes).map_err(|e| parse(e.to_string()))?;
-    let buffers = gltf::import_buffers(&document, base, blob).map_err(|e| match e {
-        gltf::Error::Io(err) => parse(format!("a buffer could not be read: {err}")),
-        other => parse(format!("a buffer could not be loaded: {other}")),
-    })?;
+    load_with(bytes, base, path, &LoadOptions { camera: choice.clone(), ..LoadOptions::default() })
+}
+
+/// Loads a scene from memory; `base` is where relative URIs resolve (None
+/// for self-contained files). `path` is only used in messages.
+pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOptions) -> Result<Scene, SceneError> {
+    let mut warn = Warnings::default();
+    let parsed = document::parse(bytes, base, path, &mut warn)?;
+    let textures = document::textures(&parsed, base, path, &mut warn)?;
+    let document = &parsed.document;
     let mut l = Loader {
         path,
-        doc: &document,
-        buffers: &buffers,
-        warnings: BTreeSet::new(),
+        doc: document,
+        buffers: &parsed.buffers,
+        warn,
         triangles: Vec::new(),
+        shading: Vec::new(),
+        vertices: VertexData::default(),
         material_of: Vec::new(),
         materials: Vec::new(),
         cameras: Vec::new(),
+        punctual: Vec::new(),
+        on_path: vec![false; document.nodes().len()],
     };
-    for ext in document.extensions_used() {
-        if ext != "KHR_materials_emissive_strength" {
-            l.warn(format!("extension {ext} is not modelled and was ignored"));
-        }
-    }
     if document.animations().next().is_some() {
-        l.warn("animations are not modelled: the scene is rendered at rest".into());
+        l.warn.note("animations are not modelled: the scene is rendered at rest");
     }
-    l.load_materials();
+    l.load_materials(textures.len())?;
     let scene = document
         .default_scene()
         .or_else(|| document.scenes().next())
         .ok_or_else(|| SceneError::NoGeometry { path: path.to_path_buf() })?;
     for node in scene.nodes() {
-        l.walk(node, DMat4::IDENTITY)?;
+        l.walk(node, DMat4::IDENTITY, 0)?;
     }
     if l.triangles.is_empty() {
         return Err(SceneError::NoGeometry { path: path.to_path_buf() });
@@ -379,13 +393,75 @@ pub fn load_bytes(bytes: &[u8], base: Option<&Path>, path: &Path, choice: &Camer
             hi = hi.max(v);
         }
     }
-    let camera = pick_camera(&mut l, choice)?;
-    let warnings: Vec<String> = l.warnings.into_iter().collect();
-    Ok(Scene { triangles: l.triangles, materials: l.materials, camera, bounds_min: lo, bounds_max: hi, warnings })
+    let camera = pick_camera(&mut l, &opts.camera, (lo, hi), opts.aspect)?;
+    let environment = embedded_environment(document, &parsed.buffers, path)?;
+    let has_emitters = l.materials.iter().any(|m| m.is_emissive());
+    if !has_emitters && l.punctual.is_empty() && environment.is_none() {
+        l.warn.note(
+            "the scene has no lights (no emissive material, no KHR_lights_punctual light) and no environment: \
+             the image will be black unless --background or --environment lights it \
+             (in Blender: Export › Include › Punctual Lights)",
+        );
+    }
+    Ok(Scene {
+        triangles: l.triangles,
+        shading: l.shading,
+        vertices: l.vertices,
+        materials: l.materials,
+        textures,
+        punctual: l.punctual,
+        environment,
+        camera,
+        bounds_min: lo,
+        bounds_max: hi,
+        warnings: l.warn.lines(),
+    })
 }
 
-fn pick_camera(l: &mut Loader<'_>, choice: &CameraChoice) -> Result<Camera, SceneError> {
+/// The root `extras.entropyTree.environment` a coordinator's scene package
+/// carries: `{ "bufferView", "width", "height", "strength", "rotation" }`,
+/// the view holding row-major little-endian f32 RGB.
+pub const ENVIRONMENT_EXTRA: &str = "entropyTree";
+
+fn embedded_environment(
+    doc: &gltf::Document,
+    buffers: &[gltf::buffer::Data],
+    path: &Path,
+) -> Result<Option<Environment>, SceneError> {
+    let bad = |problem: String| SceneError::Invalid {
+        path: path.to_path_buf(),
+        element: format!("extras.{ENVIRONMENT_EXTRA}.environment"),
+        problem,
+    };
+    let Some(raw) = doc.as_json().extras.as_ref() else { return Ok(None) };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(raw.get()) else { return Ok(None) };
+    let Some(e) = v.get(ENVIRONMENT_EXTRA).and_then(|x| x.get("environment")) else { return Ok(None) };
+    let num = |k: &str| e.get(k).and_then(|x| x.as_f64()).ok_or_else(|| bad(format!("{k} is missing")));
+    let (w, h) = (num("width")? as u32, num("height")? as u32);
+    let view = doc.views().nth(num("bufferView")? as usize).ok_or_else(|| bad("bufferView does not exist".into()))?;
+    let data = buffers
+        .get(view.buffer().index())
+        .and_then(|b| b.0.get(view.offset()..view.offset() + view.length()))
+        .ok_or_else(|| bad("bufferView lies outside its buffer".into()))?;
+    if data.len() != w as usize * h as usize * 12 {
+        return Err(bad(format!("{} bytes for a {w}x{h} RGB float map", data.len())));
+    }
+    let f = |i: usize| f32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
+    let rgb = (0..w as usize * h as usize).map(|i| [f(12 * i), f(12 * i + 4), f(12 * i + 8)]).collect();
+    Environment::new(w, h, rgb, num("strength")? as f32, num("rotation")? as f32).map(Some).map_err(bad)
+}
+
+fn pick_camera(
+    l: &mut Loader<'_>,
+    choice: &CameraChoice,
+    (lo, hi): (Vec3A, Vec3A),
+    (width, height): (u32, u32),
+) -> Result<Camera, SceneError> {
     let path = l.path.to_path_buf();
+    let invalid = |element: String, problem: String| SceneError::Invalid { path: path.clone(), element, problem };
+    if let CameraChoice::LookAt(look) = choice {
+        return look.camera().map_err(|p| invalid("the command-line camera".into(), p));
+    }
     let describe = |c: &CameraNode<'_>, i: usize| {
         format!(
             "{i} (node {} {:?}, camera {:?})",
@@ -396,9 +472,7 @@ fn pick_camera(l: &mut Loader<'_>, choice: &CameraChoice) -> Result<Camera, Scen
     };
     let available = l.cameras.iter().enumerate().map(|(i, c)| describe(c, i)).collect::<Vec<_>>().join(", ");
     let found = match choice {
-        CameraChoice::First => {
-            l.cameras.iter().find(|c| matches!(c.camera.projection(), gltf::camera::Projection::Perspective(_)))
-        }
+        CameraChoice::First | CameraChoice::LookAt(_) => l.cameras.first(),
         CameraChoice::Index(i) => l.cameras.get(*i),
         CameraChoice::Name(n) => l
             .cameras
@@ -406,38 +480,38 @@ fn pick_camera(l: &mut Loader<'_>, choice: &CameraChoice) -> Result<Camera, Scen
             .find(|c| c.node_name.as_deref() == Some(n.as_str()) || c.camera_name.as_deref() == Some(n.as_str())),
     };
     let Some(CameraNode { node, world, camera: cam, .. }) = found else {
-        return Err(match choice {
-            CameraChoice::First => SceneError::NoCamera { path },
-            CameraChoice::Index(i) => SceneError::CameraNotFound {
-                path,
-                choice: i.to_string(),
-                available: if available.is_empty() { "none".into() } else { available },
-            },
-            CameraChoice::Name(n) => SceneError::CameraNotFound {
-                path,
-                choice: format!("{n:?}"),
-                available: if available.is_empty() { "none".into() } else { available },
-            },
-        });
+        let not_found = |choice: String| SceneError::CameraNotFound {
+            path: path.clone(),
+            choice,
+            available: if available.is_empty() { "none".into() } else { available.clone() },
+        };
+        return match choice {
+            CameraChoice::Index(i) => Err(not_found(i.to_string())),
+            CameraChoice::Name(n) => Err(not_found(format!("{n:?}"))),
+            _ => {
+                let v = |a: Vec3A| [a.x as f64, a.y as f64, a.z as f64];
+                let framing = LookAt::framing(v(lo), v(hi), width, height);
+                l.warn.note(format!(
+                    "the scene has no camera, so a default one frames its bounding box (from the +Z side, 20° up, \
+                     {:.1}° field of view: --look-from {:.3},{:.3},{:.3} --look-at {:.3},{:.3},{:.3}); \
+                     to use yours, export it from Blender with Export › Include › Cameras, or set one with --look-from/--look-at",
+                    framing.fov_deg, framing.from[0], framing.from[1], framing.from[2], framing.at[0], framing.at[1], framing.at[2]
+                ));
+                framing.camera().map_err(|p| invalid("the default camera".into(), p))
+            }
+        };
     };
-    let gltf::camera::Projection::Perspective(p) = cam.projection() else {
-        return Err(SceneError::Invalid {
-            path,
-            element: format!("camera node {node}"),
-            problem: "orthographic cameras are not modelled; choose a perspective camera with --camera".into(),
-        });
-    };
-    let yfov = p.yfov();
-    if !(yfov.is_finite() && yfov > 0.0 && yfov < std::f32::consts::PI) {
-        return Err(SceneError::Invalid {
-            path,
-            element: format!("camera node {node}"),
-            problem: format!("yfov {yfov} must be in (0, π) radians"),
-        });
+    let element = format!("camera node {node}");
+    match cam.projection() {
+        gltf::camera::Projection::Perspective(p) => {
+            let yfov = p.yfov();
+            if !(yfov.is_finite() && yfov > 0.0 && yfov < std::f32::consts::PI) {
+                return Err(invalid(element, format!("yfov {yfov} must be in (0, π) radians")));
+            }
+            Camera::from_world(*world, yfov, p.znear(), p.zfar(), p.aspect_ratio()).map_err(|p| invalid(element, p))
+        }
+        gltf::camera::Projection::Orthographic(o) => {
+            Camera::orthographic(*world, o.ymag().abs(), o.znear(), o.zfar()).map_err(|p| invalid(element, p))
+        }
     }
-    Camera::from_world(*world, yfov, p.znear(), p.zfar(), p.aspect_ratio()).map_err(|problem| SceneError::Invalid {
-        path,
-        element: format!("camera node {node}"),
-        problem,
-    })
 }

@@ -39,8 +39,9 @@ impl Wrap {
 pub struct Texture {
     pub width: u32,
     pub height: u32,
-    /// Row-major RGBA8, row 0 at the top of the image (v = 0).
-    pub texels: Vec<[u8; 4]>,
+    /// Row-major RGBA8, row 0 at the top of the image (v = 0); shared by
+    /// the textures that use the same image with different samplers.
+    pub texels: std::sync::Arc<Vec<[u8; 4]>>,
     pub wrap_s: Wrap,
     pub wrap_t: Wrap,
     /// Nearest-texel lookups (the sampler's magFilter is NEAREST).
@@ -155,7 +156,7 @@ mod tests {
     use super::*;
 
     fn tex(w: u32, h: u32, wrap: Wrap, nearest: bool) -> Texture {
-        let texels = (0..w * h).map(|i| [(i * 10) as u8, 0, 0, 255]).collect();
+        let texels = std::sync::Arc::new((0..w * h).map(|i| [(i * 10) as u8, 0, 0, 255]).collect());
         Texture { width: w, height: h, texels, wrap_s: wrap, wrap_t: wrap, nearest }
     }
 

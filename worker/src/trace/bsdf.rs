@@ -18,8 +18,7 @@
 use glam::Vec3A;
 
 use super::microfacet::{
-    ggx_d, refract, sample_visible_normal, schlick, schlick_dielectric, smith_g1, smith_g2, visible_normal_pdf,
-    ALPHA_DELTA,
+    ggx_d, refract, sample_visible_normal, schlick, schlick_dielectric, smith_g2, visible_normal_pdf, ALPHA_DELTA,
 };
 use super::sampling::{cosine_hemisphere_pdf, sample_cosine_hemisphere};
 

@@ -1,6 +1,7 @@
 //! Radiance of one camera path: unidirectional path tracing with next-event
-//! estimation (emitters sampled by power) and multiple importance sampling
-//! between light and BSDF sampling (Veach's power heuristic).
+//! estimation (emitters, punctual lights and the environment sampled by
+//! power) and multiple importance sampling between light and BSDF sampling
+//! (Veach's power heuristic; delta lights and delta lobes take no MIS).
 //!
 //! `max_depth` has Mitsuba 3's meaning: the longest path in segments from the
 //! camera (1 = emitters seen directly, 2 = direct lighting, …); −1 means
@@ -12,11 +13,13 @@ use glam::Vec3A;
 
 use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
-use crate::scene::light::Lights;
-use crate::scene::material::{reflect, BsdfKind};
+use crate::scene::light::{LightSample, Lights};
+use crate::scene::material::{reflect, BsdfKind, Material};
 use crate::scene::Scene;
-use crate::trace::bvh::Bvh;
+use crate::trace::bsdf::Bsdf;
+use crate::trace::bvh::{Bvh, Hit};
 use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
+use crate::trace::surface::{passes_through, shade, Surface, MAX_PASS_THROUGH};
 
 /// Paths never have more segments than this, whatever `max_depth` says.
 pub const HARD_MAX_DEPTH: u32 = 1024;
@@ -24,6 +27,10 @@ pub const HARD_MAX_DEPTH: u32 = 1024;
 pub const RR_DEPTH: u32 = 5;
 /// Random dimensions used per vertex: 3 light, 2 BSDF, 1 roulette.
 const DIMS_PER_VERTEX: u64 = 6;
+/// The glTF BSDF's lobe choice at vertex v uses dimension LOBE_DIMENSION + v
+/// (outside the 2 + 6·v layout, so Lambert and mirror scenes draw exactly
+/// the numbers they drew before the BSDF existed).
+const LOBE_DIMENSION: u64 = 1 << 39;
 
 /// The read-only world a path is traced in.
 pub struct World {
@@ -36,6 +43,8 @@ pub struct World {
     pub min_distance: f32,
     /// Offset for spawned rays, relative to the scene's size.
     pub ray_epsilon: f32,
+    /// Some material lets rays through: intersections test each hit.
+    pub pass_through: bool,
 }
 
 impl World {
@@ -45,7 +54,8 @@ impl World {
         let normals = scene.triangles.iter().map(|t| t.cross().normalize()).collect();
         let diag = scene.diagonal().max(f32::MIN_POSITIVE);
         let extent = scene.bounds_min.abs().max(scene.bounds_max.abs()).max_element().max(diag);
-        Self { min_distance: 1e-6 * diag, ray_epsilon: 1e-5 * extent, scene, bvh, lights, normals }
+        let pass_through = scene.has_pass_through();
+        Self { min_distance: 1e-6 * diag, ray_epsilon: 1e-5 * extent, scene, bvh, lights, normals, pass_through }
     }
 }
 
@@ -85,6 +95,188 @@ impl PathStats {
     }
 }
 
+/// The closest hit that stops the ray (alpha cut-outs and, for rays other
+/// than camera rays, unlit surfaces let it through).
+#[inline]
+fn intersect(world: &World, ray: &Ray, camera: bool, segment: u32, rng: &mut SampleRng) -> Option<Hit> {
+    let mut tmin = ray.tmin;
+    for k in 0..MAX_PASS_THROUGH {
+        let hit = world.bvh.intersect(ray.origin, ray.dir, tmin, ray.tmax)?;
+        if !world.pass_through {
+            return Some(hit);
+        }
+        let p = ray.origin + ray.dir * hit.t;
+        if !passes_through(world, &hit, p, camera, (segment, 0, k), rng) {
+            return Some(hit);
+        }
+        tmin = hit.t + world.ray_epsilon;
+    }
+    None
+}
+
+/// True if something that stops light lies on the ray within `tmax`.
+#[inline]
+fn occluded(world: &World, origin: Vec3A, dir: Vec3A, tmax: f32, segment: u32, rng: &mut SampleRng) -> bool {
+    if !world.pass_through {
+        return world.bvh.occluded(origin, dir, 0.0, tmax);
+    }
+    let mut tmin = 0.0;
+    for k in 0..MAX_PASS_THROUGH {
+        let Some(hit) = world.bvh.intersect(origin, dir, tmin, tmax) else { return false };
+        if !passes_through(world, &hit, origin + dir * hit.t, false, (segment, 1, k), rng) {
+            return true;
+        }
+        tmin = hit.t + world.ray_epsilon;
+    }
+    true
+}
+
+/// The state a path carries from vertex to vertex.
+struct PathState {
+    radiance: Vec3A,
+    beta: Vec3A,
+    /// BSDF pdf of the direction that produced the current ray; None for
+    /// delta lobes (camera, mirror), whose hits on lights take full weight.
+    prev_bsdf_pdf: Option<f32>,
+    segments: u32,
+    /// Absorption σ of the volume the ray travels in (zero outside).
+    sigma: Vec3A,
+}
+
+/// Next-event estimation's contribution of one light sample, before beta:
+/// f·cos from `eval`, MIS-weighted against the BSDF's own pdf.
+#[inline]
+fn light_term(ls: &LightSample, f_cos: Vec3A, bsdf_pdf: f32) -> Vec3A {
+    let w = if ls.delta { 1.0 } else { power_heuristic(ls.pdf, bsdf_pdf) };
+    f_cos * ls.radiance * (w / ls.pdf)
+}
+
+/// The scattering of one vertex: the next ray's direction, or None to end.
+struct Scatter {
+    wi: Vec3A,
+    /// The new direction crosses the surface (transmission).
+    through: bool,
+}
+
+/// A two-sided Lambertian vertex: NEE and a cosine-weighted bounce.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn scatter_diffuse(
+    world: &World,
+    s: &Surface,
+    origin: Vec3A,
+    st: &mut PathState,
+    dims: [f32; 5],
+    rng: &mut SampleRng,
+    stats: &mut PathStats,
+) -> Option<Scatter> {
+    let [u_light, v_light, w_light, u_bsdf, v_bsdf] = dims;
+    let ns = s.ns;
+    let shading_differs = ns != s.ng;
+    // sample direct illumination from the lights
+    if let Some(ls) = world.lights.sample(&world.scene, origin, u_light, v_light, w_light) {
+        let cos_surf = ls.wi.dot(ns);
+        if cos_surf > 0.0 && (!shading_differs || ls.wi.dot(s.ng) > 0.0) {
+            stats.shadow_rays += 1;
+            if !occluded(world, origin, ls.wi, ls.distance * (1.0 - 1e-4), st.segments, rng) {
+                let bsdf_pdf = cosine_hemisphere_pdf(cos_surf);
+                let f_cos = s.base * std::f32::consts::FRAC_1_PI * cos_surf;
+                if ls.delta {
+                    st.radiance += st.beta * light_term(&ls, f_cos, bsdf_pdf);
+                } else {
+                    let w = power_heuristic(ls.pdf, bsdf_pdf);
+                    st.radiance +=
+                        st.beta * (s.base * std::f32::consts::FRAC_1_PI) * ls.radiance * (cos_surf * w / ls.pdf);
+                }
+            }
+        }
+    }
+    // next direction: cosine-weighted, so f·cos/pdf = albedo
+    let local = sample_cosine_hemisphere(u_bsdf, v_bsdf);
+    let (t, b) = frame_from_normal(ns);
+    let wi = (t * local.x + b * local.y + ns * local.z).normalize();
+    let pdf = cosine_hemisphere_pdf(wi.dot(ns));
+    if !(pdf > 0.0) || (shading_differs && wi.dot(s.ng) <= 0.0) {
+        return None;
+    }
+    st.beta *= s.base;
+    st.prev_bsdf_pdf = Some(pdf);
+    Some(Scatter { wi, through: false })
+}
+
+/// A vertex with the glTF BSDF: NEE on its smooth lobes, then one lobe sampled.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn scatter_pbr(
+    world: &World,
+    material: &Material,
+    s: &Surface,
+    wo_world: Vec3A,
+    st: &mut PathState,
+    dims: [f32; 6],
+    rng: &mut SampleRng,
+    stats: &mut PathStats,
+) -> Option<Scatter> {
+    let [u_light, v_light, w_light, u_bsdf, v_bsdf, u_lobe] = dims;
+    let ns = s.ns;
+    let (t, b) = match s.tangent {
+        Some(tg) => {
+            let t = (Vec3A::from(tg.truncate()) - ns * ns.dot(Vec3A::from(tg.truncate()))).normalize_or_zero();
+            if t == Vec3A::ZERO {
+                frame_from_normal(ns)
+            } else {
+                (t, ns.cross(t))
+            }
+        }
+        None => frame_from_normal(ns),
+    };
+    let to_local = |w: Vec3A| Vec3A::new(w.dot(t), w.dot(b), w.dot(ns));
+    let to_world = |l: Vec3A| (t * l.x + b * l.y + ns * l.z).normalize();
+    let bsdf = Bsdf::new(material.pbr_params(s.base, s.mr), to_local(wo_world), s.front);
+    let offset = |through: bool| s.p + s.ng * if through { -world.ray_epsilon } else { world.ray_epsilon };
+    if bsdf.has_smooth_lobe() {
+        let reach = s.p + s.ng * world.ray_epsilon;
+        if let Some(ls) = world.lights.sample(&world.scene, reach, u_light, v_light, w_light) {
+            let through = ls.wi.dot(s.ng) < 0.0;
+            let (f_cos, pdf) = bsdf.eval(to_local(ls.wi));
+            if (through == (to_local(ls.wi).z < 0.0)) && f_cos.max_element() > 0.0 {
+                stats.shadow_rays += 1;
+                if !occluded(world, offset(through), ls.wi, ls.distance * (1.0 - 1e-4), st.segments, rng) {
+                    st.radiance += st.beta * light_term(&ls, f_cos, pdf);
+                }
+            }
+        }
+    }
+    let sample = bsdf.sample(u_lobe, u_bsdf, v_bsdf)?;
+    let wi = to_world(sample.wi);
+    let through = wi.dot(s.ng) < 0.0;
+    if through != (sample.wi.z < 0.0) {
+        // shading and geometric normals disagree about the side: no leaks
+        return None;
+    }
+    st.beta *= sample.weight;
+    st.prev_bsdf_pdf = if sample.delta { None } else { Some(sample.pdf) };
+    if through && !material.thin {
+        // entering a volume through its front face, leaving through the back
+        st.sigma = if s.front { material.absorption } else { Vec3A::ZERO };
+    }
+    Some(Scatter { wi, through })
+}
+
+/// Adds what a ray that leaves the scene sees: the constant background and
+/// the environment map (MIS-weighted against NEE's environment samples).
+#[inline]
+fn escape(world: &World, settings: &TraceSettings, dir: Vec3A, st: &mut PathState) {
+    st.radiance += st.beta * settings.background;
+    if let Some(env) = &world.scene.environment {
+        let w = match st.prev_bsdf_pdf {
+            None => 1.0,
+            Some(p) => power_heuristic(p, world.lights.env_pdf(&world.scene, dir)),
+        };
+        st.radiance += st.beta * env.radiance(dir) * w;
+    }
+}
+
 /// Traces one camera path. Random numbers: dimensions 0–1 were used by the
 /// caller for the pixel position; vertex v uses 2 + 6(v − 1) onwards.
 pub fn trace_path(
@@ -97,100 +289,95 @@ pub fn trace_path(
     let max_segments =
         if settings.max_depth < 0 { HARD_MAX_DEPTH } else { (settings.max_depth as u32).min(HARD_MAX_DEPTH) };
     let roulette = settings.max_depth < 0;
-    let mut radiance = Vec3A::ZERO;
-    let mut beta = Vec3A::ONE;
+    let mut st =
+        PathState { radiance: Vec3A::ZERO, beta: Vec3A::ONE, prev_bsdf_pdf: None, segments: 1, sigma: Vec3A::ZERO };
     let mut ray = camera_ray;
     let mut g = 0.0f32;
     let mut depth = f32::INFINITY;
-    // BSDF pdf of the direction that produced `ray`; None for delta lobes
-    // (camera, mirror), whose hits on emitters take full weight.
-    let mut prev_bsdf_pdf: Option<f32> = None;
-    let mut segments = 1u32;
     loop {
         // intersect next vertex
         stats.closest_rays += 1;
-        let Some(hit) = world.bvh.intersect(ray.origin, ray.dir, ray.tmin, ray.tmax) else {
-            radiance += beta * settings.background;
+        let Some(hit) = intersect(world, &ray, st.segments == 1, st.segments, rng) else {
+            escape(world, settings, ray.dir, &mut st);
             break;
         };
-        let n = world.normals[hit.triangle as usize];
+        if st.sigma != Vec3A::ZERO {
+            // Beer–Lambert through the volume the ray crossed
+            st.beta *= Vec3A::new(
+                libm::expf(-st.sigma.x * hit.t),
+                libm::expf(-st.sigma.y * hit.t),
+                libm::expf(-st.sigma.z * hit.t),
+            );
+        }
         let material = &world.scene.materials[world.scene.triangles[hit.triangle as usize].material as usize];
-        let cos_front = -ray.dir.dot(n);
-        if segments == 1 {
+        let s = shade(world, &ray, &hit);
+        if st.segments == 1 {
             let d = hit.t.max(world.min_distance);
-            g = cos_front.abs() / (d * d);
+            g = s.cos_front.abs() / (d * d);
             depth = hit.t;
+        }
+        if material.kind == BsdfKind::Unlit {
+            // only camera rays stop on unlit surfaces: they see its colour
+            st.radiance += st.beta * s.base;
+            break;
         }
 
         // accumulate emission (front face only), MIS-weighted against NEE
-        if cos_front > 0.0 && material.is_emissive() {
-            let w = match prev_bsdf_pdf {
+        if s.cos_front > 0.0 && s.emission.max_element() > 0.0 {
+            let w = match st.prev_bsdf_pdf {
                 None => 1.0,
-                Some(bsdf_pdf) => power_heuristic(bsdf_pdf, world.lights.pdf(hit.triangle, hit.t, cos_front)),
+                Some(bsdf_pdf) => power_heuristic(bsdf_pdf, world.lights.pdf(hit.triangle, hit.t, s.cos_front)),
             };
-            radiance += beta * material.emission * w;
+            st.radiance += st.beta * s.emission * w;
         }
-        if segments >= max_segments {
+        if st.segments >= max_segments {
             break;
         }
 
         // shade the side the ray arrived on: BSDFs are two-sided
-        let ns = if cos_front > 0.0 { n } else { -n };
-        let p = ray.origin + ray.dir * hit.t;
-        let origin = p + ns * world.ray_epsilon;
-        rng.set_dimension(2 + DIMS_PER_VERTEX * (segments as u64 - 1));
+        let origin = s.p + s.ng * world.ray_epsilon;
+        rng.set_dimension(2 + DIMS_PER_VERTEX * (st.segments as u64 - 1));
         let (u_light, v_light, w_light) = (rng.next_f32(), rng.next_f32(), rng.next_f32());
         let (u_bsdf, v_bsdf) = rng.next_2d();
         let u_rr = rng.next_f32();
 
-        let wi = match material.kind {
+        let scatter = match material.kind {
             BsdfKind::Diffuse => {
-                // sample direct illumination from the emitters
-                if let Some(ls) = world.lights.sample(origin, u_light, v_light, w_light) {
-                    let cos_surf = ls.wi.dot(ns);
-                    if cos_surf > 0.0 {
-                        stats.shadow_rays += 1;
-                        if !world.bvh.occluded(origin, ls.wi, 0.0, ls.distance * (1.0 - 1e-4)) {
-                            let bsdf_pdf = cosine_hemisphere_pdf(cos_surf);
-                            let w = power_heuristic(ls.pdf, bsdf_pdf);
-                            radiance += beta * material.eval_diffuse() * ls.radiance * (cos_surf * w / ls.pdf);
-                        }
-                    }
-                }
-                // next direction: cosine-weighted, so f·cos/pdf = albedo
-                let local = sample_cosine_hemisphere(u_bsdf, v_bsdf);
-                let (t, b) = frame_from_normal(ns);
-                let wi = (t * local.x + b * local.y + ns * local.z).normalize();
-                let pdf = cosine_hemisphere_pdf(wi.dot(ns));
-                if !(pdf > 0.0) {
-                    break;
-                }
-                beta *= material.albedo;
-                prev_bsdf_pdf = Some(pdf);
-                wi
+                scatter_diffuse(world, &s, origin, &mut st, [u_light, v_light, w_light, u_bsdf, v_bsdf], rng, stats)
             }
             BsdfKind::Mirror => {
-                beta *= material.albedo;
-                prev_bsdf_pdf = None;
-                reflect(ray.dir, ns)
+                let wi = reflect(ray.dir, s.ns);
+                let f = crate::trace::microfacet::schlick(s.base, s.ns.dot(wi).clamp(0.0, 1.0));
+                st.beta *= f;
+                st.prev_bsdf_pdf = None;
+                (wi.dot(s.ng) > 0.0).then_some(Scatter { wi, through: false })
+            }
+            BsdfKind::Pbr | BsdfKind::Unlit => {
+                rng.set_dimension(LOBE_DIMENSION + st.segments as u64);
+                let u_lobe = rng.next_f32();
+                let dims = [u_light, v_light, w_light, u_bsdf, v_bsdf, u_lobe];
+                scatter_pbr(world, material, &s, -ray.dir, &mut st, dims, rng, stats)
             }
         };
-        segments += 1;
+        let Some(Scatter { wi, through }) = scatter else { break };
+        st.segments += 1;
 
         // possibly terminate the path with Russian roulette
-        let beta_max = beta.max_element();
+        let beta_max = st.beta.max_element();
         if !(beta_max > 0.0) {
             break;
         }
-        if roulette && segments > RR_DEPTH {
+        if roulette && st.segments > RR_DEPTH {
             let q = beta_max.min(0.95);
             if u_rr >= q {
                 break;
             }
-            beta /= q;
+            st.beta /= q;
         }
+        let origin = if through { s.p - s.ng * world.ray_epsilon } else { origin };
         ray = Ray { origin, dir: wi, tmin: 0.0, tmax: f32::INFINITY };
     }
+    let mut radiance = st.radiance;
     let ok = radiance.is_finite() && radiance.min_element() >= 0.0;
     if !ok {
         stats.discarded += 1;

@@ -6,5 +6,6 @@ pub mod bvh;
 pub mod integrator;
 pub mod microfacet;
 pub mod sampling;
+pub mod surface;
 
 pub use integrator::{trace_path, PathSample, PathStats, TraceSettings, World};

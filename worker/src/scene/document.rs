@@ -1,0 +1,194 @@
+//! Bytes → a validated glTF document, its buffers and images. Before the
+//! `gltf` crate sees the JSON we (1) refuse required extensions we do not
+//! model, naming them, instead of the crate's "not valid glTF", (2) give a
+//! scene without `nodes` an empty list (valid glTF 2.0 that gltf-json 1.4.1
+//! rejects), and (3) clear `extensionsRequired` once checked, because the
+//! crate refuses some the renderer models itself (EXT_mesh_gpu_instancing).
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use super::texture::{Texture, Wrap};
+use super::warnings::Warnings;
+use super::SceneError;
+
+/// Extensions this renderer models, so files that require them render.
+pub const SUPPORTED_EXTENSIONS: [&str; 9] = [
+    "KHR_materials_emissive_strength",
+    "KHR_lights_punctual",
+    "KHR_materials_ior",
+    "KHR_materials_specular",
+    "KHR_materials_transmission",
+    "KHR_materials_volume",
+    "KHR_materials_unlit",
+    "KHR_texture_transform",
+    "EXT_mesh_gpu_instancing",
+];
+
+/// Extensions that may be used (not required): warned about elsewhere, or
+/// harmless to ignore.
+const IGNORED_QUIETLY: [&str; 1] = ["KHR_materials_variants"];
+
+pub struct Parsed {
+    pub document: gltf::Document,
+    pub buffers: Vec<gltf::buffer::Data>,
+}
+
+const GLB_MAGIC: &[u8; 4] = b"glTF";
+
+/// Parses `.gltf` JSON or a `.glb`; `base` resolves relative URIs.
+pub fn parse(bytes: &[u8], base: Option<&Path>, path: &Path, warn: &mut Warnings) -> Result<Parsed, SceneError> {
+    let parse_err = |message: String| SceneError::Parse { path: path.to_path_buf(), message };
+    let (json, blob) = if bytes.starts_with(GLB_MAGIC) {
+        let glb = gltf::Glb::from_slice(bytes).map_err(|e| parse_err(e.to_string()))?;
+        (glb.json.into_owned(), glb.bin.map(|b| b.into_owned()))
+    } else {
+        (bytes.to_vec(), None)
+    };
+    let mut root: Value =
+        serde_json::from_slice(&json).map_err(|e| parse_err(format!("the JSON is malformed: {e}")))?;
+    check_extensions(&mut root, path, warn)?;
+    if let Some(scenes) = root.get_mut("scenes").and_then(Value::as_array_mut) {
+        for s in scenes.iter_mut().filter_map(Value::as_object_mut) {
+            s.entry("nodes").or_insert_with(|| Value::Array(Vec::new()));
+        }
+    }
+    let root: gltf::json::Root = serde_json::from_value(root).map_err(|e| parse_err(e.to_string()))?;
+    let document = gltf::Document::from_json(root).map_err(|e| parse_err(e.to_string()))?;
+    let buffers = gltf::import_buffers(&document, base, blob).map_err(|e| match e {
+        gltf::Error::Io(err) => parse_err(format!("a buffer could not be read: {err}")),
+        other => parse_err(format!("a buffer could not be loaded: {other}")),
+    })?;
+    Ok(Parsed { document, buffers })
+}
+
+fn strings(root: &Value, key: &str) -> Vec<String> {
+    root.get(key)
+        .and_then(Value::as_array)
+        .map(|a| a.iter().filter_map(|v| v.as_str().map(str::to_string)).collect())
+        .unwrap_or_default()
+}
+
+fn check_extensions(root: &mut Value, path: &Path, warn: &mut Warnings) -> Result<(), SceneError> {
+    let required = strings(root, "extensionsRequired");
+    let unsupported: Vec<&String> = required.iter().filter(|e| !SUPPORTED_EXTENSIONS.contains(&e.as_str())).collect();
+    if let Some(ext) = unsupported.first() {
+        return Err(SceneError::UnsupportedExtension {
+            path: path.to_path_buf(),
+            extension: ext.to_string(),
+            also: unsupported.iter().skip(1).map(|s| s.as_str()).collect::<Vec<_>>().join(", "),
+        });
+    }
+    for ext in strings(root, "extensionsUsed") {
+        let known = SUPPORTED_EXTENSIONS.contains(&ext.as_str()) || IGNORED_QUIETLY.contains(&ext.as_str());
+        // material extensions are reported per material by the material loader
+        if !known && !ext.starts_with("KHR_materials_") {
+            warn.add("extensions not modelled (ignored)", "extension", &ext);
+        }
+    }
+    if let Some(obj) = root.as_object_mut() {
+        obj.remove("extensionsRequired");
+    }
+    Ok(())
+}
+
+/// A decoded image: width, height, RGBA8 texels shared by its textures.
+type Decoded = (u32, u32, std::sync::Arc<Vec<[u8; 4]>>);
+
+/// Decodes every image once and makes one [`Texture`] per glTF texture
+/// (image + sampler). An image in a format we cannot decode (KTX2, WebP, …)
+/// becomes a 1×1 white texture with a warning, so factors still apply.
+pub fn textures(
+    parsed: &Parsed,
+    base: Option<&Path>,
+    path: &Path,
+    warn: &mut Warnings,
+) -> Result<Vec<Texture>, SceneError> {
+    let doc = &parsed.document;
+    let mut images: Vec<Option<Decoded>> = vec![None; doc.images().len()];
+    let mut out = Vec::new();
+    for tex in doc.textures() {
+        let image = tex.source();
+        let idx = image.index();
+        if images[idx].is_none() {
+            let name = image.name().map(str::to_string).unwrap_or_else(|| format!("image {idx}"));
+            let decoded = match gltf::image::Data::from_source(image.source(), base, &parsed.buffers) {
+                Ok(d) => to_rgba8(&d),
+                Err(e) => {
+                    let mime = match image.source() {
+                        gltf::image::Source::View { mime_type, .. } => mime_type.to_string(),
+                        gltf::image::Source::Uri { mime_type, uri } => {
+                            mime_type.map(str::to_string).unwrap_or_else(|| uri.rsplit('.').next().unwrap_or("").into())
+                        }
+                    };
+                    if matches!(e, gltf::Error::Io(_)) {
+                        return Err(SceneError::Invalid {
+                            path: path.to_path_buf(),
+                            element: name,
+                            problem: format!("the image cannot be read: {e}"),
+                        });
+                    }
+                    warn.add(
+                        format!("images that cannot be decoded ({mime}; PNG and JPEG are supported)"),
+                        "image",
+                        &name,
+                    );
+                    None
+                }
+            };
+            let (w, h, texels) = decoded.unwrap_or((1, 1, vec![[255; 4]]));
+            images[idx] = Some((w, h, std::sync::Arc::new(texels)));
+        }
+        let Some(img) = images[idx].clone() else { continue };
+        let s = tex.sampler();
+        let wrap = |w: gltf::texture::WrappingMode| match w {
+            gltf::texture::WrappingMode::ClampToEdge => Wrap::Clamp,
+            gltf::texture::WrappingMode::MirroredRepeat => Wrap::Mirror,
+            gltf::texture::WrappingMode::Repeat => Wrap::Repeat,
+        };
+        let (w, h, texels) = img;
+        out.push(Texture {
+            width: w,
+            height: h,
+            texels,
+            wrap_s: wrap(s.wrap_s()),
+            wrap_t: wrap(s.wrap_t()),
+            nearest: s.mag_filter() == Some(gltf::texture::MagFilter::Nearest),
+        });
+    }
+    Ok(out)
+}
+
+/// Any decoded format → RGBA8 (16-bit channels keep their high byte).
+fn to_rgba8(d: &gltf::image::Data) -> Option<(u32, u32, Vec<[u8; 4]>)> {
+    use gltf::image::Format as F;
+    let n = d.width as usize * d.height as usize;
+    if n == 0 {
+        return None;
+    }
+    let (channels, bytes) = match d.format {
+        F::R8 => (1, 1),
+        F::R8G8 => (2, 1),
+        F::R8G8B8 => (3, 1),
+        F::R8G8B8A8 => (4, 1),
+        F::R16 => (1, 2),
+        F::R16G16 => (2, 2),
+        F::R16G16B16 => (3, 2),
+        F::R16G16B16A16 => (4, 2),
+        _ => return None,
+    };
+    if d.pixels.len() < n * channels * bytes {
+        return None;
+    }
+    let at = |i: usize, c: usize| d.pixels[(i * channels + c) * bytes + bytes - 1];
+    let texels = (0..n)
+        .map(|i| match channels {
+            1 => [at(i, 0), at(i, 0), at(i, 0), 255],
+            2 => [at(i, 0), at(i, 1), 0, 255],
+            3 => [at(i, 0), at(i, 1), at(i, 2), 255],
+            _ => [at(i, 0), at(i, 1), at(i, 2), at(i, 3)],
+        })
+        .collect();
+    Some((d.width, d.height, texels))
+}

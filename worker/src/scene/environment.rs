@@ -1,0 +1,247 @@
+//! An equirectangular environment map: radiance from every direction that
+//! leaves the scene, importance-sampled by a piecewise-constant 2-D
+//! distribution (rows by their total, then a column within the row), each
+//! texel weighted by its solid angle and sampled uniformly in solid angle
+//! inside it, so that the density is exact.
+//!
+//! Orientation (DESIGN §5, as Blender maps it after its glTF import): in
+//! glTF axes u = 0.5 + atan2(z, x)/2π, v = acos(y)/π from the top row, so
+//! the image's centre column faces +X; `rotation` turns the map about +Y
+//! (what faced +X then faces cos r·X − sin r·Z). Lookups are nearest-texel,
+//! so the radiance is exactly the piecewise-constant function sampled.
+
+use glam::Vec3A;
+
+#[derive(Clone, Debug)]
+pub struct Environment {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major linear RGB × strength, row 0 at the top (+Y).
+    pub texels: Vec<Vec3A>,
+    /// Radians about +Y.
+    pub rotation: f32,
+    /// Per row: cumulative column weights (normalised, last = 1).
+    conditional: Vec<Vec<f32>>,
+    /// Cumulative row weights (normalised, last = 1).
+    marginal: Vec<f32>,
+    /// Σ weights (0: black map, nothing to sample).
+    total: f64,
+    /// Per texel weight / total, for the pdf.
+    weight: Vec<f32>,
+}
+
+/// Cumulative sums of `w`, normalised to end at 1 (all zero: uniform).
+fn cdf(w: &[f64]) -> Vec<f32> {
+    let total: f64 = w.iter().sum();
+    let mut acc = 0.0;
+    let mut out: Vec<f32> = w
+        .iter()
+        .map(|x| {
+            acc += if total > 0.0 { *x } else { 1.0 };
+            let denom = if total > 0.0 { total } else { w.len() as f64 };
+            (acc / denom) as f32
+        })
+        .collect();
+    if let Some(l) = out.last_mut() {
+        *l = 1.0;
+    }
+    out
+}
+
+impl Environment {
+    /// `rgb` row-major (row 0 = top); non-finite or negative texels are 0.
+    pub fn new(width: u32, height: u32, rgb: Vec<[f32; 3]>, strength: f32, rotation_deg: f32) -> Result<Self, String> {
+        if width == 0 || height == 0 || rgb.len() != width as usize * height as usize {
+            return Err(format!("environment map {width}x{height} has {} texels", rgb.len()));
+        }
+        if !(strength.is_finite() && strength >= 0.0) {
+            return Err(format!("--environment-strength {strength} must be a finite number ≥ 0"));
+        }
+        if !rotation_deg.is_finite() {
+            return Err(format!("--environment-rotation {rotation_deg} must be a finite number of degrees"));
+        }
+        let clean = |c: f32| if c.is_finite() && c > 0.0 { c * strength } else { 0.0 };
+        let texels: Vec<Vec3A> = rgb.iter().map(|c| Vec3A::new(clean(c[0]), clean(c[1]), clean(c[2]))).collect();
+        let (w, h) = (width as usize, height as usize);
+        let mut rows = Vec::with_capacity(h);
+        let mut conditional = Vec::with_capacity(h);
+        let mut weight = vec![0f32; w * h];
+        let mut raw = vec![0f64; w * h];
+        for y in 0..h {
+            let solid = Self::row_solid_angle(y, h, w);
+            let row: Vec<f64> = (0..w)
+                .map(|x| {
+                    let t = texels[y * w + x];
+                    (t.x + t.y + t.z) as f64 * solid
+                })
+                .collect();
+            raw[y * w..(y + 1) * w].copy_from_slice(&row);
+            rows.push(row.iter().sum::<f64>());
+            conditional.push(cdf(&row));
+        }
+        let total: f64 = rows.iter().sum();
+        if total > 0.0 {
+            for (o, r) in weight.iter_mut().zip(&raw) {
+                *o = (r / total) as f32;
+            }
+        }
+        Ok(Self {
+            width,
+            height,
+            texels,
+            rotation: rotation_deg.to_radians(),
+            conditional,
+            marginal: cdf(&rows),
+            total,
+            weight,
+        })
+    }
+
+    pub fn is_black(&self) -> bool {
+        !(self.total > 0.0)
+    }
+
+    /// Total weight, proportional to the power the map sends into a scene.
+    pub fn mean_radiance(&self) -> f32 {
+        let n = self.texels.len().max(1) as f32;
+        self.texels.iter().map(|t| t.x + t.y + t.z).sum::<f32>() / (3.0 * n)
+    }
+
+    /// Solid angle of one texel of row `y` (of `h` rows, `w` columns).
+    fn row_solid_angle(y: usize, h: usize, w: usize) -> f64 {
+        let (t0, t1) = (std::f64::consts::PI * y as f64 / h as f64, std::f64::consts::PI * (y + 1) as f64 / h as f64);
+        (t0.cos() - t1.cos()) * 2.0 * std::f64::consts::PI / w as f64
+    }
+
+    fn to_map(&self, d: Vec3A) -> Vec3A {
+        let (s, c) = (libm::sinf(self.rotation), libm::cosf(self.rotation));
+        Vec3A::new(d.x * c - d.z * s, d.y, d.x * s + d.z * c)
+    }
+
+    fn to_world(&self, m: Vec3A) -> Vec3A {
+        let (s, c) = (libm::sinf(self.rotation), libm::cosf(self.rotation));
+        Vec3A::new(m.x * c + m.z * s, m.y, -m.x * s + m.z * c)
+    }
+
+    /// Texel (column, row) a world direction falls in.
+    fn texel_of(&self, d: Vec3A) -> (usize, usize) {
+        let m = self.to_map(d);
+        let u = 0.5 + libm::atan2f(m.z, m.x) / (2.0 * std::f32::consts::PI);
+        let v = libm::acosf(m.y.clamp(-1.0, 1.0)) / std::f32::consts::PI;
+        let x = ((u * self.width as f32) as usize).min(self.width as usize - 1);
+        let y = ((v * self.height as f32) as usize).min(self.height as usize - 1);
+        (x, y)
+    }
+
+    /// Radiance arriving from direction `d` (unit, pointing away from the scene).
+    pub fn radiance(&self, d: Vec3A) -> Vec3A {
+        let (x, y) = self.texel_of(d);
+        self.texels[y * self.width as usize + x]
+    }
+
+    /// Solid-angle density of [`Environment::sample`] for direction `d`.
+    pub fn pdf(&self, d: Vec3A) -> f32 {
+        if self.is_black() {
+            return 0.0;
+        }
+        let (x, y) = self.texel_of(d);
+        let solid = Self::row_solid_angle(y, self.height as usize, self.width as usize) as f32;
+        if !(solid > 0.0) {
+            return 0.0;
+        }
+        self.weight[y * self.width as usize + x] / solid
+    }
+
+    /// A direction by importance: (direction, radiance, solid-angle pdf).
+    pub fn sample(&self, u: f32, v: f32) -> Option<(Vec3A, Vec3A, f32)> {
+        if self.is_black() {
+            return None;
+        }
+        let row = self.marginal.partition_point(|&c| c <= u).min(self.height as usize - 1);
+        let lo = if row == 0 { 0.0 } else { self.marginal[row - 1] };
+        let span = (self.marginal[row] - lo).max(f32::MIN_POSITIVE);
+        // reuse u's position inside the chosen row for the row's height
+        let fy = ((u - lo) / span).clamp(0.0, 0.999_999);
+        let cond = &self.conditional[row];
+        let col = cond.partition_point(|&c| c <= v).min(self.width as usize - 1);
+        let clo = if col == 0 { 0.0 } else { cond[col - 1] };
+        let fx = ((v - clo) / (cond[col] - clo).max(f32::MIN_POSITIVE)).clamp(0.0, 0.999_999);
+        let uu = (col as f32 + fx) / self.width as f32;
+        // cos θ uniform inside the row: uniform in solid angle over the texel
+        let h = self.height as f64;
+        let (c0, c1) =
+            ((std::f64::consts::PI * row as f64 / h).cos(), (std::f64::consts::PI * (row + 1) as f64 / h).cos());
+        let cos_t = (c0 - fy as f64 * (c0 - c1)) as f32;
+        let phi = 2.0 * std::f32::consts::PI * (uu - 0.5);
+        let st = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+        let m = Vec3A::new(st * libm::cosf(phi), cos_t, st * libm::sinf(phi));
+        let d = self.to_world(m).normalize();
+        let pdf = self.pdf(d);
+        if !(pdf > 0.0) {
+            return None;
+        }
+        Some((d, self.radiance(d), pdf))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SampleRng;
+
+    #[test]
+    fn orientation_matches_the_convention() {
+        // R = u, G = 1 − v at texel centres
+        let (w, h) = (64u32, 32u32);
+        let rgb = (0..h)
+            .flat_map(|y| (0..w).map(move |x| [(x as f32 + 0.5) / w as f32, 1.0 - (y as f32 + 0.5) / h as f32, 0.0]))
+            .collect();
+        let env = Environment::new(w, h, rgb, 1.0, 0.0).unwrap();
+        let r = |d: Vec3A| env.radiance(d.normalize());
+        assert!((r(Vec3A::X).x - 0.5).abs() < 0.02, "+X faces the centre column");
+        assert!((r(Vec3A::NEG_Z).x - 0.25).abs() < 0.02, "−Z the first quarter");
+        assert!((r(Vec3A::Z).x - 0.75).abs() < 0.02, "+Z the third quarter");
+        assert!((r(Vec3A::new(1.0, 1.0, 0.0)).y - 0.75).abs() < 0.02, "45° up");
+        // rotation 90°: what faced +X now faces −Z
+        let rot = Environment::new(w, h, env.texels.iter().map(|t| t.to_array()).collect(), 2.0, 90.0).unwrap();
+        let c = rot.radiance(Vec3A::NEG_Z);
+        assert!((c.x - 1.0).abs() < 0.04, "{c}");
+    }
+
+    #[test]
+    fn pdf_integrates_to_one_and_matches_samples() {
+        // one hot texel (a sun) on a dim map: sampling must still be exact
+        let (w, h) = (32u32, 16u32);
+        let mut rgb = vec![[0.01f32; 3]; (w * h) as usize];
+        rgb[(5 * w + 20) as usize] = [1e4; 3];
+        let env = Environment::new(w, h, rgb, 1.0, 30.0).unwrap();
+        let mut rng = SampleRng::from_hash(1);
+        // E[L / pdf] over samples = ∫ L dω; compare with the direct sum
+        let n = 200_000;
+        let mut est = Vec3A::ZERO;
+        for _ in 0..n {
+            let (d, l, pdf) = env.sample(rng.next_f32(), rng.next_f32()).unwrap();
+            assert!((env.pdf(d) - pdf).abs() <= 1e-3 * pdf);
+            est += l / pdf;
+        }
+        est /= n as f32;
+        let mut exact = 0.0f64;
+        for y in 0..h {
+            let (t0, t1) =
+                (std::f64::consts::PI * y as f64 / h as f64, std::f64::consts::PI * (y + 1) as f64 / h as f64);
+            let solid = (t0.cos() - t1.cos()) * 2.0 * std::f64::consts::PI / w as f64;
+            for x in 0..w {
+                exact += env.texels[(y * w + x) as usize].x as f64 * solid;
+            }
+        }
+        assert!(((est.x as f64) - exact).abs() < 0.02 * exact, "{} vs {exact}", est.x);
+    }
+
+    #[test]
+    fn black_map_samples_nothing() {
+        let env = Environment::new(4, 2, vec![[0.0; 3]; 8], 1.0, 0.0).unwrap();
+        assert!(env.is_black() && env.sample(0.5, 0.5).is_none() && env.pdf(Vec3A::Y) == 0.0);
+        assert!(Environment::new(4, 2, vec![[0.0; 3]; 7], 1.0, 0.0).is_err());
+        assert!(Environment::new(1, 1, vec![[f32::NAN; 3]], 1.0, 0.0).unwrap().is_black());
+    }
+}

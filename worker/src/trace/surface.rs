@@ -1,0 +1,193 @@
+//! What a path needs at a hit: position, geometric and shading normals,
+//! and the material's inputs after textures and vertex colours. A flat,
+//! untextured triangle (the Cornell box) skips every lookup: the fast path
+//! is the factors and the face normal, exactly as before textures existed.
+//! Also the rays' pass-through rules for alpha and unlit materials.
+
+use glam::{Vec2, Vec3A, Vec4};
+
+use super::integrator::World;
+use crate::rng::SampleRng;
+use crate::scene::camera::Ray;
+use crate::scene::material::{AlphaMode, BsdfKind, Material};
+use crate::scene::mesh::flags;
+use crate::scene::{Scene, Triangle};
+use crate::trace::bvh::Hit;
+
+/// A hit, shaded.
+#[derive(Clone, Copy, Debug)]
+pub struct Surface {
+    pub p: Vec3A,
+    /// Unit geometric normal, turned to the side the ray came from.
+    pub ng: Vec3A,
+    /// Unit shading normal on the same side (= ng for flat triangles).
+    pub ns: Vec3A,
+    /// The ray arrived on the front (counter-clockwise) face.
+    pub front: bool,
+    /// −ray.dir · front normal.
+    pub cos_front: f32,
+    /// Base colour (RGB) after texture and vertex colour.
+    pub base: Vec3A,
+    /// The metallic-roughness texel (B metal, G rough), if textured.
+    pub mr: Option<Vec4>,
+    /// Tangent (xyz) and handedness (w) for the shading frame, if any.
+    pub tangent: Option<Vec4>,
+    /// Emitted radiance toward the ray (front face only).
+    pub emission: Vec3A,
+}
+
+/// Barycentrics (b1, b2) of point `p` in triangle `t`.
+#[inline]
+pub fn barycentrics(t: &Triangle, p: Vec3A) -> (f32, f32) {
+    let (e1, e2, vp) = (t.v1 - t.v0, t.v2 - t.v0, p - t.v0);
+    let (d00, d01, d11) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let (d20, d21) = (vp.dot(e1), vp.dot(e2));
+    let denom = d00 * d11 - d01 * d01;
+    if !(denom.abs() > 0.0) {
+        return (0.0, 0.0);
+    }
+    let b1 = (d11 * d20 - d01 * d21) / denom;
+    let b2 = (d00 * d21 - d01 * d20) / denom;
+    (b1.clamp(0.0, 1.0), b2.clamp(0.0, 1.0 - b1.clamp(0.0, 1.0)))
+}
+
+/// Interpolated vertex attributes at a hit.
+struct Attributes {
+    normal: Option<Vec3A>,
+    uv: [Vec2; 2],
+    color: Vec4,
+    tangent: Option<Vec4>,
+}
+
+fn attributes(scene: &Scene, triangle: u32, b1: f32, b2: f32) -> Attributes {
+    let s = scene.shading[triangle as usize];
+    let b0 = 1.0 - b1 - b2;
+    let vd = &scene.vertices;
+    let [i, j, k] = s.v.map(|v| v as usize);
+    let lerp3 = |a: &[Vec3A]| a[i] * b0 + a[j] * b1 + a[k] * b2;
+    let lerp2 = |a: &[Vec2]| a[i] * b0 + a[j] * b1 + a[k] * b2;
+    let lerp4 = |a: &[Vec4]| a[i] * b0 + a[j] * b1 + a[k] * b2;
+    let has = |bit: u8| s.flags & bit != 0;
+    Attributes {
+        normal: has(flags::NORMAL).then(|| lerp3(&vd.normal)).and_then(|n| n.try_normalize()),
+        uv: [
+            if has(flags::UV0) { lerp2(&vd.uv0) } else { Vec2::ZERO },
+            if has(flags::UV1) { lerp2(&vd.uv1) } else { Vec2::ZERO },
+        ],
+        color: if has(flags::COLOR) { lerp4(&vd.color) } else { Vec4::ONE },
+        tangent: has(flags::TANGENT).then(|| lerp4(&vd.tangent)).filter(|t| t.truncate().length_squared() > 1e-12),
+    }
+}
+
+fn lookup(scene: &Scene, t: &crate::scene::texture::TexRef, uv: &[Vec2; 2], srgb: bool) -> Vec4 {
+    match scene.textures.get(t.texture as usize) {
+        Some(tex) => tex.sample(t.uv(uv[t.tex_coord.min(1) as usize]), srgb),
+        None => Vec4::ONE,
+    }
+}
+
+/// Shades a hit of `ray` on triangle `hit.triangle`.
+#[inline]
+pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
+    let scene = &world.scene;
+    let n = world.normals[hit.triangle as usize];
+    let tri = &scene.triangles[hit.triangle as usize];
+    let material = &scene.materials[tri.material as usize];
+    let cos_front = -ray.dir.dot(n);
+    let front = cos_front > 0.0;
+    let ng = if front { n } else { -n };
+    let p = ray.origin + ray.dir * hit.t;
+    let emission = if front { material.emission } else { Vec3A::ZERO };
+    let plain = scene.shading[hit.triangle as usize].flags == 0 && !material.is_textured();
+    if plain {
+        return Surface { p, ng, ns: ng, front, cos_front, base: material.albedo, mr: None, tangent: None, emission };
+    }
+    let (b1, b2) = barycentrics(tri, p);
+    let a = attributes(scene, hit.triangle, b1, b2);
+    let mut base = material.albedo * Vec3A::from(a.color.truncate());
+    if let Some(t) = &material.base_texture {
+        base *= Vec3A::from(lookup(scene, t, &a.uv, true).truncate());
+    }
+    let mr = material.metallic_roughness_texture.as_ref().map(|t| lookup(scene, t, &a.uv, false));
+    let mut emission = emission;
+    if let (true, Some(t)) = (front, &material.emissive_texture) {
+        emission *= Vec3A::from(lookup(scene, t, &a.uv, true).truncate());
+    }
+    // the interpolated normal on the ray's side, bent by a normal map
+    let mut ns = a.normal.unwrap_or(n);
+    let mut tangent = a.tangent;
+    if let Some(t) = &material.normal_texture {
+        let texel = lookup(scene, t, &a.uv, false);
+        let m = (Vec3A::from(texel.truncate()) * 2.0 - Vec3A::ONE) * Vec3A::new(t.scale, t.scale, 1.0);
+        if let Some(tg) = tangent {
+            let tt = (Vec3A::from(tg.truncate()) - ns * ns.dot(Vec3A::from(tg.truncate()))).normalize_or_zero();
+            let bt = ns.cross(tt) * if tg.w < 0.0 { -1.0 } else { 1.0 };
+            let bent = (tt * m.x + bt * m.y + ns * m.z).normalize_or_zero();
+            if bent != Vec3A::ZERO && tt != Vec3A::ZERO {
+                ns = bent;
+                tangent = Some(tt.extend(tg.w));
+            }
+        }
+    }
+    if !front {
+        ns = -ns;
+    }
+    // a shading normal facing away from the viewer would leak light: keep
+    // the geometric one there (the geometric normal decides sidedness)
+    if !(ns.dot(-ray.dir) > 0.0) || !ns.is_finite() {
+        ns = ng;
+        tangent = None;
+    }
+    Surface { p, ng, ns, front, cos_front, base: base.max(Vec3A::ZERO), mr, tangent, emission }
+}
+
+/// The coverage (alpha) of a hit for pass-through: base alpha × texture
+/// alpha × vertex alpha.
+fn coverage(scene: &Scene, material: &Material, triangle: u32, p: Vec3A) -> f32 {
+    let tri = &scene.triangles[triangle as usize];
+    let mut alpha = material.alpha;
+    let s = scene.shading[triangle as usize];
+    if material.base_texture.is_some() || s.flags & flags::COLOR != 0 {
+        let (b1, b2) = barycentrics(tri, p);
+        let a = attributes(scene, triangle, b1, b2);
+        alpha *= a.color.w;
+        if let Some(t) = &material.base_texture {
+            alpha *= lookup(scene, t, &a.uv, true).w;
+        }
+    }
+    alpha
+}
+
+/// Random dimensions for pass-through decisions start here (far from the
+/// path's own 2 + 6·v layout, so adding them changed no other sample).
+const PASS_DIMENSION: u64 = 1 << 40;
+/// Decisions per path vertex (the hard cap on transparent layers per ray).
+pub const MAX_PASS_THROUGH: u64 = 1024;
+
+/// Whether a ray goes through the hit surface instead of stopping there.
+/// `camera`: the ray is a camera ray (unlit surfaces stop those only).
+/// `stream` separates closest-hit (0) and shadow (1) decisions.
+#[inline]
+pub fn passes_through(
+    world: &World,
+    hit: &Hit,
+    p: Vec3A,
+    camera: bool,
+    decision: (u32, u64, u64),
+    rng: &mut SampleRng,
+) -> bool {
+    let scene = &world.scene;
+    let material = &scene.materials[scene.triangles[hit.triangle as usize].material as usize];
+    if material.kind == BsdfKind::Unlit {
+        return !camera;
+    }
+    match material.alpha_mode {
+        AlphaMode::Opaque => false,
+        AlphaMode::Mask(cutoff) => coverage(scene, material, hit.triangle, p) < cutoff,
+        AlphaMode::Blend => {
+            let (segment, stream, k) = decision;
+            rng.set_dimension(PASS_DIMENSION + ((segment as u64 * 2 + stream) * MAX_PASS_THROUGH + k));
+            rng.next_f32() >= coverage(scene, material, hit.triangle, p)
+        }
+    }
+}
