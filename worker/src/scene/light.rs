@@ -164,15 +164,21 @@ impl Lights {
 
     /// Samples a light as seen from `p`; None if there are none or the
     /// sample is unusable (back face, grazing, coincident, outside a cone).
-    #[inline]
+    #[inline(always)]
     pub fn sample(&self, scene: &Scene, p: Vec3A, u: f32, v: f32, w: f32) -> Option<LightSample> {
         if self.cdf.is_empty() {
             return None;
         }
         let i = self.cdf.partition_point(|&c| c <= u).min(self.cdf.len() - 1);
-        if let Some(e) = self.emitters.get(i) {
-            return self.sample_emitter(scene, e, p, v, w);
+        if i < self.emitters.len() {
+            return self.sample_emitter(scene, &self.emitters[i], p, v, w);
         }
+        self.sample_other(scene, i, p, v, w)
+    }
+
+    /// A punctual light or the environment (index `i` past the emitters).
+    #[inline(never)]
+    fn sample_other(&self, scene: &Scene, i: usize, p: Vec3A, v: f32, w: f32) -> Option<LightSample> {
         let prob = self.cdf[i] - if i == 0 { 0.0 } else { self.cdf[i - 1] };
         match self.punctual.get(i - self.emitters.len()) {
             Some(l) => Self::sample_punctual(l, p, prob),
@@ -184,7 +190,7 @@ impl Lights {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn sample_emitter(&self, scene: &Scene, e: &Emitter, p: Vec3A, v: f32, w: f32) -> Option<LightSample> {
         let (b1, b2) = sample_uniform_triangle(v, w);
         let point = e.v0 + e.e1 * b1 + e.e2 * b2;
@@ -205,7 +211,7 @@ impl Lights {
         }
         let radiance = match e.texture {
             None => e.radiance,
-            Some(t) => e.radiance * emission_texel(scene, e.triangle, t, b1, b2),
+            Some(t) => e.radiance * textured_emission(scene, e.triangle, t, b1, b2),
         };
         Some(LightSample { wi, distance, radiance, pdf, delta: false })
     }
@@ -256,6 +262,11 @@ impl Lights {
             _ => 0.0,
         }
     }
+}
+
+#[inline(never)]
+fn textured_emission(scene: &Scene, triangle: u32, t: TexRef, b1: f32, b2: f32) -> Vec3A {
+    emission_texel(scene, triangle, t, b1, b2)
 }
 
 /// The emissive texture's linear RGB at barycentrics (b1, b2) of a triangle.

@@ -140,11 +140,21 @@ impl Bvh {
     /// Closest hit with t in [tmin, tmax].
     #[inline]
     pub fn intersect(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
+        self.intersect_at::<0>(origin, dir, tmin, tmax)
+    }
+
+    /// [`Bvh::intersect`], one monomorphic copy per `SITE`. LLVM inlines
+    /// obvhs's generic traversal only into a copy with a single caller, so
+    /// the hot loop's call site (`SITE` 0) gets its own copy and the rare
+    /// callers (pass-through, the glTF BSDF) use another.
+    #[inline]
+    pub fn intersect_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let mut hit = RayHit::none();
         let groups = &self.groups;
         let mut best = NONE;
         let found = self.cwbvh.ray_traverse(ray, &mut hit, |r, id| {
+            let _site = SITE;
             let g = &groups[id];
             let t = g.intersect(r.origin, r.direction, r.tmin, r.tmax);
             let m = t.min_element();
@@ -161,11 +171,18 @@ impl Bvh {
     /// True if anything lies on the ray with t in [tmin, tmax] (stops at the first).
     #[inline]
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
+        self.occluded_at::<0>(origin, dir, tmin, tmax)
+    }
+
+    /// [`Bvh::occluded`], one copy per `SITE` (see [`Bvh::intersect_at`]).
+    #[inline]
+    pub fn occluded_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
-        !self
-            .cwbvh
-            .ray_traverse_miss(ray, |r, id| groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element())
+        !self.cwbvh.ray_traverse_miss(ray, |r, id| {
+            let _site = SITE;
+            groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element()
+        })
     }
 }
 

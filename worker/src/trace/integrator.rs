@@ -45,6 +45,9 @@ pub struct World {
     pub ray_epsilon: f32,
     /// Some material lets rays through: intersections test each hit.
     pub pass_through: bool,
+    /// Some triangle has vertex attributes or a textured material: hits
+    /// may need interpolation (false: every hit takes the flat fast path).
+    pub has_attributes: bool,
 }
 
 impl World {
@@ -55,7 +58,18 @@ impl World {
         let diag = scene.diagonal().max(f32::MIN_POSITIVE);
         let extent = scene.bounds_min.abs().max(scene.bounds_max.abs()).max_element().max(diag);
         let pass_through = scene.has_pass_through();
-        Self { min_distance: 1e-6 * diag, ray_epsilon: 1e-5 * extent, scene, bvh, lights, normals, pass_through }
+        let has_attributes =
+            scene.shading.iter().any(|s| s.flags != 0) || scene.materials.iter().any(|m| m.is_textured());
+        Self {
+            min_distance: 1e-6 * diag,
+            ray_epsilon: 1e-5 * extent,
+            scene,
+            bvh,
+            lights,
+            normals,
+            pass_through,
+            has_attributes,
+        }
     }
 }
 
@@ -97,14 +111,20 @@ impl PathStats {
 
 /// The closest hit that stops the ray (alpha cut-outs and, for rays other
 /// than camera rays, unlit surfaces let it through).
-#[inline]
+#[inline(always)]
 fn intersect(world: &World, ray: &Ray, camera: bool, segment: u32, rng: &mut SampleRng) -> Option<Hit> {
+    if !world.pass_through {
+        return world.bvh.intersect(ray.origin, ray.dir, ray.tmin, ray.tmax);
+    }
+    intersect_passing(world, ray, camera, segment, rng)
+}
+
+/// [`intersect`] in a scene where some surfaces let rays through.
+#[inline(never)]
+fn intersect_passing(world: &World, ray: &Ray, camera: bool, segment: u32, rng: &mut SampleRng) -> Option<Hit> {
     let mut tmin = ray.tmin;
     for k in 0..MAX_PASS_THROUGH {
-        let hit = world.bvh.intersect(ray.origin, ray.dir, tmin, ray.tmax)?;
-        if !world.pass_through {
-            return Some(hit);
-        }
+        let hit = world.bvh.intersect_at::<1>(ray.origin, ray.dir, tmin, ray.tmax)?;
         let p = ray.origin + ray.dir * hit.t;
         if !passes_through(world, &hit, p, camera, (segment, 0, k), rng) {
             return Some(hit);
@@ -115,14 +135,33 @@ fn intersect(world: &World, ray: &Ray, camera: bool, segment: u32, rng: &mut Sam
 }
 
 /// True if something that stops light lies on the ray within `tmax`.
-#[inline]
+#[inline(always)]
 fn occluded(world: &World, origin: Vec3A, dir: Vec3A, tmax: f32, segment: u32, rng: &mut SampleRng) -> bool {
+    occluded_at::<0>(world, origin, dir, tmax, segment, rng)
+}
+
+/// [`occluded`] through the BVH's copy `SITE` (see `Bvh::intersect_at`).
+#[inline(always)]
+fn occluded_at<const SITE: u8>(
+    world: &World,
+    origin: Vec3A,
+    dir: Vec3A,
+    tmax: f32,
+    segment: u32,
+    rng: &mut SampleRng,
+) -> bool {
     if !world.pass_through {
-        return world.bvh.occluded(origin, dir, 0.0, tmax);
+        return world.bvh.occluded_at::<SITE>(origin, dir, 0.0, tmax);
     }
+    occluded_passing(world, origin, dir, tmax, segment, rng)
+}
+
+/// [`occluded`] in a scene where some surfaces let light through.
+#[inline(never)]
+fn occluded_passing(world: &World, origin: Vec3A, dir: Vec3A, tmax: f32, segment: u32, rng: &mut SampleRng) -> bool {
     let mut tmin = 0.0;
     for k in 0..MAX_PASS_THROUGH {
-        let Some(hit) = world.bvh.intersect(origin, dir, tmin, tmax) else { return false };
+        let Some(hit) = world.bvh.intersect_at::<2>(origin, dir, tmin, tmax) else { return false };
         if !passes_through(world, &hit, origin + dir * hit.t, false, (segment, 1, k), rng) {
             return true;
         }
@@ -139,8 +178,8 @@ struct PathState {
     /// delta lobes (camera, mirror), whose hits on lights take full weight.
     prev_bsdf_pdf: Option<f32>,
     segments: u32,
-    /// Absorption σ of the volume the ray travels in (zero outside).
-    sigma: Vec3A,
+    /// Absorption σ of the volume the ray travels in (None outside).
+    sigma: Option<Vec3A>,
 }
 
 /// Next-event estimation's contribution of one light sample, before beta:
@@ -159,7 +198,7 @@ struct Scatter {
 }
 
 /// A two-sided Lambertian vertex: NEE and a cosine-weighted bounce.
-#[inline]
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn scatter_diffuse(
     world: &World,
@@ -172,7 +211,7 @@ fn scatter_diffuse(
 ) -> Option<Scatter> {
     let [u_light, v_light, w_light, u_bsdf, v_bsdf] = dims;
     let ns = s.ns;
-    let shading_differs = ns != s.ng;
+    let shading_differs = s.bent;
     // sample direct illumination from the lights
     if let Some(ls) = world.lights.sample(&world.scene, origin, u_light, v_light, w_light) {
         let cos_surf = ls.wi.dot(ns);
@@ -205,7 +244,7 @@ fn scatter_diffuse(
 }
 
 /// A vertex with the glTF BSDF: NEE on its smooth lobes, then one lobe sampled.
-#[inline]
+#[inline(never)]
 #[allow(clippy::too_many_arguments)]
 fn scatter_pbr(
     world: &World,
@@ -241,7 +280,7 @@ fn scatter_pbr(
             let (f_cos, pdf) = bsdf.eval(to_local(ls.wi));
             if (through == (to_local(ls.wi).z < 0.0)) && f_cos.max_element() > 0.0 {
                 stats.shadow_rays += 1;
-                if !occluded(world, offset(through), ls.wi, ls.distance * (1.0 - 1e-4), st.segments, rng) {
+                if !occluded_at::<1>(world, offset(through), ls.wi, ls.distance * (1.0 - 1e-4), st.segments, rng) {
                     st.radiance += st.beta * light_term(&ls, f_cos, pdf);
                 }
             }
@@ -258,7 +297,7 @@ fn scatter_pbr(
     st.prev_bsdf_pdf = if sample.delta { None } else { Some(sample.pdf) };
     if through && !material.thin {
         // entering a volume through its front face, leaving through the back
-        st.sigma = if s.front { material.absorption } else { Vec3A::ZERO };
+        st.sigma = (s.front && material.absorption != Vec3A::ZERO).then_some(material.absorption);
     }
     Some(Scatter { wi, through })
 }
@@ -289,8 +328,7 @@ pub fn trace_path(
     let max_segments =
         if settings.max_depth < 0 { HARD_MAX_DEPTH } else { (settings.max_depth as u32).min(HARD_MAX_DEPTH) };
     let roulette = settings.max_depth < 0;
-    let mut st =
-        PathState { radiance: Vec3A::ZERO, beta: Vec3A::ONE, prev_bsdf_pdf: None, segments: 1, sigma: Vec3A::ZERO };
+    let mut st = PathState { radiance: Vec3A::ZERO, beta: Vec3A::ONE, prev_bsdf_pdf: None, segments: 1, sigma: None };
     let mut ray = camera_ray;
     let mut g = 0.0f32;
     let mut depth = f32::INFINITY;
@@ -301,13 +339,10 @@ pub fn trace_path(
             escape(world, settings, ray.dir, &mut st);
             break;
         };
-        if st.sigma != Vec3A::ZERO {
+        if let Some(sigma) = st.sigma {
             // Beer–Lambert through the volume the ray crossed
-            st.beta *= Vec3A::new(
-                libm::expf(-st.sigma.x * hit.t),
-                libm::expf(-st.sigma.y * hit.t),
-                libm::expf(-st.sigma.z * hit.t),
-            );
+            st.beta *=
+                Vec3A::new(libm::expf(-sigma.x * hit.t), libm::expf(-sigma.y * hit.t), libm::expf(-sigma.z * hit.t));
         }
         let material = &world.scene.materials[world.scene.triangles[hit.triangle as usize].material as usize];
         let s = shade(world, &ray, &hit);

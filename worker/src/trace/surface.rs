@@ -22,6 +22,8 @@ pub struct Surface {
     pub ng: Vec3A,
     /// Unit shading normal on the same side (= ng for flat triangles).
     pub ns: Vec3A,
+    /// ns differs from ng (interpolated or mapped normals).
+    pub bent: bool,
     /// The ray arrived on the front (counter-clockwise) face.
     pub front: bool,
     /// −ray.dir · front normal.
@@ -87,7 +89,7 @@ fn lookup(scene: &Scene, t: &crate::scene::texture::TexRef, uv: &[Vec2; 2], srgb
 }
 
 /// Shades a hit of `ray` on triangle `hit.triangle`.
-#[inline]
+#[inline(always)]
 pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
     let scene = &world.scene;
     let n = world.normals[hit.triangle as usize];
@@ -98,10 +100,48 @@ pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
     let ng = if front { n } else { -n };
     let p = ray.origin + ray.dir * hit.t;
     let emission = if front { material.emission } else { Vec3A::ZERO };
-    let plain = scene.shading[hit.triangle as usize].flags == 0 && !material.is_textured();
+    let plain = !world.has_attributes || (scene.shading[hit.triangle as usize].flags == 0 && !material.is_textured());
     if plain {
-        return Surface { p, ng, ns: ng, front, cos_front, base: material.albedo, mr: None, tangent: None, emission };
+        return Surface {
+            p,
+            ng,
+            ns: ng,
+            bent: false,
+            front,
+            cos_front,
+            base: material.albedo,
+            mr: None,
+            tangent: None,
+            emission,
+        };
     }
+    shade_attributes(
+        world,
+        ray,
+        hit,
+        Surface {
+            p,
+            ng,
+            ns: ng,
+            bent: false,
+            front,
+            cos_front,
+            base: material.albedo,
+            mr: None,
+            tangent: None,
+            emission,
+        },
+    )
+}
+
+/// [`shade`] for a triangle with vertex attributes or a textured material.
+#[inline(never)]
+fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surface {
+    let scene = &world.scene;
+    let n = world.normals[hit.triangle as usize];
+    let tri = &scene.triangles[hit.triangle as usize];
+    let material = &scene.materials[tri.material as usize];
+    let Surface { p, ng, front, cos_front, emission, .. } = flat;
     let (b1, b2) = barycentrics(tri, p);
     let a = attributes(scene, hit.triangle, b1, b2);
     let mut base = material.albedo * Vec3A::from(a.color.truncate());
@@ -138,7 +178,7 @@ pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
         ns = ng;
         tangent = None;
     }
-    Surface { p, ng, ns, front, cos_front, base: base.max(Vec3A::ZERO), mr, tangent, emission }
+    Surface { p, ng, ns, bent: ns != ng, front, cos_front, base: base.max(Vec3A::ZERO), mr, tangent, emission }
 }
 
 /// The coverage (alpha) of a hit for pass-through: base alpha × texture
