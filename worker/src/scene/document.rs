@@ -113,28 +113,20 @@ pub fn textures(
         let idx = image.index();
         if images[idx].is_none() {
             let name = image.name().map(str::to_string).unwrap_or_else(|| format!("image {idx}"));
-            let decoded = match gltf::image::Data::from_source(image.source(), base, &parsed.buffers) {
-                Ok(d) => to_rgba8(&d),
-                Err(e) => {
-                    let mime = match image.source() {
-                        gltf::image::Source::View { mime_type, .. } => mime_type.to_string(),
-                        gltf::image::Source::Uri { mime_type, uri } => {
-                            mime_type.map(str::to_string).unwrap_or_else(|| uri.rsplit('.').next().unwrap_or("").into())
-                        }
-                    };
-                    if matches!(e, gltf::Error::Io(_)) {
-                        return Err(SceneError::Invalid {
-                            path: path.to_path_buf(),
-                            element: name,
-                            problem: format!("the image cannot be read: {e}"),
-                        });
+            let decoded = match encoded_image(&image, base, &parsed.buffers) {
+                Ok(bytes) => match image::load_from_memory(&bytes) {
+                    Ok(img) => Some(to_rgba8(img)),
+                    Err(e) => {
+                        warn.add(
+                            format!("images that cannot be decoded (PNG and JPEG are supported): {e}"),
+                            "image",
+                            &name,
+                        );
+                        None
                     }
-                    warn.add(
-                        format!("images that cannot be decoded ({mime}; PNG and JPEG are supported)"),
-                        "image",
-                        &name,
-                    );
-                    None
+                },
+                Err(problem) => {
+                    return Err(SceneError::Invalid { path: path.to_path_buf(), element: name, problem });
                 }
             };
             let (w, h, texels) = decoded.unwrap_or((1, 1, vec![[255; 4]]));
@@ -160,35 +152,54 @@ pub fn textures(
     Ok(out)
 }
 
-/// Any decoded format → RGBA8 (16-bit channels keep their high byte).
-fn to_rgba8(d: &gltf::image::Data) -> Option<(u32, u32, Vec<[u8; 4]>)> {
-    use gltf::image::Format as F;
-    let n = d.width as usize * d.height as usize;
-    if n == 0 {
-        return None;
+/// The encoded bytes of an image: a `data:` URI, a file beside the scene
+/// (refused for self-contained scenes, `base` None) or a buffer view.
+fn encoded_image(
+    image: &gltf::Image<'_>,
+    base: Option<&Path>,
+    buffers: &[gltf::buffer::Data],
+) -> Result<Vec<u8>, String> {
+    use base64::Engine;
+    match image.source() {
+        gltf::image::Source::View { view, .. } => buffers
+            .get(view.buffer().index())
+            .and_then(|b| b.0.get(view.offset()..view.offset() + view.length()))
+            .map(<[u8]>::to_vec)
+            .ok_or_else(|| format!("bufferView {} lies outside its buffer", view.index())),
+        gltf::image::Source::Uri { uri, .. } => {
+            if let Some(rest) = uri.strip_prefix("data:") {
+                let (_, data) = rest.split_once(";base64,").ok_or("the data: URI is not base64")?;
+                return base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| format!("bad base64: {e}"));
+            }
+            let base = base.ok_or("the image is a file reference, but the scene was given as bytes")?;
+            let file = base.join(urlencoding_decode(uri));
+            std::fs::read(&file).map_err(|e| format!("cannot read {}: {e}", file.display()))
+        }
     }
-    let (channels, bytes) = match d.format {
-        F::R8 => (1, 1),
-        F::R8G8 => (2, 1),
-        F::R8G8B8 => (3, 1),
-        F::R8G8B8A8 => (4, 1),
-        F::R16 => (1, 2),
-        F::R16G16 => (2, 2),
-        F::R16G16B16 => (3, 2),
-        F::R16G16B16A16 => (4, 2),
-        _ => return None,
-    };
-    if d.pixels.len() < n * channels * bytes {
-        return None;
+}
+
+/// Percent-decoding of a relative URI (checked byte by byte).
+fn urlencoding_decode(uri: &str) -> String {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let Some(v) = std::str::from_utf8(&b[i + 1..i + 3]).ok().and_then(|h| u8::from_str_radix(h, 16).ok()) {
+                out.push(v);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
     }
-    let at = |i: usize, c: usize| d.pixels[(i * channels + c) * bytes + bytes - 1];
-    let texels = (0..n)
-        .map(|i| match channels {
-            1 => [at(i, 0), at(i, 0), at(i, 0), 255],
-            2 => [at(i, 0), at(i, 1), 0, 255],
-            3 => [at(i, 0), at(i, 1), at(i, 2), 255],
-            _ => [at(i, 0), at(i, 1), at(i, 2), at(i, 3)],
-        })
-        .collect();
-    Some((d.width, d.height, texels))
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Any decoded image → RGBA8 (16-bit channels keep their high byte).
+fn to_rgba8(img: image::DynamicImage) -> (u32, u32, Vec<[u8; 4]>) {
+    let rgba = img.into_rgba8();
+    let (w, h) = rgba.dimensions();
+    (w, h, rgba.pixels().map(|p| p.0).collect())
 }
