@@ -1,0 +1,277 @@
+//! What real glTF files use: loader cases (required extensions, scenes
+//! without nodes, cameras, texCoord 1), alpha pass-through, punctual-light
+//! irradiance against its closed form, an environment furnace, and
+//! bit-identical textured renders across tile sizes.
+
+use std::path::Path;
+
+use serde_json::{json, Value};
+use worker::scene::camera::LookAt;
+use worker::scene::{load_with, CameraChoice, LoadOptions, Scene, SceneError};
+use worker::testing::{GltfBuilder, TestMaterial};
+use worker::{render_tile, Budget, JobSettings, Rect, SamplerKind, TileCache, World};
+
+fn doc(b: &GltfBuilder) -> Value {
+    serde_json::from_str(&b.to_json()).unwrap()
+}
+
+fn load(v: &Value, camera: CameraChoice) -> Result<Scene, SceneError> {
+    let bytes = serde_json::to_vec(v).unwrap();
+    load_with(&bytes, None, Path::new("t.gltf"), &LoadOptions { camera, aspect: (16, 16) })
+}
+
+/// A unit Lambert floor quad at y = 0 of albedo `albedo`, camera 1 up looking down.
+fn floor(albedo: f32) -> GltfBuilder {
+    let mut b = GltfBuilder::default();
+    let m = b.material(TestMaterial::diffuse([albedo; 3]));
+    b.quad(m, [-50.0, 0.0, 50.0], [50.0, 0.0, 50.0], [50.0, 0.0, -50.0], [-50.0, 0.0, -50.0]);
+    // look straight down: rotate −90° about X
+    let s = std::f32::consts::FRAC_1_SQRT_2;
+    b.camera([0.0, 1.0, 0.0], [-s, 0.0, 0.0, s], 0.02);
+    b
+}
+
+fn render(world: &World, job: &JobSettings, rect: Rect) -> worker::TileResult {
+    render_tile(world, job, rect, None, &mut TileCache::default())
+}
+
+fn mean_rgb(r: &worker::TileResult) -> [f64; 3] {
+    let n = r.radiance.len() as f64;
+    let mut m = [0.0; 3];
+    for p in &r.radiance {
+        for c in 0..3 {
+            m[c] += p[c] as f64 / n;
+        }
+    }
+    m
+}
+
+fn uniform(width: u32, spp: u32, depth: i32) -> JobSettings {
+    JobSettings {
+        width,
+        height: width,
+        max_depth: depth,
+        sampler: SamplerKind::Uniform,
+        budget: Budget::Spp(spp),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn required_unsupported_extension_is_named_and_not_called_invalid() {
+    let mut v = doc(&floor(0.5));
+    v["extensionsUsed"] = json!(["KHR_materials_pbrSpecularGlossiness", "KHR_draco_mesh_compression"]);
+    v["extensionsRequired"] = json!(["KHR_draco_mesh_compression"]);
+    let e = load(&v, CameraChoice::First).unwrap_err().to_string();
+    assert!(e.contains("KHR_draco_mesh_compression") && e.contains("does not support"), "{e}");
+    assert!(!e.contains("not valid"), "{e}");
+    // a required extension we model loads
+    v["extensionsRequired"] = json!(["KHR_materials_specular", "EXT_mesh_gpu_instancing"]);
+    v["extensionsUsed"] = json!(["KHR_materials_specular", "EXT_mesh_gpu_instancing"]);
+    assert!(load(&v, CameraChoice::First).is_ok());
+}
+
+#[test]
+fn a_scene_without_nodes_is_empty_not_invalid() {
+    let mut v = doc(&floor(0.5));
+    v["scenes"] = json!([{"name": "empty"}]);
+    match load(&v, CameraChoice::First) {
+        Err(SceneError::NoGeometry { .. }) => {}
+        other => panic!("expected an empty scene, got {:?}", other.map(|_| ())),
+    }
+}
+
+#[test]
+fn cameras_default_command_line_and_orthographic() {
+    // no camera: a default that frames the bounding box, with a warning
+    let mut v = doc(&floor(0.5));
+    v.as_object_mut().unwrap().remove("cameras");
+    let nodes = v["nodes"].as_array_mut().unwrap();
+    nodes.retain(|n| n.get("camera").is_none());
+    let count = nodes.len();
+    v["scenes"][0]["nodes"] = json!((0..count).collect::<Vec<_>>());
+    let s = load(&v, CameraChoice::First).unwrap();
+    assert!(s.warnings.iter().any(|w| w.contains("default one frames")), "{:?}", s.warnings);
+    assert!(s.camera.origin.z > 50.0, "the default camera stands back on +Z: {}", s.camera.origin);
+    // the command line's camera wins over the file's
+    let look = LookAt { from: [1.0, 2.0, 3.0], at: [0.0, 0.0, 0.0], up: [0.0, 1.0, 0.0], fov_deg: 30.0 };
+    let s = load(&doc(&floor(0.5)), CameraChoice::LookAt(look)).unwrap();
+    assert!((s.camera.origin - glam::Vec3A::new(1.0, 2.0, 3.0)).length() < 1e-6);
+    // and its text form (the wire's) round-trips through CameraChoice
+    let text = CameraChoice::LookAt(look).to_string();
+    assert_eq!(text.parse::<CameraChoice>().unwrap(), CameraChoice::LookAt(look));
+    // an orthographic camera
+    let mut v = doc(&floor(0.5));
+    v["cameras"][0] =
+        json!({"type": "orthographic", "orthographic": {"xmag": 2.0, "ymag": 2.0, "znear": 0.01, "zfar": 10.0}});
+    let s = load(&v, CameraChoice::First).unwrap();
+    assert_eq!(s.camera.ortho_half_height, Some(2.0));
+}
+
+/// A 2×1 texture: left texel black, right white (nearest filtering).
+fn two_texel_png() -> String {
+    let mut png = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png, 2, 1);
+        enc.set_color(png::ColorType::Rgba);
+        let mut w = enc.write_header().unwrap();
+        w.write_image_data(&[0, 0, 0, 255, 255, 255, 255, 255]).unwrap();
+    }
+    use base64::Engine;
+    format!("data:image/png;base64,{}", base64::engine::general_purpose::STANDARD.encode(png))
+}
+
+/// Adds TEXCOORD_n (a constant uv for every vertex) to mesh 0's primitive.
+fn add_uv(v: &mut Value, set: u32, uv: [f32; 2]) {
+    let count = v["accessors"][v["meshes"][0]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize]
+        ["count"]
+        .as_u64()
+        .unwrap() as usize;
+    let bytes: Vec<u8> = (0..count).flat_map(|_| uv.iter().flat_map(|c| c.to_le_bytes())).collect();
+    use base64::Engine;
+    let buffers = v["buffers"].as_array_mut().unwrap();
+    buffers.push(json!({"byteLength": bytes.len(), "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bytes))}));
+    let buffer = buffers.len() - 1;
+    let views = v["bufferViews"].as_array_mut().unwrap();
+    views.push(json!({"buffer": buffer, "byteLength": bytes.len()}));
+    let view = views.len() - 1;
+    let accs = v["accessors"].as_array_mut().unwrap();
+    accs.push(json!({"bufferView": view, "componentType": 5126, "count": count, "type": "VEC2"}));
+    let acc = accs.len() - 1;
+    v["meshes"][0]["primitives"][0]["attributes"][format!("TEXCOORD_{set}")] = json!(acc);
+}
+
+#[test]
+fn base_colour_texture_uses_its_tex_coord_set() {
+    let mut v = doc(&floor(1.0));
+    v["images"] = json!([{"uri": two_texel_png()}]);
+    v["samplers"] = json!([{"magFilter": 9728}]);
+    v["textures"] = json!([{"source": 0, "sampler": 0}]);
+    add_uv(&mut v, 0, [0.25, 0.5]); // the black texel
+    add_uv(&mut v, 1, [0.75, 0.5]); // the white texel
+    v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0, "texCoord": 1});
+    let bright = load(&v, CameraChoice::First).unwrap();
+    v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0, "texCoord": 0});
+    let dark = load(&v, CameraChoice::First).unwrap();
+    // an environment lights the floor; texCoord 1 reads the white texel
+    let mut lit = |mut s: Scene| {
+        s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+        let w = World::new(s);
+        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]
+    };
+    let (b, d) = (lit(bright), lit(dark));
+    assert!((b - 1.0).abs() < 0.02, "white texel under a unit sky: {b}");
+    assert_eq!(d, 0.0, "black texel");
+}
+
+#[test]
+fn point_light_irradiance_matches_the_closed_form() {
+    // Lambert floor ρ under a point light of I cd at height h: L = ρ/π · I/h²
+    // directly below (the camera looks at a tiny patch there)
+    let (rho, intensity, h) = (0.5f64, 5.0f64, 2.0f64);
+    let mut v = doc(&floor(rho as f32));
+    v["extensionsUsed"].as_array_mut().unwrap().push(json!("KHR_lights_punctual"));
+    v["extensions"] =
+        json!({"KHR_lights_punctual": {"lights": [{"type": "point", "intensity": intensity, "color": [1, 1, 1]}]}});
+    let nodes = v["nodes"].as_array_mut().unwrap();
+    nodes.push(json!({"translation": [0.0, h, 0.0], "extensions": {"KHR_lights_punctual": {"light": 0}}}));
+    let n = nodes.len() - 1;
+    v["scenes"][0]["nodes"].as_array_mut().unwrap().push(json!(n));
+    let w = World::new(load(&v, CameraChoice::First).unwrap());
+    let m = mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }));
+    // (the shadow ray starts ray_epsilon above the floor)
+    let d = h - w.ray_epsilon as f64;
+    let want = rho / std::f64::consts::PI * intensity / (d * d);
+    assert!((m[0] / want - 1.0).abs() < 1e-4, "{} vs {want}", m[0]);
+    // a spot pointing away: nothing; inner = outer: a hard edge, still finite
+    v["extensions"]["KHR_lights_punctual"]["lights"][0] =
+        json!({"type": "spot", "intensity": intensity, "spot": {"innerConeAngle": 0.5, "outerConeAngle": 0.5}});
+    let w = World::new(load(&v, CameraChoice::First).unwrap());
+    let m = mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }));
+    assert_eq!(m[0], 0.0, "the spot points down −Z (its node is unrotated), away from the patch below");
+}
+
+#[test]
+fn environment_furnace_on_a_lambert_plane() {
+    // an open Lambert plane under a constant sky L reflects ρ·L
+    let mut s = load(&doc(&floor(0.6)), CameraChoice::First).unwrap();
+    s.environment =
+        Some(worker::scene::environment::Environment::new(8, 4, vec![[2.0, 1.0, 0.5]; 32], 1.0, 30.0).unwrap());
+    let w = World::new(s);
+    let m = mean_rgb(&render(&w, &uniform(4, 64, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }));
+    for (c, want) in m.iter().zip([1.2, 0.6, 0.3]) {
+        assert!((c / want - 1.0).abs() < 0.01, "{m:?}");
+    }
+}
+
+#[test]
+fn alpha_mask_lets_camera_and_shadow_rays_through() {
+    // a masked quad (alpha 0.2 < cutoff 0.5) between the camera and the floor
+    let mut b = floor(0.5);
+    let blocker = b.material(TestMaterial::diffuse([0.0; 3]));
+    b.quad(blocker, [-50.0, 0.5, 50.0], [50.0, 0.5, 50.0], [50.0, 0.5, -50.0], [-50.0, 0.5, -50.0]);
+    let mut v = doc(&b);
+    v["materials"][blocker]["alphaMode"] = json!("MASK");
+    v["materials"][blocker]["pbrMetallicRoughness"]["baseColorFactor"] = json!([0, 0, 0, 0.2]);
+    let mut s = load(&v, CameraChoice::First).unwrap();
+    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let w = World::new(s);
+    let m = mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }));
+    assert!((m[0] - 0.5).abs() < 0.02, "the cut-out is invisible to camera and light: {m:?}");
+    // opaque again: the black blocker is all the camera sees
+    v["materials"][blocker]["alphaMode"] = json!("OPAQUE");
+    let mut s = load(&v, CameraChoice::First).unwrap();
+    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let m = mean_rgb(&render(&World::new(s), &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }));
+    assert_eq!(m[0], 0.0);
+    // BLEND at alpha 0.2: stochastic, unbiased for the mean (0.8 of the floor)
+    v["materials"][blocker]["alphaMode"] = json!("BLEND");
+    let mut s = load(&v, CameraChoice::First).unwrap();
+    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let m = mean_rgb(&render(&World::new(s), &uniform(8, 256, 2), Rect { x0: 0, y0: 0, width: 8, height: 8 }));
+    // camera through the pane (0.8) × light through the pane (0.8) × ρ
+    assert!((m[0] - 0.5 * 0.8 * 0.8).abs() < 0.02, "{m:?}");
+}
+
+fn shipped(name: &str) -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(name);
+    let bytes = std::fs::read(&path).unwrap();
+    load_with(&bytes, path.parent(), &path, &LoadOptions { camera: CameraChoice::First, aspect: (24, 24) }).unwrap()
+}
+
+#[test]
+fn textured_scenes_are_bit_identical_across_tile_sizes() {
+    for name in ["textured.gltf", "features.gltf"] {
+        let w = World::new(shipped(name));
+        let job = uniform(24, 4, 6);
+        let whole = render(&w, &job, Rect { x0: 0, y0: 0, width: 24, height: 24 });
+        for tile in [5u32, 8] {
+            for y0 in (0..24).step_by(tile as usize) {
+                for x0 in (0..24).step_by(tile as usize) {
+                    let r = Rect { x0, y0, width: tile.min(24 - x0), height: tile.min(24 - y0) };
+                    let part = render(&w, &job, r);
+                    for py in 0..r.height {
+                        for px in 0..r.width {
+                            let a = part.radiance[(py * r.width + px) as usize];
+                            let b = whole.radiance[((y0 + py) * 24 + x0 + px) as usize];
+                            assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "{name} tile {tile} pixel {px},{py}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(whole.radiance.iter().flatten().all(|c| c.is_finite() && *c >= 0.0));
+    }
+}
+
+#[test]
+fn shipped_feature_scenes_load_what_they_use() {
+    let t = shipped("textured.gltf");
+    assert_eq!(t.punctual.len(), 2);
+    assert_eq!(t.textures.len(), 4);
+    assert!(t.warnings.is_empty(), "{:?}", t.warnings);
+    let f = shipped("features.gltf");
+    // 9 instances of a 12-triangle cube, the floor, colours, leaf and pane
+    assert_eq!(f.triangles.len(), 9 * 12 + 4 * 2);
+    assert!(f.has_pass_through());
+}
