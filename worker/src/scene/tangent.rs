@@ -40,7 +40,11 @@ impl bevy_mikktspace::Geometry for Corners<'_> {
         }
     }
     fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
-        self.uv[self.vertex(face, vert)]
+        // MikkTSpace works in the OpenGL convention, v up the image; glTF's
+        // v runs down it (Blender flips v on import for the same reason), so
+        // the bitangent points up the image, glTF's "+Y is up" for normal maps
+        let [u, v] = self.uv[self.vertex(face, vert)];
+        [u, 1.0 - v]
     }
     fn set_tangent(&mut self, t: Option<bevy_mikktspace::TangentSpace>, face: usize, vert: usize) {
         // a corner the algorithm cannot give a tangent (degenerate UVs with
