@@ -219,7 +219,7 @@ pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> 
     let listener =
         rt.block_on(tokio::net::TcpListener::bind(addr)).with_context(|| format!("cannot listen on {addr}"))?;
     let bound = listener.local_addr()?;
-    eprintln!("listening on {}://{bound}", cfg.scheme());
+    worker::console::err(&format!("listening on {}://{bound}", cfg.scheme()));
     let tls = cfg.serve.tls.as_ref().map(crate::server::tls_config).transpose()?;
     let (shutdown_tx, shutdown_rx) = tokio::sync::oneshot::channel::<()>();
     let server = rt.spawn(crate::server::run(listener, state.clone(), cfg.serve.token.clone(), tls, async {

@@ -5,22 +5,23 @@ use clap::Parser;
 use coordinator::cli::{Cli, Command};
 
 fn main() -> std::process::ExitCode {
+    worker::console::exit_on_panic();
     worker::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render(&args),
         Command::Compare(args) => coordinator::metrics::compare_files(&args.a, &args.b, args.max_relmse).map(|line| {
-            println!("{line}");
+            worker::console::out(&line);
         }),
         Command::Sweep(args) => coordinator::sweep::run(&args).map(|rows| {
-            println!("swept {} renders -> {}", rows.len(), args.output.display());
+            worker::console::out(&format!("swept {} renders -> {}", rows.len(), args.output.display()));
         }),
         Command::Montage(args) => coordinator::sweep::montage(&args.output, &args.inputs, args.per_row),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            worker::console::err(&format!("error: {e:#}"));
             if e.downcast_ref::<coordinator::distributed::Interrupted>().is_some() {
                 // the shell's convention for "stopped by a signal"
                 return std::process::ExitCode::from(130);
@@ -37,6 +38,6 @@ fn render(args: &coordinator::cli::RenderArgs) -> anyhow::Result<()> {
     } else {
         coordinator::distributed::run_distributed(&cfg)?.render
     };
-    println!("{}", coordinator::report::summary_line(&report));
+    worker::console::out(&coordinator::report::summary_line(&report));
     Ok(())
 }

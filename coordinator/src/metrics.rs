@@ -58,7 +58,7 @@ pub fn compare_files(a: &Path, b: &Path, max_relmse: Option<f64>) -> anyhow::Res
     );
     if let Some(max) = max_relmse {
         if !(m.relmse <= max) {
-            println!("{line}");
+            worker::console::out(&line);
             anyhow::bail!("relMSE {:.6e} exceeds --max-relmse {max}", m.relmse);
         }
     }

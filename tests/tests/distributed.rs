@@ -45,6 +45,66 @@ fn three_worker_processes_match_the_embedded_render() {
 }
 
 #[test]
+fn a_textured_scene_renders_the_same_on_three_workers() {
+    // textures, normal maps and punctual lights travel with the scene
+    let dir = temp_dir("textured");
+    let scene = scene("textured.gltf");
+    let args: Vec<&str> = SMALL.iter().chain(&["--sampler", "uniform", "--spp", "8"]).copied().collect();
+    let reference = embedded("textured", &dir, &scene, &args);
+    let out = dir.join("textured-distributed.exr");
+    let mut cargs = args.clone();
+    cargs.extend(["--local-workers", "0"]);
+    let (mut c, url) = served_coordinator(&scene, &out, &cargs);
+    let mut ws: Vec<Proc> = (0..3).map(|_| worker(&url, &["--threads", "1"])).collect();
+    assert!(c.wait(LIMIT).success(), "coordinator failed:\n{}", c.log());
+    for w in &mut ws {
+        assert!(w.wait(Duration::from_secs(30)).success(), "worker failed:\n{}", w.log());
+    }
+    assert!(image(&out) == reference, "3 workers differ from the embedded render of a textured scene");
+    // and the direct render agrees bit for bit too
+    let direct = dir.join("textured-direct.exr");
+    let mut dargs = args.clone();
+    dargs.push("--direct");
+    let mut d = coordinator(&scene, &direct, &dargs);
+    assert!(d.wait(LIMIT).success(), "{}", d.log());
+    assert!(image(&direct) == reference, "direct and embedded renders differ");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_closed_stderr_neither_hangs_nor_loses_the_image() {
+    // `coordinator render … 2>&1 | head -c 1`: every log write fails
+    let dir = temp_dir("pipe");
+    let out = dir.join("pipe.exr");
+    let (c, _) = bins();
+    let mut child = std::process::Command::new(c)
+        .args(["render", scene("cornell-box.gltf").to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args(SMALL)
+        .args(["--spp", "16"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("coordinator starts");
+    // close both pipes at once: the reader is gone before the first write
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    let start = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("wait") {
+            break st;
+        }
+        if start.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("the coordinator hangs when its stderr is a broken pipe");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "{status:?}");
+    assert!(out.exists(), "the image was written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_killed_worker_does_not_change_the_image() {
     let dir = temp_dir("kill-worker");
     let scene = scene("cornell-box.gltf");

@@ -24,6 +24,7 @@
 //! - [`work`]: the work items a worker executes (pilot, pass) and the
 //!   [`Renderer`] that keeps each tile's cache between them.
 
+pub mod console;
 pub mod digest;
 pub mod job;
 pub mod net;
@@ -53,6 +54,9 @@ pub fn init_logging() {
     let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     tracing_subscriber::fmt()
         .with_ansi(colour)
+        // a failed write (closed pipe) is dropped; the default reports it
+        // with eprintln!, which panics on the same closed pipe
+        .log_internal_errors(false)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),

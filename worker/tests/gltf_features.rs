@@ -154,7 +154,7 @@ fn base_colour_texture_uses_its_tex_coord_set() {
     v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0, "texCoord": 0});
     let dark = load(&v, CameraChoice::First).unwrap();
     // an environment lights the floor; texCoord 1 reads the white texel
-    let mut lit = |mut s: Scene| {
+    let lit = |mut s: Scene| {
         s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
         let w = World::new(s);
         mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]

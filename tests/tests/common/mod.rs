@@ -9,17 +9,11 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-/// The workspace's binaries: built by `cargo test --workspace` already, or
-/// built here (once) with escargot when this package is tested alone.
+/// The workspace's binaries, built (or found up to date) by Cargo for this
+/// test run with escargot, never whatever an earlier build left in target/.
 pub fn bins() -> &'static (PathBuf, PathBuf) {
     static BINS: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     BINS.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test executable path");
-        let dir = exe.parent().and_then(Path::parent).expect("target/<profile>").to_path_buf();
-        let (c, w) = (dir.join("coordinator"), dir.join("worker"));
-        if c.exists() && w.exists() {
-            return (c, w);
-        }
         let build = |pkg: &str, bin: &str| {
             escargot::CargoBuild::new()
                 .package(pkg)

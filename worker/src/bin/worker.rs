@@ -42,12 +42,13 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    worker::console::exit_on_panic();
     worker::init_logging();
     let cli = Cli::parse();
     match start(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            worker::console::err(&format!("error: {e:#}"));
             ExitCode::FAILURE
         }
     }
