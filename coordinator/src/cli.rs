@@ -47,7 +47,7 @@ pub struct SweepArgs {
     /// Reference EXR of the same size (ours at high spp, or Mitsuba's).
     #[arg(long)]
     pub reference: PathBuf,
-    #[arg(long, default_value = "uniform,classic,entropy,binary-entropy,variance,entropy-pilot")]
+    #[arg(long, default_value = "uniform,classic,entropy,binary-entropy,variance,entropy-pilot,adaptive")]
     pub samplers: String,
     #[arg(long, default_value = "4,8,16,32,60,128,256")]
     pub spp: String,
@@ -99,8 +99,8 @@ pub struct RenderArgs {
     pub width: u32,
     #[arg(long, default_value_t = 256)]
     pub height: u32,
-    /// entropy-pilot | entropy (the paper) | uniform | binary-entropy | classic | variance.
-    #[arg(long, default_value = "entropy-pilot")]
+    /// adaptive | uniform | entropy (the paper) | binary-entropy | classic | variance | entropy-pilot.
+    #[arg(long, default_value = "adaptive")]
     pub sampler: String,
     /// Average camera paths per pixel [default: 64]. For the tree samplers δ is chosen to meet it.
     #[arg(long, conflicts_with = "threshold")]
@@ -168,9 +168,9 @@ pub struct RenderArgs {
     /// Variance sampler: the most paths a pixel gets.
     #[arg(long, default_value_t = 1024)]
     pub max_spp: u32,
-    /// entropy-pilot: the pilot's noise score, entropy or variance (the control).
-    #[arg(long, default_value = "entropy")]
-    pub score: String,
+    /// adaptive and entropy-pilot: the pilot's noise score, variance or entropy [default: variance for adaptive, entropy for entropy-pilot].
+    #[arg(long)]
+    pub score: Option<String>,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]
     pub tile_size: u32,
@@ -333,7 +333,11 @@ impl RenderArgs {
                 unbiased: self.unbiased,
             },
             variance: worker::sampler::variance::VarianceParams { min_spp: self.min_spp, max_spp: self.max_spp },
-            score: worker::sampler::adaptive::ScoreKind::parse(&self.score).map_err(anyhow::Error::msg)?,
+            score: {
+                let default = if sampler == SamplerKind::EntropyPilot { "entropy" } else { "variance" };
+                worker::sampler::adaptive::ScoreKind::parse(self.score.as_deref().unwrap_or(default))
+                    .map_err(anyhow::Error::msg)?
+            },
         };
         job.validate().map_err(anyhow::Error::msg)?;
         Ok(job)

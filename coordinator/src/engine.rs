@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 
 use worker::refine::{split_thresholds, ImageMeans, PixelValue};
 use worker::sampler::adaptive::{pooled_score, solve_lambda};
+use worker::sampler::allocation::{allocate, Allocation, PixelStats, Request};
 use worker::sampler::pilot::{image_means, DeltaCurve};
+use worker::sampler::pooled::unpack;
 use worker::sampler::PassParams;
 use worker::{Budget, JobSettings, PathStats, Rect, SamplerKind, Work, WorkItem, WorkOutput};
 
@@ -53,6 +55,18 @@ pub struct RenderOutcome {
     pub stats: PathStats,
     pub work_items: u64,
     pub elapsed: Duration,
+    /// adaptive: what the whole-image allocation chose.
+    pub allocation: Option<AllocationRecord>,
+}
+
+/// The adaptive sampler's allocation, for the report and the EXR header.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AllocationRecord {
+    pub beta: f64,
+    pub lambda: f64,
+    pub mean_score: f64,
+    /// Paths per pixel the cap kept the image from spending.
+    pub shortfall: f64,
 }
 
 impl RenderOutcome {
@@ -64,7 +78,7 @@ impl RenderOutcome {
 
 /// The work items of one phase: every tile, the same work.
 fn items(tiles: &[Rect], work: Work) -> Vec<WorkItem> {
-    tiles.iter().enumerate().map(|(i, &rect)| WorkItem { tile: i as u32, rect, work }).collect()
+    tiles.iter().enumerate().map(|(i, &rect)| WorkItem { tile: i as u32, rect, work: work.clone() }).collect()
 }
 
 /// What the phases of a job have produced so far.
@@ -78,7 +92,17 @@ struct Progress {
 impl Progress {
     /// Runs one phase of tile results and places them, in tile order.
     fn pass(&mut self, exec: &mut dyn Executor, tiles: &[Rect], phase: &str, work: Work) -> Result<u64, EngineError> {
-        let out = exec.run(phase, items(tiles, work))?;
+        self.pass_items(exec, tiles, phase, items(tiles, work))
+    }
+
+    fn pass_items(
+        &mut self,
+        exec: &mut dyn Executor,
+        tiles: &[Rect],
+        phase: &str,
+        items: Vec<WorkItem>,
+    ) -> Result<u64, EngineError> {
+        let out = exec.run(phase, items)?;
         self.work_items += tiles.len() as u64;
         let mut t = 0;
         for o in out {
@@ -138,6 +162,50 @@ fn plan_lambda(job: &JobSettings, pilot: &Pilot, spp: u32) -> f64 {
     let scores: Vec<(f64, u32, u32)> =
         (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| (pooled_score(&at, x, y, w, h), x, y)).collect();
     solve_lambda(&scores, spp, job.seed)
+}
+
+/// adaptive's plan: the whole-image allocation from every pixel's pilot.
+fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, EngineError> {
+    let (w, h) = (job.width as usize, job.height as usize);
+    let score = worker::sampler::pooled::score_of(job);
+    let mut stats = vec![PixelStats::default(); w * h];
+    let mut seen = vec![false; w * h];
+    for p in &pilot.pixels {
+        let i = p.y as usize * w + p.x as usize;
+        // validated on arrival; a gap here is a bug, not a worker's fault
+        stats[i] = unpack(&p.stats, score)
+            .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
+        seen[i] = true;
+    }
+    if let Some(i) = seen.iter().position(|s| !s) {
+        return Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % w, i / w)));
+    }
+    let req = Request { width: job.width, height: job.height, spp: job.spp(), score, seed: job.seed };
+    let a = allocate(&stats, &req);
+    if !(a.lambda.is_finite() && a.beta.is_finite()) {
+        return Err(EngineError::Executor(format!("the allocation is not finite (λ {}, β {})", a.lambda, a.beta)));
+    }
+    if a.shortfall > 0.0 {
+        tracing::warn!(shortfall = a.shortfall, "the per-pixel cap kept the image from spending the whole budget");
+    }
+    Ok(a)
+}
+
+/// The pass items of an allocation: each tile carries its pixels' counts.
+fn allocated_items(job: &JobSettings, tiles: &[Rect], a: &Allocation) -> Vec<WorkItem> {
+    let w = job.width as usize;
+    tiles
+        .iter()
+        .enumerate()
+        .map(|(i, &rect)| {
+            let extra: Vec<u32> = (rect.y0..rect.y0 + rect.height)
+                .flat_map(|y| (rect.x0..rect.x0 + rect.width).map(move |x| (x, y)))
+                .map(|(x, y)| a.extra[y as usize * w + x as usize])
+                .collect();
+            let pass = PassParams::Allocated { lambda: a.lambda, beta: a.beta, extra: std::sync::Arc::new(extra) };
+            WorkItem { tile: i as u32, rect, work: Work::Pass(pass) }
+        })
+        .collect()
 }
 
 /// The tree and variance samplers' exact spp(δ) (or spp(τ)) of the pilot.
@@ -205,10 +273,21 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
             stats: progress.stats,
             work_items: progress.work_items,
             elapsed: start.elapsed(),
+            allocation: None,
         });
     }
     let pilot = run_pilot(exec, tiles, &mut progress)?;
+    let mut allocation = None;
     let (value, passes) = match (job.sampler, job.budget) {
+        (SamplerKind::Adaptive, Budget::Spp(_)) => {
+            let a = plan_allocation(job, &pilot)?;
+            tracing::info!(lambda = a.lambda, beta = a.beta, "allocation planned");
+            let t = progress.pass_items(exec, tiles, "pass", allocated_items(job, tiles, &a))?;
+            let lambda = a.lambda;
+            allocation =
+                Some(AllocationRecord { beta: a.beta, lambda, mean_score: a.mean_score, shortfall: a.shortfall });
+            (lambda, vec![PassRecord { delta: lambda, spp: progress.image.mean_spp(), traced: t }])
+        }
         (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
             let lambda = plan_lambda(job, &pilot, n);
             let t = progress.pass(exec, tiles, "pass", Work::Pass(PassParams::Adaptive { lambda }))?;
@@ -227,5 +306,6 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         stats: progress.stats,
         work_items: progress.work_items,
         elapsed: start.elapsed(),
+        allocation,
     })
 }

@@ -152,7 +152,7 @@ impl LeaseTable {
     /// a result can be decoded against it outside the table's lock).
     pub fn item_of(&self, attempt: Attempt) -> Option<WorkItem> {
         match self.attempts.get(&attempt) {
-            Some(&(phase, idx)) if phase == self.phase => Some(self.items[idx]),
+            Some(&(phase, idx)) if phase == self.phase => Some(self.items[idx].clone()),
             _ => None,
         }
     }
@@ -197,7 +197,7 @@ impl LeaseTable {
         self.leased.insert(idx);
         self.attempts.insert(attempt, (self.phase, idx));
         self.counters.leases += 1;
-        (attempt, self.items[idx], deadline)
+        (attempt, self.items[idx].clone(), deadline)
     }
 
     /// Up to `max` leases for `worker`: queued items first, then duplicates
@@ -289,7 +289,7 @@ impl LeaseTable {
             self.counters.duplicate_results += 1;
             return SubmitOutcome::Duplicate { differs: false };
         }
-        let item = self.items[idx];
+        let item = &self.items[idx];
         if item.tile != tile {
             self.counters.refused += 1;
             return SubmitOutcome::Refused(format!(
@@ -299,13 +299,13 @@ impl LeaseTable {
         }
         if self.state[idx] == ItemState::Done {
             self.counters.duplicate_results += 1;
-            let differs = match decode(&item) {
+            let differs = match decode(item) {
                 Ok(o) => digest(&o) != self.digests[idx],
                 Err(_) => false,
             };
             return SubmitOutcome::Duplicate { differs };
         }
-        match decode(&item) {
+        match decode(item) {
             Ok(output) => {
                 self.digests[idx] = digest(&output);
                 self.results[idx] = Some(output);
@@ -405,7 +405,7 @@ mod tests {
     #[test]
     fn expired_lease_requeues_and_late_result_is_accepted() {
         let (mut t, now) = table(1);
-        let (a, item, _) = t.lease(1, 1, now)[0];
+        let (a, item, _) = t.lease(1, 1, now)[0].clone();
         // no heartbeat: after the timeout the item goes to another worker
         let later = now + Duration::from_secs(11);
         let (b, _, _) = t.lease(2, 1, later)[0];
@@ -420,7 +420,7 @@ mod tests {
     #[test]
     fn a_late_result_for_a_requeued_item_is_not_leased_again() {
         let (mut t, now) = table(2);
-        let (a, item, _) = t.lease(1, 1, now)[0];
+        let (a, item, _) = t.lease(1, 1, now)[0].clone();
         // refused once, so the item is queued again …
         assert!(matches!(t.submit(1, a, item.tile, |_| Err("bad".into())), SubmitOutcome::Refused(_)));
         // … then a valid result for the same attempt arrives
@@ -462,7 +462,7 @@ mod tests {
     #[test]
     fn refused_results_requeue_and_unknown_attempts_are_refused() {
         let (mut t, now) = table(1);
-        let (a, item, _) = t.lease(1, 1, now)[0];
+        let (a, item, _) = t.lease(1, 1, now)[0].clone();
         assert!(
             matches!(t.submit(1, 999, 0, |i| Ok(out(i, 1.0))), SubmitOutcome::Refused(r) if r.contains("never issued"))
         );

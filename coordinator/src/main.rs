@@ -6,8 +6,13 @@ use coordinator::cli::{Cli, Command};
 
 fn main() -> std::process::ExitCode {
     worker::console::exit_on_panic();
-    worker::init_logging();
     let cli = Cli::parse();
+    let quiet = match &cli.command {
+        Command::Render(a) => a.quiet,
+        Command::Sweep(a) => a.quiet,
+        _ => false,
+    };
+    worker::init_logging(quiet);
     let result = match cli.command {
         Command::Render(args) => render(&args),
         Command::Compare(args) => coordinator::metrics::compare_files(&args.a, &args.b, args.max_relmse).map(|line| {

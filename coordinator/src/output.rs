@@ -127,7 +127,16 @@ pub fn exr_attributes(
         Budget::Spp(n) => a.insert("targetSpp".into(), Attr::I32(n as i32)),
         Budget::Threshold(d) => a.insert("threshold".into(), Attr::F64(d)),
     };
-    if job.sampler == SamplerKind::EntropyPilot {
+    if let (SamplerKind::Adaptive, Some(al)) = (job.sampler, outcome.allocation) {
+        use worker::sampler::allocation as alloc;
+        a.insert("lambda".into(), Attr::F64(al.lambda));
+        a.insert("beta".into(), Attr::F64(al.beta));
+        a.insert("pilotSamples".into(), Attr::I32(alloc::pilot_samples(job.spp()) as i32));
+        a.insert("poolingSigma".into(), Attr::F64(alloc::SIGMA));
+        a.insert("meanScore".into(), Attr::F64(al.mean_score));
+        a.insert("shortfall".into(), Attr::F64(al.shortfall));
+        a.insert("score".into(), t(job.score.name()));
+    } else if job.sampler == SamplerKind::EntropyPilot {
         a.insert("lambda".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
         a.insert("score".into(), t(job.score.name()));
     } else if job.sampler == SamplerKind::Variance {

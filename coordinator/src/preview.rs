@@ -82,10 +82,13 @@ pub fn write_heatmap(path: &Path, image: &Image, lo: u32, hi: u32) -> Result<(),
 
 /// The heat map's fixed scale, the range a sampler's counts can take (so
 /// maps of different renders compare): ns … 4^L·ns for the trees, min … max
-/// for variance, K … K + cap for entropy-pilot; the image's own range for
+/// for variance, K … K + cap for adaptive and entropy-pilot; the image's own range for
 /// uniform.
 pub fn heat_scale(job: &JobSettings, image: &crate::assemble::Image) -> (u32, u32) {
-    if let (SamplerKind::EntropyPilot, Budget::Spp(n)) = (job.sampler, job.budget) {
+    if let (SamplerKind::Adaptive, Budget::Spp(n)) = (job.sampler, job.budget) {
+        let k = worker::sampler::allocation::pilot_samples(n);
+        (k, k + worker::sampler::allocation::cap(n))
+    } else if let (SamplerKind::EntropyPilot, Budget::Spp(n)) = (job.sampler, job.budget) {
         let k = worker::sampler::adaptive::PILOT_SAMPLES;
         (k, k + worker::sampler::adaptive::cap(n) as u32)
     } else if job.sampler == SamplerKind::Variance {

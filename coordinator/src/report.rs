@@ -37,6 +37,8 @@ pub struct Report {
     pub passes: Vec<PassRecord>,
     pub seconds: f64,
     pub paths_per_second: f64,
+    /// adaptive: β, λ, mean score and any shortfall of the allocation.
+    pub allocation: Option<crate::engine::AllocationRecord>,
 }
 
 pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
@@ -73,6 +75,7 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
         passes: o.passes.clone(),
         seconds: secs,
         paths_per_second: o.traced as f64 / secs.max(1e-9),
+        allocation: o.allocation,
     }
 }
 
@@ -80,7 +83,13 @@ pub fn summary_line(r: &Report) -> String {
     // the sampler's own name for the value its budget chose
     let symbol = SamplerKind::parse(&r.sampler).map(|s| s.budget_symbol()).unwrap_or("δ");
     let delta = r.delta.map(|d| format!(" {symbol}={d:.6e}")).unwrap_or_default();
-    let target = r.target_spp.map(|n| format!(" (target {n})")).unwrap_or_default();
+    let mut target = r.target_spp.map(|n| format!(" (target {n})")).unwrap_or_default();
+    if let Some(a) = &r.allocation {
+        target.push_str(&format!(" β={:.1}", a.beta));
+        if a.shortfall > 0.0 {
+            target.push_str(&format!(" (the per-pixel cap left {:.2} spp unspent)", a.shortfall));
+        }
+    }
     format!(
         "rendered {} {}x{} sampler={}{delta} spp={:.2}{target} paths={} waste={:.1}% discarded={} in {:.2} s ({:.2} M paths/s) -> {}",
         r.scene,

@@ -171,7 +171,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
             args.node_samples = *node_samples;
             args.unbiased = *unbiased;
             if variant == "score-variance" {
-                args.score = "variance".into();
+                args.score = Some("variance".into());
             }
             let row = match args.config() {
                 Err(e) => Row {

@@ -41,12 +41,24 @@ fn render_writes_exr_with_attributes_png_heatmap_and_report() {
         .unwrap();
     assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
     let summary = String::from_utf8_lossy(&st.stdout);
-    assert!(summary.contains("sampler=entropy-pilot") && summary.contains("λ="), "{summary}");
+    assert!(summary.contains("sampler=adaptive") && summary.contains("λ=") && summary.contains("β="), "{summary}");
     let (img, attrs) = coordinator::output::read_exr(&out).unwrap();
     assert!(attrs["sceneDigest"].starts_with("sha256:") && !attrs["sceneDigest"].contains("sha256:sha256"));
     assert_eq!((img.width, img.height), (16, 12));
     assert!(img.samples.iter().all(|&s| s >= 16));
-    for key in ["sampler", "lambda", "score", "seed", "sceneDigest", "averageSpp", "renderTime", "maxDepth"] {
+    for key in [
+        "sampler",
+        "lambda",
+        "beta",
+        "pilotSamples",
+        "poolingSigma",
+        "score",
+        "seed",
+        "sceneDigest",
+        "averageSpp",
+        "renderTime",
+        "maxDepth",
+    ] {
         assert!(attrs.contains_key(key), "EXR header lacks {key}: {attrs:?}");
     }
     assert!(out.with_extension("png").exists() && heat.exists());

@@ -7,7 +7,8 @@ use common::*;
 use worker::refine::Criterion;
 use worker::{Budget, JobSettings, SamplerKind};
 
-const ALL: [SamplerKind; 6] = [
+const ALL: [SamplerKind; 7] = [
+    SamplerKind::Adaptive,
     SamplerKind::EntropyPilot,
     SamplerKind::Uniform,
     SamplerKind::Tree(Criterion::Entropy),
@@ -36,6 +37,27 @@ fn bit_identical_across_tile_sizes_and_thread_counts() {
     let mut j = job(SamplerKind::Tree(Criterion::Entropy), 24, 20, Budget::Spp(32));
     j.tree.unbiased = true;
     assert_eq!(bits(&render(&world, &j, 5, 1)), bits(&render(&world, &j, 64, 2)));
+}
+
+#[test]
+fn adaptive_meets_the_budget_exactly_and_records_its_allocation() {
+    let world = world_from_json(&scene_json("cornell-mirror.gltf"));
+    for n in [16u32, 17, 60, 256] {
+        let o = render(&world, &job(SamplerKind::Adaptive, 64, 64, Budget::Spp(n)), 32, 0);
+        // the whole-image allocation spends exactly N·pixels paths
+        assert_eq!(o.image.total_samples(), n as u64 * 64 * 64, "adaptive --spp {n}");
+        let k = worker::sampler::allocation::pilot_samples(n);
+        assert!(o.image.samples.iter().all(|&s| s >= k && s <= k + 16 * n));
+        let a = o.allocation.expect("adaptive records its allocation");
+        assert!((0.0..=1.0).contains(&a.beta) && a.lambda.is_finite() && a.shortfall == 0.0);
+        // nothing is traced twice: the pilot is the first K paths of the image
+        assert_eq!(o.traced, o.image.total_samples());
+    }
+    // a black image: no noise to steer by, the budget is spread evenly
+    let json = scene_json("cornell-box.gltf").replace("\"emissiveStrength\": 17.0", "\"emissiveStrength\": 0.0");
+    let black = world_from_json(&json);
+    let o = render(&black, &job(SamplerKind::Adaptive, 16, 16, Budget::Spp(64)), 8, 0);
+    assert!(o.image.samples.iter().all(|&s| s == 64));
 }
 
 #[test]

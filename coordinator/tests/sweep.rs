@@ -34,13 +34,13 @@ fn sweep_writes_one_finite_row_per_sampler_and_budget() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 6 * 2, "one row per sampler × budget:\n{text}");
+    assert_eq!(rows.len(), 7 * 2, "one row per sampler × budget:\n{text}");
     for r in &rows {
         let note = r[col("note")];
         if note.starts_with("skipped") {
-            // variance and entropy-pilot cannot go below their 16-path start
+            // variance, adaptive and entropy-pilot cannot go below their 16-path start
             assert!(
-                ["variance", "entropy-pilot"].contains(&r[col("sampler")]) && r[col("target_spp")] == "8",
+                ["variance", "entropy-pilot", "adaptive"].contains(&r[col("sampler")]) && r[col("target_spp")] == "8",
                 "{note}"
             );
             continue;

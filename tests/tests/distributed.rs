@@ -278,7 +278,7 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
         let lease = loop {
             let r = cl.lease(proto::LeaseRequest { worker_id: wid, max_items: 1 }).await.unwrap().into_inner();
             if let Some(proto::lease_reply::Reply::Leases(l)) = r.reply {
-                break l.items[0];
+                break l.items[0].clone();
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         };

@@ -94,6 +94,16 @@ impl JobSettings {
             (SamplerKind::EntropyPilot, Budget::Threshold(_)) => {
                 return Err("entropy-pilot allocates a budget: use --spp, not --threshold".into())
             }
+            (SamplerKind::Adaptive, Budget::Spp(n)) => {
+                // the cap keeps every count below 2^24 (exact in the f32 `samples` channel)
+                let most = (1u32 << 24) / (1 + crate::sampler::allocation::CAP_FACTOR);
+                if !(16..=most).contains(&n) {
+                    return Err(format!("--spp {n}: adaptive needs at least its 16-path pilot and at most {most}"));
+                }
+            }
+            (SamplerKind::Adaptive, Budget::Threshold(_)) => {
+                return Err("adaptive allocates a budget: use --spp, not --threshold".into())
+            }
             (SamplerKind::Tree(_) | SamplerKind::Variance, budget) => {
                 let (lo, hi, flags) = match self.sampler {
                     SamplerKind::Variance => {
@@ -145,6 +155,14 @@ impl JobSettings {
             p.criterion = c;
         }
         p
+    }
+
+    /// The target average spp (0 for a threshold budget).
+    pub fn spp(&self) -> u32 {
+        match self.budget {
+            Budget::Spp(n) => n,
+            Budget::Threshold(_) => 0,
+        }
     }
 
     pub fn trace_settings(&self) -> TraceSettings {

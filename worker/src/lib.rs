@@ -47,9 +47,9 @@ pub use work::{PilotPixel, PilotResult, Renderer, Work, WorkItem, WorkOutput};
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// Logging for the binaries: `tracing` lines on stderr, level from
-/// `RUST_LOG` (default `info`). Colour only on a terminal, and never with
+/// `RUST_LOG` (default `info`, or `warn` with `quiet`). Colour only on a terminal, and never with
 /// `NO_COLOR` set (log files and `slurm-*.out` stay plain text).
-pub fn init_logging() {
+pub fn init_logging(quiet: bool) {
     use std::io::IsTerminal;
     let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     tracing_subscriber::fmt()
@@ -59,7 +59,7 @@ pub fn init_logging() {
         .log_internal_errors(false)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(if quiet { "warn" } else { "info" })),
         )
         .with_writer(std::io::stderr)
         .init();

@@ -17,7 +17,7 @@ use crate::sampler::{pilot_tile, render_tile, PassParams, TileCache, TileResult}
 use crate::trace::{PathStats, World};
 
 /// What to do with a tile.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Work {
     /// Render the tile with the job's non-adaptive sampler.
     Uniform,
@@ -27,7 +27,7 @@ pub enum Work {
     Pass(PassParams),
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct WorkItem {
     pub tile: u32,
     pub rect: Rect,
@@ -48,12 +48,24 @@ pub struct PilotPixel {
     pub steps: Vec<(f64, u64)>,
     /// entropy-pilot: the raw noise score.
     pub score: f64,
+    /// adaptive: the pilot's statistics (see `sampler::pooled::pack`).
+    pub stats: Vec<f32>,
 }
 
 impl PilotPixel {
     /// A pilot pixel with nothing measured yet.
     pub fn empty(x: u32, y: u32) -> Self {
-        Self { x, y, colour: [0.0; 3], g: 0.0, count: 0, nodes: Vec::new(), steps: Vec::new(), score: 0.0 }
+        Self {
+            x,
+            y,
+            colour: [0.0; 3],
+            g: 0.0,
+            count: 0,
+            nodes: Vec::new(),
+            steps: Vec::new(),
+            score: 0.0,
+            stats: Vec::new(),
+        }
     }
 }
 
@@ -109,7 +121,7 @@ impl Renderer {
 
     pub fn run(&self, item: &WorkItem) -> WorkOutput {
         let rect = item.rect;
-        match item.work {
+        match &item.work {
             Work::Uniform => {
                 WorkOutput::Tile(render_tile(&self.world, &self.job, rect, None, &mut TileCache::default()))
             }

@@ -136,7 +136,8 @@ fn camera_inside_geometry_and_degenerate_triangles_are_sound() {
         let budget = if sampler.is_adaptive() { Budget::Threshold(0.0) } else { Budget::Spp(16) };
         let job = JobSettings { width: 6, height: 6, max_depth: 6, sampler, budget, ..Default::default() };
         let pass = sampler.pass(0.0, worker::refine::ImageMeans { luminance: 1.0, g: 1.0 });
-        let r = render_tile(&w, &job, Rect { x0: 0, y0: 0, width: 6, height: 6 }, pass, &mut TileCache::default());
+        let r =
+            render_tile(&w, &job, Rect { x0: 0, y0: 0, width: 6, height: 6 }, pass.as_ref(), &mut TileCache::default());
         assert!(r.radiance.iter().flatten().all(|c| c.is_finite() && *c >= 0.0));
     }
 }

@@ -43,8 +43,8 @@ struct Cli {
 
 fn main() -> ExitCode {
     worker::console::exit_on_panic();
-    worker::init_logging();
     let cli = Cli::parse();
+    worker::init_logging(false);
     match start(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

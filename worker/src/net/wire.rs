@@ -6,6 +6,7 @@ use proto as pb;
 
 use crate::job::{Budget, JobSettings, Rect, SamplerKind};
 use crate::refine::{ContrastParts, ImageMeans, NodeSummary, TreeParams};
+use crate::sampler::PassParams;
 use crate::sampler::TileResult;
 use crate::trace::integrator::PathStats;
 use crate::work::{PilotPixel, PilotResult, Work, WorkItem, WorkOutput};
@@ -55,7 +56,7 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
     };
     // the trees' and variance's δ/τ come with each pass; the others need N
     let budget = match sampler {
-        SamplerKind::Uniform | SamplerKind::EntropyPilot => Budget::Spp(spec.spp),
+        SamplerKind::Uniform | SamplerKind::EntropyPilot | SamplerKind::Adaptive => Budget::Spp(spec.spp),
         SamplerKind::Tree(_) | SamplerKind::Variance => Budget::Threshold(0.0),
     };
     let job = JobSettings {
@@ -101,12 +102,22 @@ fn rect_from_wire(r: Option<&pb::Rect>, job: &JobSettings) -> Result<Rect, WireE
 }
 
 pub fn lease_to_wire(attempt: u64, item: &WorkItem, expires_in_ms: u64) -> pb::Lease {
-    let work = match item.work {
+    let work = match &item.work {
         Work::Uniform => pb::lease::Work::Uniform(true),
         Work::Pilot => pb::lease::Work::Pilot(true),
         Work::Pass(pass) => {
             let means = pass.means();
-            pb::lease::Work::Pass(pb::Pass { delta: pass.value(), mean_luminance: means.luminance, mean_g: means.g })
+            let (extra, beta) = match pass {
+                PassParams::Allocated { extra, beta, .. } => (extra.to_vec(), *beta),
+                _ => (Vec::new(), 0.0),
+            };
+            pb::lease::Work::Pass(pb::Pass {
+                delta: pass.value(),
+                mean_luminance: means.luminance,
+                mean_g: means.g,
+                extra,
+                beta,
+            })
         }
     };
     pb::Lease { attempt, tile: item.tile, rect: Some(rect_to_wire(item.rect)), work: Some(work), expires_in_ms }
@@ -122,6 +133,26 @@ pub fn lease_from_wire(l: &pb::Lease, job: &JobSettings) -> Result<WorkItem, Wir
                 return err(format!("pass parameters {p:?} are not finite and non-negative"));
             }
             let means = ImageMeans { luminance: p.mean_luminance, g: p.mean_g };
+            if job.sampler == SamplerKind::Adaptive {
+                let cap = crate::sampler::allocation::cap(job.spp());
+                if p.extra.len() != rect.pixels()
+                    || p.extra.iter().any(|&e| e > cap)
+                    || !(p.beta >= 0.0 && p.beta <= 1.0)
+                {
+                    return err(format!(
+                        "an adaptive pass for {} pixels carries {} counts (each at most {cap}) and β {}",
+                        rect.pixels(),
+                        p.extra.len(),
+                        p.beta
+                    ));
+                }
+                let extra = std::sync::Arc::new(p.extra.clone());
+                return Ok(WorkItem {
+                    tile: l.tile,
+                    rect,
+                    work: Work::Pass(PassParams::Allocated { lambda: p.delta, beta: p.beta, extra }),
+                });
+            }
             match job.sampler.pass(p.delta, means) {
                 Some(pass) => Work::Pass(pass),
                 None => return err(format!("a pass was leased for a {} job, which has none", job.sampler.name())),
@@ -173,6 +204,7 @@ pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
                     step_threshold: px.steps.iter().map(|s| s.0).collect(),
                     step_samples: px.steps.iter().map(|s| s.1).collect(),
                     score: px.score,
+                    stats: px.stats.clone(),
                 })
                 .collect(),
             stats: Some(stats_to_wire(p.traced, &p.stats)),
@@ -194,7 +226,7 @@ pub fn output_from_wire(
     pilot_pixels: &[(u32, u32)],
 ) -> Result<WorkOutput, WireError> {
     let rect = item.rect;
-    match (r, item.work) {
+    match (r, &item.work) {
         (Some(pb::submit_request::Result::TileResult(t)), Work::Uniform | Work::Pass(_)) => {
             let n = rect.pixels();
             if t.radiance.len() != n * 12 || t.samples.len() != n {
@@ -220,6 +252,10 @@ pub fn output_from_wire(
                 match (job.sampler, job.budget) {
                     (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
                     (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
+                    (SamplerKind::Adaptive, Budget::Spp(n)) => {
+                        let k = crate::sampler::allocation::pilot_samples(n) as u64;
+                        s >= k && s <= k + crate::sampler::allocation::cap(n) as u64
+                    }
                     (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
                         let k = crate::sampler::adaptive::PILOT_SAMPLES as u64;
                         s >= k && s as f64 <= k as f64 + crate::sampler::adaptive::cap(n) + 1.0
@@ -282,6 +318,19 @@ pub fn output_from_wire(
                     }
                     nodes.push(NodeSummary { parent, level, parts });
                 }
+                if job.sampler == SamplerKind::Adaptive {
+                    let score = crate::sampler::pooled::score_of(job);
+                    let k = crate::sampler::allocation::pilot_samples(job.spp());
+                    if crate::sampler::pooled::unpack(&px.stats, score).is_none() || px.count != k {
+                        return err(format!(
+                            "pilot pixel ({}, {}) has malformed statistics ({} values, count {})",
+                            px.x,
+                            px.y,
+                            px.stats.len(),
+                            px.count
+                        ));
+                    }
+                }
                 pixels.push(PilotPixel {
                     x: px.x,
                     y: px.y,
@@ -291,6 +340,7 @@ pub fn output_from_wire(
                     nodes,
                     steps,
                     score: px.score,
+                    stats: px.stats.clone(),
                 });
             }
             let (traced, stats) = stats_from_wire(p.stats.as_ref());
@@ -307,13 +357,14 @@ mod tests {
 
     #[test]
     fn every_sampler_round_trips() {
-        for s in ["uniform", "entropy", "binary-entropy", "classic", "variance", "entropy-pilot"] {
+        for s in ["uniform", "entropy", "binary-entropy", "classic", "variance", "entropy-pilot", "adaptive"] {
             let sampler = SamplerKind::parse(s).unwrap();
-            let budget = if sampler.is_adaptive() && sampler != SamplerKind::EntropyPilot {
-                Budget::Threshold(0.0)
-            } else {
-                Budget::Spp(64)
-            };
+            let budget =
+                if sampler.is_adaptive() && !matches!(sampler, SamplerKind::EntropyPilot | SamplerKind::Adaptive) {
+                    Budget::Threshold(0.0)
+                } else {
+                    Budget::Spp(64)
+                };
             let job = JobSettings { sampler, budget, ..Default::default() };
             let back = job_from_wire(&job_to_wire(&job, "j", None)).unwrap();
             assert_eq!(back.tree_params(), job.tree_params(), "{s}");

@@ -9,14 +9,17 @@
 //! | `uniform` | [`uniform`] | one pass |
 //! | `entropy`, `binary-entropy`, `classic` (the paper) | [`tree`] over [`crate::refine`] | pilot, then passes at δ |
 //! | `variance` | [`variance`] | pilot, then passes at τ |
+//! | `adaptive` (the default) | [`pooled`], [`allocation`] | pilot, whole-image allocation, one pass |
 //! | `entropy-pilot` | [`adaptive`] | pilot, then one pass at λ |
 //!
 //! The pilot pixels of the tree and variance samplers are in [`pilot`];
 //! [`cache`] keeps a tile's per-pixel state between phases.
 
 pub mod adaptive;
+pub mod allocation;
 pub mod cache;
 pub mod pilot;
+pub mod pooled;
 pub mod tree;
 pub mod uniform;
 pub mod variance;
@@ -40,10 +43,14 @@ pub enum SamplerKind {
     Variance,
     /// Entropy-scored pilot, neighbour-pooled allocation (unbiased).
     EntropyPilot,
+    /// The default: a K-path pilot, a whole-image allocation from pooled
+    /// neighbour noise with a cross-validated fallback to uniform.
+    Adaptive,
 }
 
 /// Every sampler name, in the order the CLI lists them.
-pub const SAMPLER_NAMES: [&str; 6] = ["entropy-pilot", "uniform", "entropy", "binary-entropy", "classic", "variance"];
+pub const SAMPLER_NAMES: [&str; 7] =
+    ["adaptive", "uniform", "entropy", "binary-entropy", "classic", "variance", "entropy-pilot"];
 
 impl SamplerKind {
     pub fn name(self) -> &'static str {
@@ -52,6 +59,7 @@ impl SamplerKind {
             SamplerKind::Tree(c) => c.name(),
             SamplerKind::Variance => "variance",
             SamplerKind::EntropyPilot => "entropy-pilot",
+            SamplerKind::Adaptive => "adaptive",
         }
     }
 
@@ -63,6 +71,7 @@ impl SamplerKind {
             "classic" => SamplerKind::Tree(Criterion::Classic),
             "variance" => SamplerKind::Variance,
             "entropy-pilot" => SamplerKind::EntropyPilot,
+            "adaptive" => SamplerKind::Adaptive,
             other => return Err(format!("unknown sampler {other:?}; choose one of {}", SAMPLER_NAMES.join(", "))),
         })
     }
@@ -75,17 +84,18 @@ impl SamplerKind {
     /// The symbol of the value a budget chooses for this sampler.
     pub fn budget_symbol(self) -> &'static str {
         match self {
-            SamplerKind::EntropyPilot => "λ",
+            SamplerKind::EntropyPilot | SamplerKind::Adaptive => "λ",
             SamplerKind::Variance => "τ",
             _ => "δ",
         }
     }
 
     /// The parameters of a pass of this sampler at the budget's chosen value
-    /// `value` (δ, τ or λ); None for uniform, which has no passes to tune.
+    /// `value` (δ, τ or λ); None for uniform, which has no passes to tune,
+    /// and for adaptive, whose passes carry a whole-image allocation.
     pub fn pass(self, value: f64, means: ImageMeans) -> Option<PassParams> {
         match self {
-            SamplerKind::Uniform => None,
+            SamplerKind::Uniform | SamplerKind::Adaptive => None,
             SamplerKind::Tree(_) => Some(PassParams::Tree { delta: value, means }),
             SamplerKind::Variance => Some(PassParams::Variance { tau: value }),
             SamplerKind::EntropyPilot => Some(PassParams::Adaptive { lambda: value }),
@@ -94,7 +104,7 @@ impl SamplerKind {
 }
 
 /// What a pass of an adaptive sampler needs besides the job.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum PassParams {
     /// The paper's trees: split while C > δ under the image means.
     Tree { delta: f64, means: ImageMeans },
@@ -102,21 +112,25 @@ pub enum PassParams {
     Variance { tau: f64 },
     /// entropy-pilot: a pixel's extra paths are λ × its pooled score.
     Adaptive { lambda: f64 },
+    /// adaptive: every pixel's extra paths, row-major over the tile, from
+    /// the coordinator's whole-image allocation (λ and β for the record).
+    Allocated { lambda: f64, beta: f64, extra: std::sync::Arc<Vec<u32>> },
 }
 
 impl PassParams {
     /// The value the budget chose (δ, τ or λ), for reports and the wire.
     pub fn value(&self) -> f64 {
-        match *self {
-            PassParams::Tree { delta, .. } => delta,
-            PassParams::Variance { tau } => tau,
-            PassParams::Adaptive { lambda } => lambda,
+        match self {
+            PassParams::Tree { delta, .. } => *delta,
+            PassParams::Variance { tau } => *tau,
+            PassParams::Adaptive { lambda } => *lambda,
+            PassParams::Allocated { lambda, .. } => *lambda,
         }
     }
 
     pub fn means(&self) -> ImageMeans {
-        match *self {
-            PassParams::Tree { means, .. } => means,
+        match self {
+            PassParams::Tree { means, .. } => *means,
             _ => ImageMeans::default(),
         }
     }
@@ -164,7 +178,7 @@ pub fn render_tile(
     world: &World,
     job: &JobSettings,
     rect: Rect,
-    pass: Option<PassParams>,
+    pass: Option<&PassParams>,
     cache: &mut TileCache,
 ) -> TileResult {
     let n = rect.pixels();
@@ -185,23 +199,32 @@ pub fn render_tile(
             let local = (py * rect.width + px) as usize;
             let (c, count) = match (job.sampler, pass) {
                 (SamplerKind::Uniform, _) => (uniform::uniform_pixel(world, job, spp, x, y, &mut stats), spp),
+                (SamplerKind::Adaptive, p) => {
+                    let extra = match p {
+                        Some(PassParams::Allocated { extra, .. }) => extra.get(local).copied().unwrap_or(0),
+                        _ => 0,
+                    };
+                    pooled::pixel(world, job, cache, (x, y), local, extra, &mut stats)
+                }
                 (SamplerKind::EntropyPilot, p) => {
                     let lambda = match p {
-                        Some(PassParams::Adaptive { lambda }) => lambda,
+                        Some(PassParams::Adaptive { lambda }) => *lambda,
                         _ => 0.0,
                     };
                     adaptive::entropy_pilot_pixel(&mut tile, cache, (px, py), (spp, lambda), &mut halo, &mut stats)
                 }
                 (SamplerKind::Variance, p) => {
                     let tau = match p {
-                        Some(PassParams::Variance { tau }) => Some(tau),
+                        Some(PassParams::Variance { tau }) => Some(*tau),
                         _ => None,
                     };
                     variance::variance_pixel(world, job, &mut cache.variance[local], x, y, tau, &mut stats)
                 }
                 (SamplerKind::Tree(_), p) => {
                     let rule = match p {
-                        Some(PassParams::Tree { delta, means }) => SplitRule::Threshold { delta, means },
+                        Some(PassParams::Tree { delta, means }) => {
+                            SplitRule::Threshold { delta: *delta, means: *means }
+                        }
                         _ => SplitRule::Full,
                     };
                     let v = tree::tree_pixel(world, job, &mut cache.trees[local], x, y, rule, &mut stats);
@@ -233,6 +256,13 @@ pub fn pilot_tile(
         let local = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
         let none = PilotPixel::empty(x, y);
         let px = match job.sampler {
+            SamplerKind::Adaptive => {
+                let (sum, st) = pooled::pilot(world, job, x, y, stats);
+                cache.pilot[local] = Some((sum, 0.0));
+                let k = allocation::pilot_samples(job.spp());
+                cache.ep_traced += k as u64;
+                PilotPixel { colour: sum.map(|c| c / k as f64), count: k, stats: st, ..none }
+            }
             SamplerKind::EntropyPilot => {
                 let (sum, score) = adaptive::pilot_pixel(world, job, x, y, stats);
                 cache.pilot[local] = Some((sum, score));

@@ -38,7 +38,7 @@ pub fn tile_pilot_pixels(
     pilot: &[(u32, u32)],
     rect: crate::job::Rect,
 ) -> Vec<(u32, u32)> {
-    if job.sampler == crate::job::SamplerKind::EntropyPilot {
+    if matches!(job.sampler, crate::job::SamplerKind::EntropyPilot | crate::job::SamplerKind::Adaptive) {
         return (rect.y0..rect.y0 + rect.height)
             .flat_map(|y| (rect.x0..rect.x0 + rect.width).map(move |x| (x, y)))
             .collect();

@@ -1,0 +1,323 @@
+//! The `adaptive` sampler's whole-image allocation (DESIGN §3 "Adaptive
+//! allocation"): from every pixel's pilot statistics to every pixel's
+//! number of extra paths. Pure functions, run by the coordinator between
+//! the pilot and the pass.
+//!
+//! 1. Noise of a pixel: v = Σ_c var_c / (mean_c² + ε) (or the entropy form).
+//! 2. Pooled score s_p = √(Σ_{q≠p} g(q−p)·v_q / Σ_{q≠p} g(q−p)), a Gaussian
+//!    of σ = 4 px over |dx|, |dy| ≤ 10, the pixel itself excluded: its count
+//!    never depends on its own samples, so the plain mean stays unbiased.
+//! 3. Shrinkage β ∈ {0, 0.1, …, 1} by 2-fold cross-validation on the pilot's
+//!    halves: scores from one half predict the other half's relMSE; a score
+//!    that carries no information picks β = 0, i.e. uniform.
+//! 4. Water filling: e_p = clip(λ·((1 − β)·mean(s) + β·s_p) − K, 0, cap), λ
+//!    for the budget, then stochastic rounding keyed by the pixel alone.
+
+use crate::rng::{hash_words, SampleRng};
+
+/// ε of the relative error (the relMSE ε).
+pub const EPSILON: f64 = 0.01;
+/// σ of the pooling Gaussian, in pixels.
+pub const SIGMA: f64 = 4.0;
+/// The pooling window's half-width, in pixels.
+pub const RADIUS: usize = 10;
+/// A pixel gets at most this many times the average budget as extra paths.
+pub const CAP_FACTOR: u32 = 16;
+/// The shrinkage grid: β = i / BETA_STEPS.
+pub const BETA_STEPS: u32 = 10;
+
+/// K, the pilot's paths per pixel for a target average of `spp`: half the
+/// budget (at least 16), even so that it splits into two equal halves.
+pub fn pilot_samples(spp: u32) -> u32 {
+    ((spp / 2) & !1).max(16)
+}
+
+/// The most extra paths one pixel may get.
+pub fn cap(spp: u32) -> u32 {
+    CAP_FACTOR.saturating_mul(spp)
+}
+
+/// Which noise measure scores a pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Score {
+    /// Σ_c var_c / (mean_c² + ε): the relMSE-optimal measure.
+    Variance,
+    /// Σ_c mean_c²·h_c / (mean_c² + ε), h the entropy defect of the samples.
+    Entropy,
+}
+
+/// One pixel's pilot, by halves A (paths 0…K/2) and B (K/2…K).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PixelStats {
+    pub mean: [[f32; 3]; 2],
+    /// Sample variances (n − 1) of each half.
+    pub var: [[f32; 3]; 2],
+    /// Entropy defects of halves A, B and of the whole pilot (entropy score only).
+    pub entropy: [[f32; 3]; 3],
+}
+
+impl PixelStats {
+    /// Mean and variance of the whole pilot (halves of n = K/2 paths each).
+    fn whole(&self, n: f64) -> ([f64; 3], [f64; 3]) {
+        let mut mean = [0.0; 3];
+        let mut var = [0.0; 3];
+        for c in 0..3 {
+            let (ma, mb) = (self.mean[0][c] as f64, self.mean[1][c] as f64);
+            let m = 0.5 * (ma + mb);
+            let ss =
+                (n - 1.0) * (self.var[0][c] as f64 + self.var[1][c] as f64) + n * ((ma - m).powi(2) + (mb - m).powi(2));
+            mean[c] = m;
+            var[c] = ss / (2.0 * n - 1.0);
+        }
+        (mean, var)
+    }
+}
+
+/// The noise of a pixel from its mean, variance and entropy defect.
+pub fn noise(mean: [f64; 3], var: [f64; 3], entropy: [f32; 3], score: Score) -> f64 {
+    (0..3)
+        .map(|c| {
+            let m2 = mean[c] * mean[c];
+            match score {
+                Score::Variance => var[c].max(0.0) / (m2 + EPSILON),
+                Score::Entropy => m2 * (entropy[c] as f64).clamp(0.0, 1.0) / (m2 + EPSILON),
+            }
+        })
+        .sum()
+}
+
+/// Separable Gaussian sums over the window, the centre itself left out:
+/// Σ_{q≠p} g(q − p)·x_q for a row-major w×h field. The centre is never
+/// added, so a huge x_p cannot leak into its own sum through rounding.
+fn gaussian_sum_excluding_centre(x: &[f64], w: usize, h: usize) -> Vec<f64> {
+    let g: Vec<f64> = (0..=RADIUS).map(|d| (-((d * d) as f64) / (2.0 * SIGMA * SIGMA)).exp()).collect();
+    // per row: the sum without the centre, and with it (g(0) = 1)
+    let mut without = vec![0.0; w * h];
+    for y in 0..h {
+        for xp in 0..w {
+            let (lo, hi) = (xp.saturating_sub(RADIUS), (xp + RADIUS).min(w - 1));
+            without[y * w + xp] = (lo..=hi).filter(|&q| q != xp).map(|q| g[q.abs_diff(xp)] * x[y * w + q]).sum();
+        }
+    }
+    let mut out = vec![0.0; w * h];
+    for y in 0..h {
+        let (lo, hi) = (y.saturating_sub(RADIUS), (y + RADIUS).min(h - 1));
+        for xp in 0..w {
+            let others: f64 =
+                (lo..=hi).filter(|&q| q != y).map(|q| g[q.abs_diff(y)] * (without[q * w + xp] + x[q * w + xp])).sum();
+            out[y * w + xp] = without[y * w + xp] + others;
+        }
+    }
+    out
+}
+
+/// s_p: the Gaussian-weighted mean of v over p's neighbours (p excluded),
+/// square-rooted; 0 where a pixel has no neighbours (a 1×1 image).
+pub fn pooled(v: &[f64], w: usize, h: usize) -> Vec<f64> {
+    let num = gaussian_sum_excluding_centre(v, w, h);
+    let den = gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h);
+    (0..w * h).map(|p| if den[p] > 1e-12 { (num[p] / den[p]).max(0.0).sqrt() } else { 0.0 }).collect()
+}
+
+/// Extra paths for weight `target` = (1 − β)·mean(s) + β·s_p at λ.
+#[inline]
+fn extra(lambda: f64, target: f64, k: f64, cap: f64) -> f64 {
+    (lambda * target - k).clamp(0.0, cap)
+}
+
+/// λ with mean_p extra(λ, target_p) = `want` (continuous), by bisection.
+fn solve_continuous(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
+    let mean = |l: f64| targets.iter().map(|&t| extra(l, t, k, cap)).sum::<f64>() / targets.len().max(1) as f64;
+    // λ·mean(target) ≈ K + want when nothing clips: start the bracket there
+    let avg = targets.iter().sum::<f64>() / targets.len().max(1) as f64;
+    let guess = if avg > 0.0 { (k + want) / avg } else { 1.0 };
+    let (mut lo, mut hi) = (0.0f64, guess.max(f64::MIN_POSITIVE));
+    let mut guard = 0;
+    while mean(hi) < want && guard < 2000 {
+        lo = hi;
+        hi *= 2.0;
+        guard += 1;
+    }
+    // 48 halvings: λ to 4e-15 of the bracket, far below one path's worth
+    for _ in 0..48 {
+        let mid = 0.5 * (lo + hi);
+        if mean(mid) < want {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
+}
+
+/// The per-pixel rounding number u(seed, p), keyed by the pixel only.
+#[inline]
+fn rounding(seed: u64, p: usize, w: usize) -> f64 {
+    let (x, y) = ((p % w) as u64, (p / w) as u64);
+    SampleRng::from_hash(hash_words(&[seed, (x << 32) | y, 0xada9_7105])).next_f32() as f64
+}
+
+/// The allocation of a whole image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Allocation {
+    /// Extra paths per pixel (after the K pilot paths), row-major.
+    pub extra: Vec<u32>,
+    pub lambda: f64,
+    pub beta: f64,
+    /// mean(s) over the image.
+    pub mean_score: f64,
+    /// Paths per pixel the cap kept the image from spending (0 when met).
+    pub shortfall: f64,
+}
+
+/// Everything allocation needs besides the statistics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Request {
+    pub width: u32,
+    pub height: u32,
+    /// The target average paths per pixel, N.
+    pub spp: u32,
+    pub score: Score,
+    pub seed: u64,
+}
+
+/// Cross-validated β: scores from half X predict the relMSE of half Y.
+fn choose_beta(stats: &[PixelStats], w: usize, h: usize, req: &Request, k: f64, cap: f64) -> f64 {
+    let n = k / 2.0;
+    // μ_p: the 3×3 mean of the whole pilot's means (p included)
+    let means: Vec<[f64; 3]> = stats.iter().map(|s| s.whole(n).0).collect();
+    let mut mu = vec![[0.0f64; 3]; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (mut acc, mut cnt) = ([0.0; 3], 0.0);
+            for qy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
+                for qx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
+                    for c in 0..3 {
+                        acc[c] += means[qy * w + qx][c];
+                    }
+                    cnt += 1.0;
+                }
+            }
+            mu[y * w + x] = acc.map(|a| a / cnt);
+        }
+    }
+    let half = |i: usize| -> (Vec<f64>, Vec<f64>) {
+        let v: Vec<f64> = stats
+            .iter()
+            .map(|s| {
+                let m = s.mean[i].map(|x| x as f64);
+                noise(m, s.var[i].map(|x| x as f64), s.entropy[i], req.score)
+            })
+            .collect();
+        let t: Vec<f64> = stats
+            .iter()
+            .zip(&mu)
+            .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
+            .collect();
+        (pooled(&v, w, h), t)
+    };
+    let (s_a, t_a) = half(0);
+    let (s_b, t_b) = half(1);
+    let want = req.spp as f64 - k;
+    // per-pixel predicted relMSE of both folds at β
+    let loss = |beta: f64| -> Vec<f64> {
+        let mut per_pixel = vec![0.0; w * h];
+        for (s, t) in [(&s_a, &t_b), (&s_b, &t_a)] {
+            let mean_s = s.iter().sum::<f64>() / s.len() as f64;
+            let targets: Vec<f64> = s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect();
+            let l = if mean_s > 0.0 { solve_continuous(&targets, k, cap, want) } else { 0.0 };
+            for (p, acc) in per_pixel.iter_mut().enumerate() {
+                let e = if mean_s > 0.0 { extra(l, targets[p], k, cap) } else { want };
+                *acc += t[p] / (k + e);
+            }
+        }
+        per_pixel
+    };
+    use rayon::prelude::*;
+    let losses: Vec<Vec<f64>> = (0..=BETA_STEPS).into_par_iter().map(|i| loss(i as f64 / BETA_STEPS as f64)).collect();
+    let uniform = losses[0].clone();
+    let mut best = (uniform.iter().sum::<f64>(), 0.0, 0usize);
+    for (i, l) in losses.iter().enumerate().skip(1) {
+        let total = l.iter().sum::<f64>();
+        // ties go to the larger β
+        if total <= best.0 {
+            best = (total, i as f64 / BETA_STEPS as f64, i);
+        }
+    }
+    let best = (best.0, best.1, losses[best.2].clone());
+    // The safety net: trust the score only if its gain over uniform is
+    // larger than the noise of the estimate (two standard errors of the
+    // paired per-pixel difference); a flat loss curve means "no information".
+    let n = (w * h) as f64;
+    let d: Vec<f64> = best.2.iter().zip(&uniform).map(|(b, u)| b - u).collect();
+    let mean_d = d.iter().sum::<f64>() / n;
+    let var_d = d.iter().map(|x| (x - mean_d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    if mean_d < -2.0 * (var_d / n).sqrt() {
+        best.1
+    } else {
+        0.0
+    }
+}
+
+/// Allocates the image's extra paths from its pixels' pilot statistics
+/// (row-major, `width × height` of them).
+pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
+    let (w, h) = (req.width as usize, req.height as usize);
+    assert_eq!(stats.len(), w * h, "one PixelStats per pixel");
+    let k = pilot_samples(req.spp) as f64;
+    let cap = cap(req.spp) as f64;
+    let pixels = (w * h).max(1) as f64;
+    let v: Vec<f64> = stats
+        .iter()
+        .map(|s| {
+            let (m, var) = s.whole(k / 2.0);
+            noise(m, var, s.entropy[2], req.score)
+        })
+        .collect();
+    let s = pooled(&v, w, h);
+    let mean_s = s.iter().sum::<f64>() / pixels;
+    let want = (req.spp as f64 - k).max(0.0);
+    // no noise anywhere (a black image): spend the budget uniformly
+    let beta = if mean_s > 0.0 { choose_beta(stats, w, h, req, k, cap) } else { 0.0 };
+    let targets: Vec<f64> =
+        if mean_s > 0.0 { s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect() } else { vec![1.0; w * h] };
+    // λ on the exact integer total: continuous first, then bisection on Σ n_p
+    let u: Vec<f64> = (0..w * h).map(|p| rounding(req.seed, p, w)).collect();
+    let count = |l: f64, p: usize| -> u32 {
+        let e = extra(l, targets[p], k, cap);
+        let base = e.floor();
+        base as u32 + (u[p] < e - base) as u32
+    };
+    let goal = (want * pixels).round() as u64;
+    let total = |l: f64| -> u64 { (0..w * h).map(|p| count(l, p) as u64).sum() };
+    let l0 = solve_continuous(&targets, k, cap, want);
+    let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
+    let mut guard = 0;
+    while total(hi) < goal && guard < 64 {
+        hi *= 2.0;
+        guard += 1;
+    }
+    while total(lo) > goal && lo > 0.0 {
+        lo *= 0.5;
+        if lo < 1e-300 {
+            lo = 0.0;
+        }
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if total(mid) < goal {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let lambda = if total(hi).abs_diff(goal) <= total(lo).abs_diff(goal) { hi } else { lo };
+    let extra: Vec<u32> = (0..w * h).map(|p| count(lambda, p)).collect();
+    let spent: u64 = extra.iter().map(|&e| e as u64).sum();
+    let shortfall = goal.saturating_sub(spent) as f64 / pixels;
+    Allocation { extra, lambda, beta, mean_score: mean_s, shortfall }
+}
+
+#[cfg(test)]
+#[path = "allocation_tests.rs"]
+mod tests;

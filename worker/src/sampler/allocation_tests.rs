@@ -1,0 +1,141 @@
+//! The allocation's safety net and its guarantees, on synthetic pilots.
+
+use super::*;
+
+/// A pilot whose halves both have mean `m` and variance `var` in every channel.
+fn px(m: f32, var: f32) -> PixelStats {
+    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3] }
+}
+
+/// A deterministic "random" number in [0, 1) per index.
+fn noise_at(i: usize, salt: u64) -> f32 {
+    SampleRng::from_hash(hash_words(&[i as u64, salt])).next_f32()
+}
+
+fn req(w: u32, h: u32, spp: u32) -> Request {
+    Request { width: w, height: h, spp, score: Score::Variance, seed: 7 }
+}
+
+#[test]
+fn pilot_size_and_cap() {
+    assert_eq!(pilot_samples(16), 16);
+    assert_eq!(pilot_samples(64), 32);
+    assert_eq!(pilot_samples(66), 32);
+    assert_eq!(pilot_samples(70), 34);
+    assert_eq!(pilot_samples(256), 128);
+    assert_eq!(cap(64), 1024);
+}
+
+#[test]
+fn pooling_excludes_the_pixel_itself() {
+    // 3×3 field, hot centre: the centre's pooled score ignores itself
+    let mut v = vec![1.0; 9];
+    v[4] = 1e6;
+    let s = pooled(&v, 3, 3);
+    assert!((s[4] - 1.0).abs() < 1e-12, "{}", s[4]);
+    // a corner sees the hot centre with weight g(√2) among its 3 neighbours
+    let (g1, g2) = ((-1.0f64 / 32.0).exp(), (-2.0f64 / 32.0).exp());
+    // corner (0,0): neighbours (1,0), (0,1) at distance 1, (1,1) at √2, and
+    // (2,0), (0,2) at 2, (2,1), (1,2) at √5, (2,2) at √8
+    let g = |d2: f64| (-d2 / 32.0).exp();
+    let num = 2.0 * g1 + g2 * 1e6 + 2.0 * g(4.0) + 2.0 * g(5.0) + g(8.0);
+    let den = 2.0 * g1 + g2 + 2.0 * g(4.0) + 2.0 * g(5.0) + g(8.0);
+    assert!((s[0] - (num / den).sqrt()).abs() < 1e-9 * s[0]);
+    assert_eq!(pooled(&[5.0], 1, 1), vec![0.0]);
+}
+
+#[test]
+fn noise_without_spatial_structure_falls_back_to_uniform() {
+    // every pixel's noise drawn independently: neighbours say nothing
+    let (w, h) = (64u32, 64u32);
+    let stats: Vec<PixelStats> = (0..(w * h) as usize)
+        .map(|i| {
+            let a = 0.5 + 2.0 * noise_at(i, 1);
+            let mut s = px(0.5, a);
+            // the halves disagree as independent halves do
+            s.var[1] = [a * (0.5 + noise_at(i, 3)); 3];
+            s
+        })
+        .collect();
+    let a = allocate(&stats, &req(w, h, 64));
+    assert_eq!(a.beta, 0.0, "an uninformative score must not be trusted");
+    let (lo, hi) = (a.extra.iter().min().unwrap(), a.extra.iter().max().unwrap());
+    assert!(hi - lo <= 1, "uniform to within rounding: {lo}..{hi}");
+}
+
+#[test]
+fn strong_structure_is_trusted() {
+    // left half noisy, right half clean, the same in both pilot halves
+    let (w, h) = (48u32, 32u32);
+    let stats: Vec<PixelStats> =
+        (0..(w * h) as usize).map(|i| if (i % w as usize) < 24 { px(0.5, 2.0) } else { px(0.5, 0.001) }).collect();
+    let a = allocate(&stats, &req(w, h, 64));
+    assert!(a.beta >= 0.8, "β = {}", a.beta);
+    let left = a.extra[5 * w as usize + 2];
+    let right = a.extra[5 * w as usize + 45];
+    assert!(left > 4 * right.max(1), "noisy side gets more: {left} vs {right}");
+}
+
+#[test]
+fn the_budget_is_met_exactly() {
+    let (w, h) = (40u32, 30u32);
+    let stats: Vec<PixelStats> =
+        (0..(w * h) as usize).map(|i| px(0.3, 0.05 + (i % 97) as f32 / 50.0 * ((i / 40) % 3) as f32)).collect();
+    for spp in [16u32, 17, 33, 64, 200] {
+        let a = allocate(&stats, &req(w, h, spp));
+        let k = pilot_samples(spp) as u64;
+        let total: u64 = a.extra.iter().map(|&e| k + e as u64).sum();
+        assert_eq!(total, spp as u64 * (w * h) as u64, "spp {spp}: β {} λ {}", a.beta, a.lambda);
+        assert_eq!(a.shortfall, 0.0);
+        assert!(a.extra.iter().all(|&e| e <= cap(spp)));
+    }
+    // a black image: no noise anywhere, the budget spread evenly
+    let black = vec![px(0.0, 0.0); (w * h) as usize];
+    let a = allocate(&black, &req(w, h, 64));
+    assert!(a.extra.iter().all(|&e| e == 32), "{:?}", &a.extra[..4]);
+}
+
+#[test]
+fn a_pixel_never_steers_its_own_count() {
+    // perturbing one pixel's pilot moves its count only through the
+    // image-wide λ and β, by O(1/pixels)
+    let (w, h) = (64u32, 64u32);
+    let base: Vec<PixelStats> =
+        (0..(w * h) as usize).map(|i| px(0.4, 0.02 + 0.5 * ((i % 64) as f32 / 64.0) * noise_at(i, 9))).collect();
+    let p = 33 * 64 + 20;
+    let a = allocate(&base, &req(w, h, 64));
+    let v = |stats: &[PixelStats]| -> Vec<f64> {
+        stats
+            .iter()
+            .map(|s| noise(s.mean[0].map(f64::from), s.var[0].map(f64::from), [0.0; 3], Score::Variance))
+            .collect()
+    };
+    for hot in [0.0f32, 1e-6, 0.3, 1e6] {
+        let mut stats = base.clone();
+        stats[p].var = [[hot; 3]; 2];
+        // the pixel's own score is exactly unmoved, however wild its pilot
+        assert_eq!(pooled(&v(&base), 64, 64)[p], pooled(&v(&stats), 64, 64)[p]);
+        if hot <= 0.3 {
+            // and within the typical range its count moves only through λ and β
+            let b = allocate(&stats, &req(w, h, 64));
+            assert!(a.extra[p].abs_diff(b.extra[p]) <= 1, "hot {hot}: {} -> {}", a.extra[p], b.extra[p]);
+        }
+    }
+    // while a neighbour's samples do move it
+    let mut stats = base.clone();
+    stats[p + 1].var = [[1e3; 3]; 2];
+    assert!(allocate(&stats, &req(w, h, 64)).extra[p] > a.extra[p] + 5);
+}
+
+#[test]
+fn extremes_stay_sound() {
+    // 1×1 and thin images, one hot pixel, huge values
+    let a = allocate(&[px(1.0, 1.0)], &req(1, 1, 64));
+    assert_eq!(a.extra, vec![32]);
+    let mut thin = vec![px(0.1, 0.01); 100];
+    thin[50] = px(1e30, 1e30);
+    let a = allocate(&thin, &req(100, 1, 32));
+    let total: u64 = a.extra.iter().map(|&e| e as u64 + 16).sum();
+    assert_eq!(total, 3200);
+    assert!(a.lambda.is_finite() && a.beta.is_finite());
+}

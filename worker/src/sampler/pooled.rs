@@ -1,0 +1,109 @@
+//! `adaptive`, the worker's side: the pilot (the first K paths of each
+//! pixel's progressive sequence, summarised by halves) and the pass (the
+//! next n_p paths, n_p from the coordinator's whole-image allocation in
+//! [`super::allocation`]). The estimate is the plain mean of all K + n_p.
+
+use super::allocation::{pilot_samples, PixelStats, Score};
+use super::cache::TileCache;
+use super::uniform::{add, for_each_progressive, progressive_sum};
+use crate::job::JobSettings;
+use crate::refine::criteria::entropy_defect;
+use crate::sampler::adaptive::ScoreKind;
+use crate::trace::{PathStats, World};
+
+/// Floats per pixel in a pilot result: means and variances of both halves,
+/// then (entropy score only) the entropy defects of A, B and the whole.
+pub const STATS_VARIANCE: usize = 12;
+pub const STATS_ENTROPY: usize = 21;
+
+/// The allocation's score for the job's `--score`.
+pub fn score_of(job: &JobSettings) -> Score {
+    match job.score {
+        ScoreKind::Variance => Score::Variance,
+        ScoreKind::Entropy => Score::Entropy,
+    }
+}
+
+fn mean_var(xs: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    let n = xs.len().max(1) as f64;
+    let mut m = [0.0f64; 3];
+    for x in xs {
+        for c in 0..3 {
+            m[c] += x[c] as f64 / n;
+        }
+    }
+    let mut v = [0.0f64; 3];
+    for x in xs {
+        for c in 0..3 {
+            v[c] += (x[c] as f64 - m[c]).powi(2) / (n - 1.0).max(1.0);
+        }
+    }
+    (m.map(|c| c as f32), v.map(|c| c as f32))
+}
+
+fn defects(xs: &[[f32; 3]]) -> [f32; 3] {
+    [0, 1, 2].map(|c| entropy_defect(&xs.iter().map(|x| x[c]).collect::<Vec<_>>()) as f32)
+}
+
+/// The pilot of pixel (x, y): the sum of its first K paths and their
+/// statistics, packed for the wire.
+pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], Vec<f32>) {
+    let k = pilot_samples(job.spp());
+    let mut values = Vec::with_capacity(k as usize);
+    for_each_progressive(world, job, (x, y), (0, k), stats, |c| values.push(c));
+    let mut sum = [0.0f64; 3];
+    values.iter().for_each(|&c| add(&mut sum, c));
+    let (a, b) = values.split_at(values.len() / 2);
+    let ((ma, va), (mb, vb)) = (mean_var(a), mean_var(b));
+    let mut packed: Vec<f32> = [ma, va, mb, vb].iter().flatten().copied().collect();
+    if score_of(job) == Score::Entropy {
+        packed.extend(defects(a));
+        packed.extend(defects(b));
+        packed.extend(defects(&values));
+    }
+    (sum, packed)
+}
+
+/// Reads packed pilot statistics back; None if malformed (wrong length,
+/// non-finite, negative).
+pub fn unpack(v: &[f32], score: Score) -> Option<PixelStats> {
+    let want = if score == Score::Entropy { STATS_ENTROPY } else { STATS_VARIANCE };
+    if v.len() != want || !v.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        return None;
+    }
+    let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
+    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3] };
+    if score == Score::Entropy {
+        s.entropy = [t(12), t(15), t(18)];
+    }
+    Some(s)
+}
+
+/// The final estimate of pixel (x, y) (tile-local index `local`): its
+/// pilot plus `extra` more paths of its sequence.
+pub fn pixel(
+    world: &World,
+    job: &JobSettings,
+    cache: &mut TileCache,
+    (x, y): (u32, u32),
+    local: usize,
+    extra: u32,
+    stats: &mut PathStats,
+) -> ([f64; 3], u32) {
+    let k = pilot_samples(job.spp());
+    let pilot_sum = match cache.pilot[local] {
+        Some((sum, _)) => sum,
+        None => {
+            // rendered elsewhere (another worker, after a fault): the keyed
+            // sequence gives the same paths again
+            let sum = progressive_sum(world, job, x, y, 0, k, stats);
+            cache.pilot[local] = Some((sum, 0.0));
+            cache.ep_traced += k as u64;
+            sum
+        }
+    };
+    let more = progressive_sum(world, job, x, y, k, k + extra, stats);
+    cache.ep_traced += extra as u64;
+    let total = k + extra;
+    ([0, 1, 2].map(|c| (pilot_sum[c] + more[c]) / total as f64), total)
+}
