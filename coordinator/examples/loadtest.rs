@@ -91,7 +91,7 @@ fn main() -> anyhow::Result<()> {
                         features: vec!["uniform".into()],
                         worker_name: format!("sim-{i}"),
                         threads: 1,
-                        worker_version: "loadtest".into(),
+                        worker_version: worker::BUILD.into(),
                     })
                     .await?
                     .into_inner();

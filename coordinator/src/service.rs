@@ -153,11 +153,18 @@ impl Render for RenderService {
                 r.protocol_version
             )));
         }
-        let needed = if self.state.job.sampler.is_adaptive() { "tree" } else { "uniform" };
+        let needed = self.state.job.sampler.name();
         if !r.features.iter().any(|f| f == needed) {
             return Err(Status::failed_precondition(format!(
-                "this job needs the worker feature {needed:?}; the worker offers {:?}",
+                "this job needs the sampler {needed:?}, which the worker does not offer (it offers {:?}); run a worker of this coordinator's build",
                 r.features
+            )));
+        }
+        if r.worker_version != worker::BUILD {
+            return Err(Status::failed_precondition(format!(
+                "the worker is build {:?} but this coordinator is build {:?}: bit-identical images need the same code, so run the worker binary built with this coordinator",
+                r.worker_version,
+                worker::BUILD
             )));
         }
         let id = self.state.next_worker.fetch_add(1, Ordering::Relaxed);

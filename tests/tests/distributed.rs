@@ -238,6 +238,20 @@ fn refusals_are_clear_and_the_coordinator_keeps_serving() {
         "{}",
         msg.message()
     );
+    // a worker built from other code is refused, naming both builds
+    let msg = rt.block_on(async {
+        let mut client = proto::render_client::RenderClient::connect(url.clone()).await.unwrap();
+        let mut req = tonic::Request::new(proto::JoinRequest {
+            protocol_version: proto::PROTOCOL_VERSION,
+            features: worker::sampler::SAMPLER_NAMES.iter().map(|s| s.to_string()).collect(),
+            worker_version: "0.1.0+0123456789abcdef".into(),
+            ..Default::default()
+        });
+        req.metadata_mut().insert("authorization", "Bearer s3cret".parse().unwrap());
+        client.join(req).await.unwrap_err()
+    });
+    assert_eq!(msg.code(), tonic::Code::FailedPrecondition);
+    assert!(msg.message().contains("0123456789abcdef") && msg.message().contains(worker::BUILD), "{}", msg.message());
     // the right token still works
     let mut good = worker(&url, &["--token", "s3cret"]);
     assert!(c.wait(LIMIT).success(), "{}", c.log());
@@ -268,6 +282,7 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
             .join(proto::JoinRequest {
                 protocol_version: proto::PROTOCOL_VERSION,
                 features: vec!["uniform".into()],
+                worker_version: worker::BUILD.into(),
                 ..Default::default()
             })
             .await

@@ -46,6 +46,11 @@ pub use work::{PilotPixel, PilotResult, Renderer, Work, WorkItem, WorkOutput};
 /// The version recorded in outputs and checked between coordinator and workers.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
+/// The version plus a digest of the renderer's sources (worker/build.rs):
+/// workers must match the coordinator's exactly, since bit-identical images
+/// need the same code.
+pub const BUILD: &str = concat!(env!("CARGO_PKG_VERSION"), "+", env!("WORKER_BUILD_ID"));
+
 /// Logging for the binaries: `tracing` lines on stderr, level from
 /// `RUST_LOG` (default `info`, or `warn` with `quiet`). Colour only on a terminal, and never with
 /// `NO_COLOR` set (log files and `slurm-*.out` stay plain text).

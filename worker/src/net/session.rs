@@ -30,7 +30,8 @@ use crate::trace::integrator::World;
 use crate::work::{Renderer, WorkOutput};
 
 /// The features this worker can render (checked by the coordinator on join).
-pub const FEATURES: &[&str] = &["uniform", "tree"];
+/// What a worker offers on join: every sampler it can render.
+pub const FEATURES: &[&str] = &crate::sampler::SAMPLER_NAMES;
 
 #[derive(Clone, Debug)]
 pub struct SessionConfig {
@@ -206,7 +207,7 @@ async fn job_once(
             features: FEATURES.iter().map(|s| s.to_string()).collect(),
             worker_name: cfg.name.clone(),
             threads: pool.current_num_threads() as u32,
-            worker_version: crate::VERSION.to_string(),
+            worker_version: crate::BUILD.to_string(),
         })
         .await
         .map_err(|s| unreachable_from(cfg, &s))?
