@@ -24,6 +24,7 @@ use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 use tonic::{Code, Request, Status};
 
 use crate::digest::digest;
+use crate::job::JobSettings;
 use crate::net::wire::{job_from_wire, lease_from_wire, output_to_wire};
 use crate::scene::CameraChoice;
 use crate::trace::integrator::World;
@@ -212,7 +213,7 @@ async fn job_once(
         .await
         .map_err(|s| unreachable_from(cfg, &s))?
         .into_inner();
-    let spec = join.job.ok_or_else(|| SessionError::Job("join reply has no job".into()))?;
+    let spec = join.job.clone().ok_or_else(|| SessionError::Job("join reply has no job".into()))?;
     if finished.contains(&spec.job_id) {
         return Ok(JobEnd::AlreadyFinished);
     }
@@ -220,46 +221,8 @@ async fn job_once(
     let worker_id = join.worker_id;
     tracing::info!(worker_id, job = %spec.job_id, "joined");
 
-    // the scene: from memory, the disk cache, or the coordinator
-    let bytes = match memory_scenes.get(&join.scene_digest) {
-        Some(b) => b.clone(),
-        None => {
-            let cached = cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest));
-            let b = match cached {
-                Some(b) => b,
-                None => {
-                    let b = fetch_scene(&mut client, worker_id, &join.scene_digest, join.scene_size)
-                        .await
-                        .map_err(|s| unreachable_from(cfg, &s))?;
-                    summary.scene_downloads += 1;
-                    if digest(&b) != join.scene_digest {
-                        return Err(SessionError::Job("the scene's bytes do not match its digest".into()));
-                    }
-                    if let Some(d) = &cfg.cache_dir {
-                        write_cached(d, &join.scene_digest, &b);
-                    }
-                    b
-                }
-            };
-            let b = Arc::new(b);
-            memory_scenes.insert(join.scene_digest.clone(), b.clone());
-            b
-        }
-    };
-    let choice: CameraChoice = if spec.camera.is_empty() {
-        CameraChoice::First
-    } else {
-        spec.camera.parse().map_err(|e| SessionError::Job(format!("the job's camera: {e}")))?
-    };
-    // parsing, texture decoding and the BVH build are CPU work: off the runtime's threads
-    let opts = crate::scene::LoadOptions { camera: choice, aspect: (job.width, job.height) };
-    let name = format!("scene {}", join.scene_digest);
-    let world = tokio::task::spawn_blocking(move || {
-        crate::scene::load_with(&bytes, None, Path::new(&name), &opts).map(World::new)
-    })
-    .await
-    .map_err(|e| SessionError::Job(format!("loading the scene failed: {e}")))?
-    .map_err(|e| SessionError::Job(e.to_string()))?;
+    let bytes = scene_bytes(cfg, &mut client, &join, memory_scenes, summary).await?;
+    let world = load_world(bytes, &spec.camera, &job, &join.scene_digest).await?;
     let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));
 
     let max_in_flight = pool.current_num_threads() + 1;
@@ -278,35 +241,11 @@ async fn job_once(
         }
         let now = tokio::time::Instant::now();
         if !done && in_flight.len() < max_in_flight && now >= next_lease {
-            let reply = client
-                .lease(pb::LeaseRequest { worker_id, max_items: (max_in_flight - in_flight.len()) as u32 })
-                .await
-                .map_err(|s| unreachable_from(cfg, &s))?
-                .into_inner();
-            match reply.reply {
-                Some(pb::lease_reply::Reply::Leases(l)) if !l.items.is_empty() => {
-                    for lease in l.items {
-                        let item = match lease_from_wire(&lease, &job) {
-                            Ok(i) => i,
-                            Err(e) => {
-                                tracing::warn!(attempt = lease.attempt, "ignoring a malformed lease: {e}");
-                                continue;
-                            }
-                        };
-                        in_flight.insert(lease.attempt, item.tile);
-                        let (r, tx) = (renderer.clone(), tx.clone());
-                        pool.spawn(move || {
-                            let out = r.run(&item);
-                            let _ = tx.send((lease.attempt, item.tile, out));
-                        });
-                    }
-                    continue;
-                }
-                Some(pb::lease_reply::Reply::Leases(_)) => next_lease = now + Duration::from_millis(50),
-                Some(pb::lease_reply::Reply::RetryAfterMs(ms)) => {
-                    next_lease = now + Duration::from_millis(ms.clamp(1, 5000))
-                }
-                Some(pb::lease_reply::Reply::Done(_)) | None => {
+            let want = (max_in_flight - in_flight.len()) as u32;
+            match take_leases(&mut client, cfg, worker_id, want, &job, &renderer, pool, &tx, &mut in_flight).await? {
+                LeaseStep::Leased => continue,
+                LeaseStep::RetryAfter(d) => next_lease = now + d,
+                LeaseStep::Done => {
                     done = true;
                     continue;
                 }
@@ -316,20 +255,7 @@ async fn job_once(
         tokio::select! {
             Some((attempt, tile, out)) = rx.recv() => {
                 in_flight.remove(&attempt);
-                let req = pb::SubmitRequest { worker_id, attempt, tile, result: Some(output_to_wire(&out)) };
-                summary.submitted += 1;
-                match client.submit(req).await {
-                    Ok(r) => {
-                        let r = r.into_inner();
-                        if r.accepted || r.duplicate {
-                            summary.accepted += r.accepted as u64;
-                        } else {
-                            summary.refused += 1;
-                            tracing::warn!(attempt, tile, "result refused: {}", r.reason);
-                        }
-                    }
-                    Err(s) => return Err(unreachable_from(cfg, &s)),
-                }
+                submit(&mut client, cfg, worker_id, (attempt, tile, &out), summary).await?;
             }
             _ = heartbeat.tick() => {
                 let attempts: Vec<u64> = in_flight.keys().copied().collect();
@@ -356,6 +282,126 @@ async fn job_once(
     summary.jobs += 1;
     tracing::info!(worker_id, job = %spec.job_id, "job done");
     Ok(JobEnd::Done)
+}
+
+/// What asking for leases led to.
+enum LeaseStep {
+    /// Work was leased and is rendering.
+    Leased,
+    /// Nothing to do now: ask again after this long.
+    RetryAfter(Duration),
+    Done,
+}
+
+/// Leases up to `want` items and starts rendering them on the pool.
+#[allow(clippy::too_many_arguments)]
+async fn take_leases(
+    client: &mut Client,
+    cfg: &SessionConfig,
+    worker_id: u64,
+    want: u32,
+    job: &JobSettings,
+    renderer: &Arc<Renderer>,
+    pool: &Arc<rayon::ThreadPool>,
+    tx: &mpsc::UnboundedSender<(u64, u32, WorkOutput)>,
+    in_flight: &mut HashMap<u64, u32>,
+) -> Result<LeaseStep, SessionError> {
+    let reply =
+        client.lease(pb::LeaseRequest { worker_id, max_items: want }).await.map_err(|s| unreachable_from(cfg, &s))?;
+    Ok(match reply.into_inner().reply {
+        Some(pb::lease_reply::Reply::Leases(l)) if !l.items.is_empty() => {
+            for lease in l.items {
+                let item = match lease_from_wire(&lease, job) {
+                    Ok(i) => i,
+                    Err(e) => {
+                        tracing::warn!(attempt = lease.attempt, "ignoring a malformed lease: {e}");
+                        continue;
+                    }
+                };
+                in_flight.insert(lease.attempt, item.tile);
+                let (r, tx) = (renderer.clone(), tx.clone());
+                pool.spawn(move || {
+                    let out = r.run(&item);
+                    let _ = tx.send((lease.attempt, item.tile, out));
+                });
+            }
+            LeaseStep::Leased
+        }
+        Some(pb::lease_reply::Reply::Leases(_)) => LeaseStep::RetryAfter(Duration::from_millis(50)),
+        Some(pb::lease_reply::Reply::RetryAfterMs(ms)) => {
+            LeaseStep::RetryAfter(Duration::from_millis(ms.clamp(1, 5000)))
+        }
+        Some(pb::lease_reply::Reply::Done(_)) | None => LeaseStep::Done,
+    })
+}
+
+/// Submits one result; a refusal is logged and counted, not fatal.
+async fn submit(
+    client: &mut Client,
+    cfg: &SessionConfig,
+    worker_id: u64,
+    (attempt, tile, out): (u64, u32, &WorkOutput),
+    summary: &mut SessionSummary,
+) -> Result<(), SessionError> {
+    let req = pb::SubmitRequest { worker_id, attempt, tile, result: Some(output_to_wire(out)) };
+    summary.submitted += 1;
+    let r = client.submit(req).await.map_err(|s| unreachable_from(cfg, &s))?.into_inner();
+    if r.accepted || r.duplicate {
+        summary.accepted += r.accepted as u64;
+    } else {
+        summary.refused += 1;
+        tracing::warn!(attempt, tile, "result refused: {}", r.reason);
+    }
+    Ok(())
+}
+
+/// The job's scene: from memory, the disk cache, or the coordinator
+/// (checked against its digest).
+async fn scene_bytes(
+    cfg: &SessionConfig,
+    client: &mut Client,
+    join: &pb::JoinReply,
+    memory_scenes: &mut HashMap<String, Arc<Vec<u8>>>,
+    summary: &mut SessionSummary,
+) -> Result<Arc<Vec<u8>>, SessionError> {
+    if let Some(b) = memory_scenes.get(&join.scene_digest) {
+        return Ok(b.clone());
+    }
+    let b = match cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest)) {
+        Some(b) => b,
+        None => {
+            let b = fetch_scene(client, join.worker_id, &join.scene_digest, join.scene_size)
+                .await
+                .map_err(|s| unreachable_from(cfg, &s))?;
+            summary.scene_downloads += 1;
+            if digest(&b) != join.scene_digest {
+                return Err(SessionError::Job("the scene's bytes do not match its digest".into()));
+            }
+            if let Some(d) = &cfg.cache_dir {
+                write_cached(d, &join.scene_digest, &b);
+            }
+            b
+        }
+    };
+    let b = Arc::new(b);
+    memory_scenes.insert(join.scene_digest.clone(), b.clone());
+    Ok(b)
+}
+
+/// Parses the scene and builds its BVH on a blocking thread (CPU work must
+/// not hold the runtime's threads).
+async fn load_world(bytes: Arc<Vec<u8>>, camera: &str, job: &JobSettings, digest: &str) -> Result<World, SessionError> {
+    let choice: CameraChoice = if camera.is_empty() {
+        CameraChoice::First
+    } else {
+        camera.parse().map_err(|e| SessionError::Job(format!("the job's camera: {e}")))?
+    };
+    let opts = crate::scene::LoadOptions { camera: choice, aspect: (job.width, job.height) };
+    let name = format!("scene {digest}");
+    tokio::task::spawn_blocking(move || crate::scene::load_with(&bytes, None, Path::new(&name), &opts).map(World::new))
+        .await
+        .map_err(|e| SessionError::Job(format!("loading the scene failed: {e}")))?
+        .map_err(|e| SessionError::Job(e.to_string()))
 }
 
 async fn fetch_scene(client: &mut Client, worker_id: u64, digest: &str, size: u64) -> Result<Vec<u8>, Status> {

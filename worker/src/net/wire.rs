@@ -225,130 +225,147 @@ pub fn output_from_wire(
     job: &JobSettings,
     pilot_pixels: &[(u32, u32)],
 ) -> Result<WorkOutput, WireError> {
-    let rect = item.rect;
     match (r, &item.work) {
         (Some(pb::submit_request::Result::TileResult(t)), Work::Uniform | Work::Pass(_)) => {
-            let n = rect.pixels();
-            if t.radiance.len() != n * 12 || t.samples.len() != n {
-                return err(format!(
-                    "tile {} is {}x{} = {n} pixels but the result has {} radiance bytes and {} counts",
-                    item.tile,
-                    rect.width,
-                    rect.height,
-                    t.radiance.len(),
-                    t.samples.len()
-                ));
-            }
-            let mut radiance = Vec::with_capacity(n);
-            for p in t.radiance.chunks_exact(12) {
-                let c = [0, 1, 2].map(|i| f32::from_le_bytes([p[4 * i], p[4 * i + 1], p[4 * i + 2], p[4 * i + 3]]));
-                if !c.iter().all(|v| finite_non_negative(*v as f64)) {
-                    return err(format!("tile {} has non-finite or negative radiance {c:?}", item.tile));
-                }
-                radiance.push(c);
-            }
-            let valid = |s: u32| -> bool {
-                let s = s as u64;
-                match (job.sampler, job.budget) {
-                    (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
-                    (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
-                    (SamplerKind::Adaptive, Budget::Spp(n)) => {
-                        let k = crate::sampler::allocation::pilot_samples(n) as u64;
-                        s >= k && s <= k + crate::sampler::allocation::cap(n) as u64
-                    }
-                    (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
-                        let k = crate::sampler::adaptive::PILOT_SAMPLES as u64;
-                        s >= k && s as f64 <= k as f64 + crate::sampler::adaptive::cap(n) + 1.0
-                    }
-                    _ => {
-                        let (lo, hi) = (job.tree.min_count(), job.tree.max_count());
-                        s >= lo && s <= hi && (s - lo).is_multiple_of(job.tree.split_cost())
-                    }
-                }
-            };
-            if let Some(bad) = t.samples.iter().find(|&&s| !valid(s)) {
-                return err(format!("tile {} has a sample count {bad} the sampler cannot produce", item.tile));
-            }
-            let (traced, stats) = stats_from_wire(t.stats.as_ref());
-            Ok(WorkOutput::Tile(TileResult { rect, radiance, samples: t.samples.clone(), traced, stats }))
+            tile_from_wire(t, item, job)
         }
-        (Some(pb::submit_request::Result::PilotResult(p)), Work::Pilot) => {
-            let expected = crate::sampler::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
-            let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
-            if got != expected {
-                return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
-            }
-            let mut pixels = Vec::with_capacity(p.pixels.len());
-            for px in &p.pixels {
-                let colour: [f64; 3] =
-                    px.colour.as_slice().try_into().map_err(|_| WireError("pilot colour needs 3 values".into()))?;
-                let n = px.parent_plus_one.len();
-                let tree = matches!(job.sampler, SamplerKind::Tree(_));
-                if px.level.len() != n || px.colour_part.len() != n || px.geometry_part.len() != n || (tree && n == 0) {
-                    return err(format!("pilot pixel ({}, {}) has ragged node arrays", px.x, px.y));
-                }
-                if px.step_threshold.len() != px.step_samples.len()
-                    || px.step_threshold.iter().any(|t| !(*t >= 0.0))
-                    || px.step_samples.iter().any(|&s| s == 0 || s > job.variance.max_spp as u64)
-                {
-                    return err(format!("pilot pixel ({}, {}) has malformed steps", px.x, px.y));
-                }
-                let steps: Vec<(f64, u64)> =
-                    px.step_threshold.iter().copied().zip(px.step_samples.iter().copied()).collect();
-                if !colour.iter().all(|c| finite_non_negative(*c))
-                    || !finite_non_negative(px.g)
-                    || !finite_non_negative(px.score)
-                {
-                    return err(format!("pilot pixel ({}, {}) has non-finite values", px.x, px.y));
-                }
-                let mut nodes = Vec::with_capacity(n);
-                for i in 0..n {
-                    let parent = px.parent_plus_one[i].checked_sub(1);
-                    let level = px.level[i];
-                    let parts = ContrastParts { colour: px.colour_part[i], geometry: px.geometry_part[i] };
-                    let parent_ok = match parent {
-                        None => i == 0 && level == 0,
-                        Some(p) => (p as usize) < i && px.level[p as usize] + 1 == level,
-                    };
-                    if !parent_ok || level > job.tree.max_level {
-                        return err(format!("pilot pixel ({}, {}) node {i} has a bad parent or level", px.x, px.y));
-                    }
-                    if !finite_non_negative(parts.colour) || !finite_non_negative(parts.geometry) {
-                        return err(format!("pilot pixel ({}, {}) node {i} has non-finite contrast", px.x, px.y));
-                    }
-                    nodes.push(NodeSummary { parent, level, parts });
-                }
-                if job.sampler == SamplerKind::Adaptive {
-                    let score = crate::sampler::pooled::score_of(job);
-                    let k = crate::sampler::allocation::pilot_samples(job.spp());
-                    if crate::sampler::pooled::unpack(&px.stats, score).is_none() || px.count != k {
-                        return err(format!(
-                            "pilot pixel ({}, {}) has malformed statistics ({} values, count {})",
-                            px.x,
-                            px.y,
-                            px.stats.len(),
-                            px.count
-                        ));
-                    }
-                }
-                pixels.push(PilotPixel {
-                    x: px.x,
-                    y: px.y,
-                    colour,
-                    g: px.g,
-                    count: px.count,
-                    nodes,
-                    steps,
-                    score: px.score,
-                    stats: px.stats.clone(),
-                });
-            }
-            let (traced, stats) = stats_from_wire(p.stats.as_ref());
-            Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))
-        }
+        (Some(pb::submit_request::Result::PilotResult(p)), Work::Pilot) => pilot_from_wire(p, item, job, pilot_pixels),
         (None, _) => err("submission carries no result"),
         _ => err(format!("tile {}: result kind does not match the leased work", item.tile)),
     }
+}
+
+/// A tile's pixels: the right size, finite non-negative radiance, counts
+/// the sampler can produce.
+fn tile_from_wire(t: &pb::TileResult, item: &WorkItem, job: &JobSettings) -> Result<WorkOutput, WireError> {
+    let rect = item.rect;
+    let n = rect.pixels();
+    if t.radiance.len() != n * 12 || t.samples.len() != n {
+        return err(format!(
+            "tile {} is {}x{} = {n} pixels but the result has {} radiance bytes and {} counts",
+            item.tile,
+            rect.width,
+            rect.height,
+            t.radiance.len(),
+            t.samples.len()
+        ));
+    }
+    let mut radiance = Vec::with_capacity(n);
+    for p in t.radiance.chunks_exact(12) {
+        let c = [0, 1, 2].map(|i| f32::from_le_bytes([p[4 * i], p[4 * i + 1], p[4 * i + 2], p[4 * i + 3]]));
+        if !c.iter().all(|v| finite_non_negative(*v as f64)) {
+            return err(format!("tile {} has non-finite or negative radiance {c:?}", item.tile));
+        }
+        radiance.push(c);
+    }
+    let valid = |s: u32| -> bool {
+        let s = s as u64;
+        match (job.sampler, job.budget) {
+            (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
+            (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
+            (SamplerKind::Adaptive, Budget::Spp(n)) => {
+                let k = crate::sampler::allocation::pilot_samples(n) as u64;
+                s >= k && s <= k + crate::sampler::allocation::cap(n) as u64
+            }
+            (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
+                let k = crate::sampler::adaptive::PILOT_SAMPLES as u64;
+                s >= k && s as f64 <= k as f64 + crate::sampler::adaptive::cap(n) + 1.0
+            }
+            _ => {
+                let (lo, hi) = (job.tree.min_count(), job.tree.max_count());
+                s >= lo && s <= hi && (s - lo).is_multiple_of(job.tree.split_cost())
+            }
+        }
+    };
+    if let Some(bad) = t.samples.iter().find(|&&s| !valid(s)) {
+        return err(format!("tile {} has a sample count {bad} the sampler cannot produce", item.tile));
+    }
+    let (traced, stats) = stats_from_wire(t.stats.as_ref());
+    Ok(WorkOutput::Tile(TileResult { rect, radiance, samples: t.samples.clone(), traced, stats }))
+}
+
+/// A pilot result: exactly the tile's pilot pixels, each well-formed.
+fn pilot_from_wire(
+    p: &pb::PilotResult,
+    item: &WorkItem,
+    job: &JobSettings,
+    pilot_pixels: &[(u32, u32)],
+) -> Result<WorkOutput, WireError> {
+    let rect = item.rect;
+    let expected = crate::sampler::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
+    let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
+    if got != expected {
+        return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
+    }
+    let mut pixels = Vec::with_capacity(p.pixels.len());
+    for px in &p.pixels {
+        pixels.push(pilot_pixel_from_wire(px, job)?);
+    }
+    let (traced, stats) = stats_from_wire(p.stats.as_ref());
+    Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))
+}
+
+/// One pilot pixel: node arrays consistent with the tree's rules, steps in
+/// range, finite non-negative values, adaptive's statistics well-formed.
+fn pilot_pixel_from_wire(px: &pb::PilotPixel, job: &JobSettings) -> Result<PilotPixel, WireError> {
+    let colour: [f64; 3] =
+        px.colour.as_slice().try_into().map_err(|_| WireError("pilot colour needs 3 values".into()))?;
+    let n = px.parent_plus_one.len();
+    let tree = matches!(job.sampler, SamplerKind::Tree(_));
+    if px.level.len() != n || px.colour_part.len() != n || px.geometry_part.len() != n || (tree && n == 0) {
+        return err(format!("pilot pixel ({}, {}) has ragged node arrays", px.x, px.y));
+    }
+    if px.step_threshold.len() != px.step_samples.len()
+        || px.step_threshold.iter().any(|t| !(*t >= 0.0))
+        || px.step_samples.iter().any(|&s| s == 0 || s > job.variance.max_spp as u64)
+    {
+        return err(format!("pilot pixel ({}, {}) has malformed steps", px.x, px.y));
+    }
+    let steps: Vec<(f64, u64)> = px.step_threshold.iter().copied().zip(px.step_samples.iter().copied()).collect();
+    if !colour.iter().all(|c| finite_non_negative(*c)) || !finite_non_negative(px.g) || !finite_non_negative(px.score) {
+        return err(format!("pilot pixel ({}, {}) has non-finite values", px.x, px.y));
+    }
+    let mut nodes = Vec::with_capacity(n);
+    for i in 0..n {
+        let parent = px.parent_plus_one[i].checked_sub(1);
+        let level = px.level[i];
+        let parts = ContrastParts { colour: px.colour_part[i], geometry: px.geometry_part[i] };
+        let parent_ok = match parent {
+            None => i == 0 && level == 0,
+            Some(p) => (p as usize) < i && px.level[p as usize] + 1 == level,
+        };
+        if !parent_ok || level > job.tree.max_level {
+            return err(format!("pilot pixel ({}, {}) node {i} has a bad parent or level", px.x, px.y));
+        }
+        if !finite_non_negative(parts.colour) || !finite_non_negative(parts.geometry) {
+            return err(format!("pilot pixel ({}, {}) node {i} has non-finite contrast", px.x, px.y));
+        }
+        nodes.push(NodeSummary { parent, level, parts });
+    }
+    if job.sampler == SamplerKind::Adaptive {
+        let score = crate::sampler::pooled::score_of(job);
+        let k = crate::sampler::allocation::pilot_samples(job.spp());
+        if crate::sampler::pooled::unpack(&px.stats, score).is_none() || px.count != k {
+            return err(format!(
+                "pilot pixel ({}, {}) has malformed statistics ({} values, count {})",
+                px.x,
+                px.y,
+                px.stats.len(),
+                px.count
+            ));
+        }
+    }
+    Ok(PilotPixel {
+        x: px.x,
+        y: px.y,
+        colour,
+        g: px.g,
+        count: px.count,
+        nodes,
+        steps,
+        score: px.score,
+        stats: px.stats.clone(),
+    })
 }
 
 #[cfg(test)]

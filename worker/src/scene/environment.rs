@@ -10,7 +10,11 @@
 //! (what faced +X then faces cos r·X − sin r·Z). Lookups are nearest-texel,
 //! so the radiance is exactly the piecewise-constant function sampled.
 
+use std::path::Path;
+
 use glam::Vec3A;
+
+use super::SceneError;
 
 #[derive(Clone, Debug)]
 pub struct Environment {
@@ -182,6 +186,39 @@ impl Environment {
         }
         Some((d, self.radiance(d), pdf))
     }
+}
+
+/// The root `extras.entropyTree.environment` a coordinator's scene package
+/// carries: `{ "bufferView", "width", "height", "strength", "rotation" }`,
+/// the view holding row-major little-endian f32 RGB.
+pub const ENVIRONMENT_EXTRA: &str = "entropyTree";
+
+pub fn from_document(
+    doc: &gltf::Document,
+    buffers: &[gltf::buffer::Data],
+    path: &Path,
+) -> Result<Option<Environment>, SceneError> {
+    let bad = |problem: String| SceneError::Invalid {
+        path: path.to_path_buf(),
+        element: format!("extras.{ENVIRONMENT_EXTRA}.environment"),
+        problem,
+    };
+    let Some(raw) = doc.as_json().extras.as_ref() else { return Ok(None) };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(raw.get()) else { return Ok(None) };
+    let Some(e) = v.get(ENVIRONMENT_EXTRA).and_then(|x| x.get("environment")) else { return Ok(None) };
+    let num = |k: &str| e.get(k).and_then(|x| x.as_f64()).ok_or_else(|| bad(format!("{k} is missing")));
+    let (w, h) = (num("width")? as u32, num("height")? as u32);
+    let view = doc.views().nth(num("bufferView")? as usize).ok_or_else(|| bad("bufferView does not exist".into()))?;
+    let data = buffers
+        .get(view.buffer().index())
+        .and_then(|b| b.0.get(view.offset()..view.offset() + view.length()))
+        .ok_or_else(|| bad("bufferView lies outside its buffer".into()))?;
+    if data.len() != w as usize * h as usize * 12 {
+        return Err(bad(format!("{} bytes for a {w}x{h} RGB float map", data.len())));
+    }
+    let f = |i: usize| f32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
+    let rgb = (0..w as usize * h as usize).map(|i| [f(12 * i), f(12 * i + 4), f(12 * i + 8)]).collect();
+    Environment::new(w, h, rgb, num("strength")? as f32, num("rotation")? as f32).map(Some).map_err(bad)
 }
 
 #[cfg(test)]

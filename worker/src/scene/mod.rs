@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use glam::{DMat4, Vec3A};
 
 pub mod camera;
+mod camera_choice;
 pub mod document;
 pub mod environment;
 pub mod light;
@@ -27,8 +28,11 @@ pub mod tangent;
 pub mod texture;
 pub mod warnings;
 
-use camera::{Camera, LookAt};
+use camera::Camera;
+pub use camera_choice::CameraChoice;
+use camera_choice::{pick_camera, CameraNode};
 use environment::Environment;
+pub use environment::ENVIRONMENT_EXTRA;
 use light::{PunctualKind, PunctualLight};
 use material::Material;
 pub use mesh::{TriangleShading, VertexData};
@@ -85,46 +89,6 @@ impl Scene {
     }
 }
 
-/// How to choose the camera.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub enum CameraChoice {
-    /// The first camera in a depth-first walk of the default scene (a
-    /// default framing of the scene when there is none).
-    #[default]
-    First,
-    /// The n-th camera node (0-based) in that walk.
-    Index(usize),
-    /// The camera node whose node name or camera name is this.
-    Name(String),
-    /// A camera from the command line (--look-from/--look-at/--up/--fov).
-    LookAt(LookAt),
-}
-
-impl std::str::FromStr for CameraChoice {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        if s.starts_with("look-at:") {
-            return s.parse().map(CameraChoice::LookAt);
-        }
-        Ok(match s.parse::<usize>() {
-            Ok(i) => CameraChoice::Index(i),
-            Err(_) => CameraChoice::Name(s.to_string()),
-        })
-    }
-}
-
-impl std::fmt::Display for CameraChoice {
-    /// The text form `FromStr` reads back (the wire's `camera` field).
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            CameraChoice::First => Ok(()),
-            CameraChoice::Index(i) => write!(f, "{i}"),
-            CameraChoice::Name(n) => write!(f, "{n}"),
-            CameraChoice::LookAt(l) => write!(f, "{l}"),
-        }
-    }
-}
-
 /// What loading needs besides the bytes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LoadOptions {
@@ -158,16 +122,6 @@ pub enum SceneError {
     CameraNotFound { path: PathBuf, choice: String, available: String },
     #[error("{path}: the scene has no triangles to render")]
     NoGeometry { path: PathBuf },
-}
-
-/// A camera found in the node walk: node index, node name, camera name,
-/// world transform and the glTF camera.
-struct CameraNode<'a> {
-    node: usize,
-    node_name: Option<String>,
-    camera_name: Option<String>,
-    world: DMat4,
-    camera: gltf::Camera<'a>,
 }
 
 pub(crate) struct Loader<'a> {
@@ -394,7 +348,7 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         }
     }
     let camera = pick_camera(&mut l, &opts.camera, (lo, hi), opts.aspect)?;
-    let environment = embedded_environment(document, &parsed.buffers, path)?;
+    let environment = environment::from_document(document, &parsed.buffers, path)?;
     let has_emitters = l.materials.iter().any(|m| m.is_emissive());
     if !has_emitters && l.punctual.is_empty() && environment.is_none() {
         l.warn.note(
@@ -416,102 +370,4 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         bounds_max: hi,
         warnings: l.warn.lines(),
     })
-}
-
-/// The root `extras.entropyTree.environment` a coordinator's scene package
-/// carries: `{ "bufferView", "width", "height", "strength", "rotation" }`,
-/// the view holding row-major little-endian f32 RGB.
-pub const ENVIRONMENT_EXTRA: &str = "entropyTree";
-
-fn embedded_environment(
-    doc: &gltf::Document,
-    buffers: &[gltf::buffer::Data],
-    path: &Path,
-) -> Result<Option<Environment>, SceneError> {
-    let bad = |problem: String| SceneError::Invalid {
-        path: path.to_path_buf(),
-        element: format!("extras.{ENVIRONMENT_EXTRA}.environment"),
-        problem,
-    };
-    let Some(raw) = doc.as_json().extras.as_ref() else { return Ok(None) };
-    let Ok(v) = serde_json::from_str::<serde_json::Value>(raw.get()) else { return Ok(None) };
-    let Some(e) = v.get(ENVIRONMENT_EXTRA).and_then(|x| x.get("environment")) else { return Ok(None) };
-    let num = |k: &str| e.get(k).and_then(|x| x.as_f64()).ok_or_else(|| bad(format!("{k} is missing")));
-    let (w, h) = (num("width")? as u32, num("height")? as u32);
-    let view = doc.views().nth(num("bufferView")? as usize).ok_or_else(|| bad("bufferView does not exist".into()))?;
-    let data = buffers
-        .get(view.buffer().index())
-        .and_then(|b| b.0.get(view.offset()..view.offset() + view.length()))
-        .ok_or_else(|| bad("bufferView lies outside its buffer".into()))?;
-    if data.len() != w as usize * h as usize * 12 {
-        return Err(bad(format!("{} bytes for a {w}x{h} RGB float map", data.len())));
-    }
-    let f = |i: usize| f32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
-    let rgb = (0..w as usize * h as usize).map(|i| [f(12 * i), f(12 * i + 4), f(12 * i + 8)]).collect();
-    Environment::new(w, h, rgb, num("strength")? as f32, num("rotation")? as f32).map(Some).map_err(bad)
-}
-
-fn pick_camera(
-    l: &mut Loader<'_>,
-    choice: &CameraChoice,
-    (lo, hi): (Vec3A, Vec3A),
-    (width, height): (u32, u32),
-) -> Result<Camera, SceneError> {
-    let path = l.path.to_path_buf();
-    let invalid = |element: String, problem: String| SceneError::Invalid { path: path.clone(), element, problem };
-    if let CameraChoice::LookAt(look) = choice {
-        return look.camera().map_err(|p| invalid("the command-line camera".into(), p));
-    }
-    let describe = |c: &CameraNode<'_>, i: usize| {
-        format!(
-            "{i} (node {} {:?}, camera {:?})",
-            c.node,
-            c.node_name.as_deref().unwrap_or(""),
-            c.camera_name.as_deref().unwrap_or("")
-        )
-    };
-    let available = l.cameras.iter().enumerate().map(|(i, c)| describe(c, i)).collect::<Vec<_>>().join(", ");
-    let found = match choice {
-        CameraChoice::First | CameraChoice::LookAt(_) => l.cameras.first(),
-        CameraChoice::Index(i) => l.cameras.get(*i),
-        CameraChoice::Name(n) => l
-            .cameras
-            .iter()
-            .find(|c| c.node_name.as_deref() == Some(n.as_str()) || c.camera_name.as_deref() == Some(n.as_str())),
-    };
-    let Some(CameraNode { node, world, camera: cam, .. }) = found else {
-        let not_found = |choice: String| SceneError::CameraNotFound {
-            path: path.clone(),
-            choice,
-            available: if available.is_empty() { "none".into() } else { available.clone() },
-        };
-        return match choice {
-            CameraChoice::Index(i) => Err(not_found(i.to_string())),
-            CameraChoice::Name(n) => Err(not_found(format!("{n:?}"))),
-            _ => {
-                let v = |a: Vec3A| [a.x as f64, a.y as f64, a.z as f64];
-                let framing = LookAt::framing(v(lo), v(hi), width, height);
-                l.warn.note(format!(
-                    "the scene has no camera, so a default one frames its bounding box (from the +Z side, 20° up, \
-                     {:.1}° field of view: --look-from {:.3},{:.3},{:.3} --look-at {:.3},{:.3},{:.3}); \
-                     to use yours, export it from Blender with Export › Include › Cameras, or set one with --look-from/--look-at",
-                    framing.fov_deg, framing.from[0], framing.from[1], framing.from[2], framing.at[0], framing.at[1], framing.at[2]
-                ));
-                framing.camera().map_err(|p| invalid("the default camera".into(), p))
-            }
-        };
-    };
-    let element = format!("camera node {node}");
-    match cam.projection() {
-        gltf::camera::Projection::Perspective(p) => {
-            let yfov = p.yfov();
-            if !(yfov.is_finite() && yfov > 0.0 && yfov < std::f32::consts::PI) {
-                return Err(invalid(element, format!("yfov {yfov} must be in (0, π) radians")));
-            }
-            Camera::from_world(*world, yfov, p.znear(), p.zfar(), p.aspect_ratio()).map_err(|p| invalid(element, p))
-        }
-        gltf::camera::Projection::Orthographic(o) => {
-            Camera::orthographic(*world, o.ymag().abs(), o.znear(), o.zfar()).map_err(|p| invalid(element, p))
-        }
-    }
 }
