@@ -42,32 +42,12 @@ fn decode_uri(uri: &str, base: Option<&Path>, what: &str) -> Result<Vec<u8>, Str
         let (_, data) = rest.split_once(";base64,").ok_or_else(|| format!("{what}: data URI is not base64"))?;
         return base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| format!("{what}: bad base64: {e}"));
     }
-    let decoded = percent_decode(uri);
+    let decoded = worker::scene::document::percent_decode(uri);
     if decoded.contains("..") || decoded.starts_with('/') {
         return Err(format!("{what}: {uri:?} points outside the scene's folder"));
     }
     let path = base.unwrap_or(Path::new(".")).join(&decoded);
     std::fs::read(&path).map_err(|e| format!("{what}: cannot read {}: {e}", path.display()))
-}
-
-fn percent_decode(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        if b[i] == b'%' && i + 2 < b.len() {
-            // bytes, not a str slice: a multi-byte character after % must not panic
-            let hex = std::str::from_utf8(&b[i + 1..i + 3]).ok();
-            if let Some(v) = hex.and_then(|h| u8::from_str_radix(h, 16).ok()) {
-                out.push(v);
-                i += 3;
-                continue;
-            }
-        }
-        out.push(b[i]);
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
 }
 
 /// An environment map to carry inside the package (see

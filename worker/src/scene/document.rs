@@ -172,14 +172,15 @@ fn encoded_image(
                 return base64::engine::general_purpose::STANDARD.decode(data).map_err(|e| format!("bad base64: {e}"));
             }
             let base = base.ok_or("the image is a file reference, but the scene was given as bytes")?;
-            let file = base.join(urlencoding_decode(uri));
+            let file = base.join(percent_decode(uri));
             std::fs::read(&file).map_err(|e| format!("cannot read {}: {e}", file.display()))
         }
     }
 }
 
-/// Percent-decoding of a relative URI (checked byte by byte).
-fn urlencoding_decode(uri: &str) -> String {
+/// Percent-decoding of a relative URI, byte by byte (a multi-byte
+/// character after `%` cannot panic a string slice).
+pub fn percent_decode(uri: &str) -> String {
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
@@ -202,4 +203,19 @@ fn to_rgba8(img: image::DynamicImage) -> (u32, u32, Vec<[u8; 4]>) {
     let rgba = img.into_rgba8();
     let (w, h) = rgba.dimensions();
     (w, h, rgba.pixels().map(|p| p.0).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percent_decoding_never_panics() {
+        assert_eq!(percent_decode("a%20b.png"), "a b.png");
+        // a multi-byte character right after % used to panic a str slice
+        assert_eq!(percent_decode("x%é1.bin"), "x%é1.bin");
+        assert_eq!(percent_decode("%"), "%");
+        assert_eq!(percent_decode("%4"), "%4");
+        assert_eq!(percent_decode("%zz"), "%zz");
+    }
 }

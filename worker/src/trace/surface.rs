@@ -101,37 +101,22 @@ pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
     let p = ray.origin + ray.dir * hit.t;
     let emission = if front { material.emission } else { Vec3A::ZERO };
     let plain = !world.has_attributes || (scene.shading[hit.triangle as usize].flags == 0 && !material.is_textured());
+    let flat = Surface {
+        p,
+        ng,
+        ns: ng,
+        bent: false,
+        front,
+        cos_front,
+        base: material.albedo,
+        mr: None,
+        tangent: None,
+        emission,
+    };
     if plain {
-        return Surface {
-            p,
-            ng,
-            ns: ng,
-            bent: false,
-            front,
-            cos_front,
-            base: material.albedo,
-            mr: None,
-            tangent: None,
-            emission,
-        };
+        return flat;
     }
-    shade_attributes(
-        world,
-        ray,
-        hit,
-        Surface {
-            p,
-            ng,
-            ns: ng,
-            bent: false,
-            front,
-            cos_front,
-            base: material.albedo,
-            mr: None,
-            tangent: None,
-            emission,
-        },
-    )
+    shade_attributes(world, ray, hit, flat)
 }
 
 /// [`shade`] for a triangle with vertex attributes or a textured material.
