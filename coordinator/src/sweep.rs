@@ -124,10 +124,7 @@ fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) 
     let row = Row {
         sampler: job.sampler.name().to_string(),
         variant: String::new(),
-        target_spp: match job.budget {
-            worker::Budget::Spp(n) => n,
-            worker::Budget::Threshold(_) => 0,
-        },
+        target_spp: job.spp(),
         achieved_spp: o.image.mean_spp(),
         delta: o.delta,
         seconds: o.elapsed.as_secs_f64(),

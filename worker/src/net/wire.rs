@@ -30,10 +30,7 @@ pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb:
         max_depth: job.max_depth,
         background: job.background.to_vec(),
         sampler: job.sampler.name().to_string(),
-        spp: match job.budget {
-            Budget::Spp(n) => n,
-            Budget::Threshold(_) => 0,
-        },
+        spp: job.spp(),
         node_samples: job.tree.node_samples,
         max_level: job.tree.max_level,
         alpha: job.tree.alpha,

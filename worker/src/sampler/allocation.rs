@@ -111,12 +111,32 @@ fn gaussian_sum_excluding_centre(x: &[f64], w: usize, h: usize) -> Vec<f64> {
     out
 }
 
-/// s_p: the Gaussian-weighted mean of v over p's neighbours (p excluded),
-/// square-rooted; 0 where a pixel has no neighbours (a 1×1 image).
+/// The pooling window over a w×h image: each pixel's total neighbour
+/// weight depends only on the image size, so it is computed once per
+/// allocation however many fields are pooled.
+pub struct Pooling {
+    w: usize,
+    h: usize,
+    den: Vec<f64>,
+}
+
+impl Pooling {
+    pub fn new(w: usize, h: usize) -> Self {
+        Self { w, h, den: gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h) }
+    }
+
+    /// s_p: the Gaussian-weighted mean of v over p's neighbours (p
+    /// excluded), square-rooted; 0 where a pixel has no neighbours (1×1).
+    pub fn scores(&self, v: &[f64]) -> Vec<f64> {
+        let num = gaussian_sum_excluding_centre(v, self.w, self.h);
+        let den = &self.den;
+        (0..self.w * self.h).map(|p| if den[p] > 1e-12 { (num[p] / den[p]).max(0.0).sqrt() } else { 0.0 }).collect()
+    }
+}
+
+/// [`Pooling::scores`] for one field.
 pub fn pooled(v: &[f64], w: usize, h: usize) -> Vec<f64> {
-    let num = gaussian_sum_excluding_centre(v, w, h);
-    let den = gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h);
-    (0..w * h).map(|p| if den[p] > 1e-12 { (num[p] / den[p]).max(0.0).sqrt() } else { 0.0 }).collect()
+    Pooling::new(w, h).scores(v)
 }
 
 /// Extra paths for weight `target` = (1 − β)·mean(s) + β·s_p at λ.
@@ -182,7 +202,8 @@ pub struct Request {
 }
 
 /// Cross-validated β: scores from half X predict the relMSE of half Y.
-fn choose_beta(stats: &[PixelStats], w: usize, h: usize, req: &Request, k: f64, cap: f64) -> f64 {
+fn choose_beta(stats: &[PixelStats], pool: &Pooling, req: &Request, k: f64, cap: f64) -> f64 {
+    let (w, h) = (pool.w, pool.h);
     let n = k / 2.0;
     // μ_p: the 3×3 mean of the whole pilot's means (p included)
     let means: Vec<[f64; 3]> = stats.iter().map(|s| s.whole(n).0).collect();
@@ -214,7 +235,7 @@ fn choose_beta(stats: &[PixelStats], w: usize, h: usize, req: &Request, k: f64, 
             .zip(&mu)
             .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
             .collect();
-        (pooled(&v, w, h), t)
+        (pool.scores(&v), t)
     };
     let (s_a, t_a) = half(0);
     let (s_b, t_b) = half(1);
@@ -274,11 +295,12 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
             noise(m, var, s.entropy[2], req.score)
         })
         .collect();
-    let s = pooled(&v, w, h);
+    let pool = Pooling::new(w, h);
+    let s = pool.scores(&v);
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
     // no noise anywhere (a black image): spend the budget uniformly
-    let beta = if mean_s > 0.0 { choose_beta(stats, w, h, req, k, cap) } else { 0.0 };
+    let beta = if mean_s > 0.0 { choose_beta(stats, &pool, req, k, cap) } else { 0.0 };
     let targets: Vec<f64> =
         if mean_s > 0.0 { s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p

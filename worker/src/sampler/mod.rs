@@ -26,7 +26,7 @@ pub mod variance;
 
 pub use cache::TileCache;
 
-use crate::job::{Budget, JobSettings, Rect};
+use crate::job::{JobSettings, Rect};
 use crate::refine::{Criterion, ImageMeans, SplitRule};
 use crate::rng::{SampleKey, SampleRng};
 use crate::trace::{trace_path, PathSample, PathStats, World};
@@ -189,10 +189,7 @@ pub fn render_tile(
     cache.resize(n);
     let mut tile = adaptive::TileContext { world, job, rect };
     let mut halo = adaptive::Halo::new();
-    let spp = match job.budget {
-        Budget::Spp(n) => n,
-        Budget::Threshold(_) => 0,
-    };
+    let spp = job.spp();
     for py in 0..rect.height {
         for px in 0..rect.width {
             let (x, y) = (rect.x0 + px, rect.y0 + py);

@@ -96,6 +96,8 @@ impl Lights {
     pub fn new(scene: &Scene) -> Self {
         let mut emitters = Vec::new();
         let mut weights: Vec<f64> = Vec::new();
+        // each emissive texture's mean, once (not once per triangle)
+        let mut texture_mean: Vec<Option<f64>> = vec![None; scene.textures.len()];
         for (i, t) in scene.triangles.iter().enumerate() {
             let m = &scene.materials[t.material as usize];
             if m.is_emissive() {
@@ -111,11 +113,14 @@ impl Lights {
                     texture: m.emissive_texture,
                 };
                 let mut w = e.area as f64 * (e.radiance.x + e.radiance.y + e.radiance.z) as f64;
-                if let Some(tex) = e.texture.and_then(|r| scene.textures.get(r.texture as usize)) {
+                if let Some(r) = e.texture.filter(|r| (r.texture as usize) < scene.textures.len()) {
                     // the texture's mean: any positive weight keeps the
                     // estimate unbiased, the mean keeps its variance low
-                    let mean = tex.mean(true);
-                    w *= ((mean.x + mean.y + mean.z) / 3.0) as f64;
+                    let i = r.texture as usize;
+                    w *= *texture_mean[i].get_or_insert_with(|| {
+                        let mean = scene.textures[i].mean(true);
+                        ((mean.x + mean.y + mean.z) / 3.0) as f64
+                    });
                 }
                 emitters.push(e);
                 weights.push(w);
@@ -211,7 +216,7 @@ impl Lights {
         }
         let radiance = match e.texture {
             None => e.radiance,
-            Some(t) => e.radiance * textured_emission(scene, e.triangle, t, b1, b2),
+            Some(t) => e.radiance * emission_texel(scene, e.triangle, t, b1, b2),
         };
         Some(LightSample { wi, distance, radiance, pdf, delta: false })
     }
@@ -264,12 +269,9 @@ impl Lights {
     }
 }
 
+/// The emissive texture's linear RGB at barycentrics (b1, b2) of a
+/// triangle (out of line: only textured emitters take this path).
 #[inline(never)]
-fn textured_emission(scene: &Scene, triangle: u32, t: TexRef, b1: f32, b2: f32) -> Vec3A {
-    emission_texel(scene, triangle, t, b1, b2)
-}
-
-/// The emissive texture's linear RGB at barycentrics (b1, b2) of a triangle.
 pub fn emission_texel(scene: &Scene, triangle: u32, t: TexRef, b1: f32, b2: f32) -> Vec3A {
     let Some(tex) = scene.textures.get(t.texture as usize) else { return Vec3A::ONE };
     let uv = scene.uv_at(triangle, t.tex_coord, b1, b2).unwrap_or(Vec2::ZERO);

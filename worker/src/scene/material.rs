@@ -157,9 +157,7 @@ impl Material {
                 warn.add("volume thickness textures (the volume is used without them)", "material", &name);
             }
         }
-        if m.occlusion_texture().is_some() {
-            // ignored on purpose: a path tracer computes occlusion itself
-        }
+        // occlusionTexture is ignored on purpose: a path tracer computes occlusion
         for (ext, what) in [
             ("KHR_materials_sheen", "sheen"),
             ("KHR_materials_clearcoat", "clearcoat"),
