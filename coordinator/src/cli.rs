@@ -62,6 +62,9 @@ pub struct SweepArgs {
     pub max_depth: i32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Path dimensions from qmc or random numbers (as `render --sequence`).
+    #[arg(long, default_value = "qmc")]
+    pub sequence: String,
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// The CSV to write.
@@ -171,6 +174,11 @@ pub struct RenderArgs {
     /// adaptive and entropy-pilot: the pilot's noise score, variance or entropy [default: variance for adaptive, entropy for entropy-pilot].
     #[arg(long)]
     pub score: Option<String>,
+    /// Where each path's numbers come from after its pixel position: qmc
+    /// (padded Owen-scrambled Sobol in every dimension) or random (keyed
+    /// independent numbers, the renderer's sequence before QMC).
+    #[arg(long, default_value = "qmc")]
+    pub sequence: String,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]
     pub tile_size: u32,
@@ -338,6 +346,7 @@ impl RenderArgs {
                 worker::sampler::adaptive::ScoreKind::parse(self.score.as_deref().unwrap_or(default))
                     .map_err(anyhow::Error::msg)?
             },
+            sequence: worker::job::Sequence::parse(&self.sequence).map_err(|e| anyhow::anyhow!("--sequence: {e}"))?,
         };
         job.validate().map_err(anyhow::Error::msg)?;
         Ok(job)

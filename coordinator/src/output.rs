@@ -118,6 +118,7 @@ pub fn exr_attributes(
     a.insert("sampler".into(), t(job.sampler.name()));
     a.insert("seed".into(), t(&job.seed.to_string()));
     a.insert("maxDepth".into(), Attr::I32(job.max_depth));
+    a.insert("sequence".into(), t(job.sequence.name()));
     a.insert("sceneFile".into(), t(&scene.display().to_string()));
     a.insert("sceneDigest".into(), t(digest));
     a.insert("averageSpp".into(), Attr::F64(outcome.image.mean_spp()));

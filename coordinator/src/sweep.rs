@@ -104,6 +104,7 @@ fn base_args(a: &SweepArgs, sampler: &str, spp: u32) -> anyhow::Result<RenderArg
         format!("--height={}", a.height),
         format!("--max-depth={}", a.max_depth),
         format!("--seed={}", a.seed),
+        format!("--sequence={}", a.sequence),
         format!("--threads={}", a.threads),
         "--direct".into(),
         "--quiet".into(),

@@ -4,6 +4,7 @@
 
 use glam::Vec3A;
 
+pub use crate::dimensions::Sequence;
 use crate::refine::TreeParams;
 use crate::sampler::adaptive::{ScoreKind, PILOT_SAMPLES};
 use crate::sampler::variance::VarianceParams;
@@ -33,6 +34,8 @@ pub struct JobSettings {
     pub variance: VarianceParams,
     /// entropy-pilot: the pilot's noise measure.
     pub score: ScoreKind,
+    /// Where path dimensions come from (QMC or keyed random numbers).
+    pub sequence: Sequence,
 }
 
 impl Default for JobSettings {
@@ -48,6 +51,7 @@ impl Default for JobSettings {
             tree: TreeParams::default(),
             variance: VarianceParams::default(),
             score: ScoreKind::Entropy,
+            sequence: Sequence::Qmc,
         }
     }
 }

@@ -15,7 +15,9 @@
 //! - [`bvh`]: closest-hit and occlusion queries (obvhs CWBVH).
 //! - [`material`], [`light`], [`sampling`]: BSDFs, emitters by power, warps.
 //! - [`integrator`]: one camera path → radiance and first-hit geometry.
-//! - [`rng`]: counter-based random numbers keyed by a sample's name.
+//! - [`rng`]: counter-based random numbers keyed by a sample's name;
+//!   [`qmc`] and [`dimensions`]: the padded Owen-scrambled Sobol sequence
+//!   every path dimension is drawn from by default.
 //! - [`refine`]: the quadtree, the homogeneity criteria and the contrast.
 //! - [`job`]: the settings of a render; [`tile`]: one tile → [`TileResult`].
 //! - [`pilot`]: the sparse pilot pass and the choice of δ for a budget.
@@ -26,8 +28,10 @@
 
 pub mod console;
 pub mod digest;
+pub mod dimensions;
 pub mod job;
 pub mod net;
+pub mod qmc;
 pub mod refine;
 pub mod rng;
 pub mod sampler;

@@ -38,6 +38,7 @@ pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb:
         variance_min_spp: job.variance.min_spp,
         variance_max_spp: job.variance.max_spp,
         score: job.score.name().to_string(),
+        sequence: job.sequence.name().to_string(),
     }
 }
 
@@ -77,6 +78,7 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
         },
         score: crate::sampler::adaptive::ScoreKind::parse(if spec.score.is_empty() { "entropy" } else { &spec.score })
             .map_err(WireError)?,
+        sequence: crate::dimensions::Sequence::parse(&spec.sequence).map_err(WireError)?,
     };
     job.validate().map_err(WireError)?;
     Ok(job)

@@ -26,6 +26,7 @@ pub mod variance;
 
 pub use cache::TileCache;
 
+use crate::dimensions::PathDims;
 use crate::job::{JobSettings, Rect};
 use crate::refine::{Criterion, ImageMeans, SplitRule};
 use crate::rng::{SampleKey, SampleRng};
@@ -159,10 +160,9 @@ pub(crate) fn trace_key(
     fy: f64,
     stats: &mut PathStats,
 ) -> PathSample {
-    let mut rng = SampleRng::new(key);
-    rng.set_dimension(2);
+    let mut dims = PathDims::new(key, job.sequence);
     let ray = world.scene.camera.generate_ray(job.width, job.height, key.x as f64 + fx, key.y as f64 + fy);
-    trace_path(world, &job.trace_settings(), ray, &mut rng, stats)
+    trace_path(world, &job.trace_settings(), ray, &mut dims, stats)
 }
 
 /// The jitter of sample `key` inside its cell: its dimensions 0 and 1.

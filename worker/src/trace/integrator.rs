@@ -11,6 +11,7 @@
 
 use glam::Vec3A;
 
+use crate::dimensions::PathDims;
 use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
 use crate::scene::light::{LightSample, Lights};
@@ -25,12 +26,6 @@ use crate::trace::surface::{passes_through, shade, Surface, MAX_PASS_THROUGH};
 pub const HARD_MAX_DEPTH: u32 = 1024;
 /// Roulette starts once a path has this many vertices (Mitsuba's rr_depth).
 pub const RR_DEPTH: u32 = 5;
-/// Random dimensions used per vertex: 3 light, 2 BSDF, 1 roulette.
-const DIMS_PER_VERTEX: u64 = 6;
-/// The glTF BSDF's lobe choice at vertex v uses dimension LOBE_DIMENSION + v
-/// (outside the 2 + 6·v layout, so Lambert and mirror scenes draw exactly
-/// the numbers they drew before the BSDF existed).
-const LOBE_DIMENSION: u64 = 1 << 39;
 
 /// The read-only world a path is traced in.
 pub struct World {
@@ -316,13 +311,13 @@ fn escape(world: &World, settings: &TraceSettings, dir: Vec3A, st: &mut PathStat
     }
 }
 
-/// Traces one camera path. Random numbers: dimensions 0–1 were used by the
-/// caller for the pixel position; vertex v uses 2 + 6(v − 1) onwards.
+/// Traces one camera path; `dims` gives each vertex's numbers (the caller
+/// has used the pixel position's).
 pub fn trace_path(
     world: &World,
     settings: &TraceSettings,
     camera_ray: Ray,
-    rng: &mut SampleRng,
+    dims: &mut PathDims,
     stats: &mut PathStats,
 ) -> PathSample {
     let max_segments =
@@ -335,7 +330,7 @@ pub fn trace_path(
     loop {
         // intersect next vertex
         stats.closest_rays += 1;
-        let Some(hit) = intersect(world, &ray, st.segments == 1, st.segments, rng) else {
+        let Some(hit) = intersect(world, &ray, st.segments == 1, st.segments, &mut dims.rng) else {
             escape(world, settings, ray.dir, &mut st);
             break;
         };
@@ -371,14 +366,11 @@ pub fn trace_path(
 
         // shade the side the ray arrived on: BSDFs are two-sided
         let origin = s.p + s.ng * world.ray_epsilon;
-        rng.set_dimension(2 + DIMS_PER_VERTEX * (st.segments as u64 - 1));
-        let (u_light, v_light, w_light) = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let (u_bsdf, v_bsdf) = rng.next_2d();
-        let u_rr = rng.next_f32();
-
         let scatter = match material.kind {
             BsdfKind::Diffuse => {
-                scatter_diffuse(world, &s, origin, &mut st, [u_light, v_light, w_light, u_bsdf, v_bsdf], rng, stats)
+                let vd = dims.vertex(st.segments);
+                let numbers = [vd.light_choice, vd.light.0, vd.light.1, vd.bsdf.0, vd.bsdf.1];
+                scatter_diffuse(world, &s, origin, &mut st, numbers, &mut dims.rng, stats)
             }
             BsdfKind::Mirror => {
                 let wi = reflect(ray.dir, s.ns);
@@ -388,10 +380,10 @@ pub fn trace_path(
                 (wi.dot(s.ng) > 0.0).then_some(Scatter { wi, through: false })
             }
             BsdfKind::Pbr | BsdfKind::Unlit => {
-                rng.set_dimension(LOBE_DIMENSION + st.segments as u64);
-                let u_lobe = rng.next_f32();
-                let dims = [u_light, v_light, w_light, u_bsdf, v_bsdf, u_lobe];
-                scatter_pbr(world, material, &s, -ray.dir, &mut st, dims, rng, stats)
+                let vd = dims.vertex(st.segments);
+                let u_lobe = dims.lobe(st.segments);
+                let numbers = [vd.light_choice, vd.light.0, vd.light.1, vd.bsdf.0, vd.bsdf.1, u_lobe];
+                scatter_pbr(world, material, &s, -ray.dir, &mut st, numbers, &mut dims.rng, stats)
             }
         };
         let Some(Scatter { wi, through }) = scatter else { break };
@@ -404,7 +396,8 @@ pub fn trace_path(
         }
         if roulette && st.segments > RR_DEPTH {
             let q = beta_max.min(0.95);
-            if u_rr >= q {
+            // the vertex the path just left: its roulette slot
+            if dims.roulette(st.segments - 1) >= q {
                 break;
             }
             st.beta /= q;
