@@ -95,9 +95,14 @@ fn main() -> anyhow::Result<()> {
                     })
                     .await?
                     .into_inner();
+                let job_id = j.job.as_ref().map(|s| s.job_id.clone()).unwrap_or_default();
                 loop {
                     let r = c
-                        .lease(proto::LeaseRequest { worker_id: j.worker_id, max_items: in_flight })
+                        .lease(proto::LeaseRequest {
+                            worker_id: j.worker_id,
+                            max_items: in_flight,
+                            job_id: job_id.clone(),
+                        })
                         .await?
                         .into_inner();
                     match r.reply {
@@ -117,6 +122,7 @@ fn main() -> anyhow::Result<()> {
                                         attempt: lease.attempt,
                                         tile: lease.tile,
                                         result: Some(proto::submit_request::Result::TileResult(result)),
+                                        job_id: job_id.clone(),
                                     })
                                     .await?
                                     .into_inner();

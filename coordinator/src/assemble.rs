@@ -23,8 +23,8 @@ impl Image {
     pub fn place(&mut self, tile: &TileResult) {
         let r = tile.rect;
         for py in 0..r.height {
-            let src = (py * r.width) as usize;
-            let dst = ((r.y0 + py) * self.width + r.x0) as usize;
+            let src = py as usize * r.width as usize;
+            let dst = (r.y0 + py) as usize * self.width as usize + r.x0 as usize;
             let n = r.width as usize;
             self.rgb[dst..dst + n].copy_from_slice(&tile.radiance[src..src + n]);
             self.samples[dst..dst + n].copy_from_slice(&tile.samples[src..src + n]);

@@ -259,6 +259,19 @@ impl RenderArgs {
         if self.tile_size == 0 {
             bail!("--tile-size must be at least 1 pixel");
         }
+        let limit = proto::MAX_MESSAGE_BYTES as u64;
+        if worker::net::wire::largest_message(&job, self.tile_size) > limit {
+            let fits = (1..self.tile_size.min(job.width.max(job.height)))
+                .rev()
+                .find(|&t| worker::net::wire::largest_message(&job, t) <= limit);
+            bail!(
+                "--tile-size {}: a tile's result could reach {:.0} MiB with these settings, over the {} MiB message limit; use --tile-size {}",
+                self.tile_size,
+                worker::net::wire::largest_message(&job, self.tile_size) as f64 / (1 << 20) as f64,
+                limit >> 20,
+                fits.map_or("1 (and fewer tree levels)".to_string(), |t| format!("{t} or less"))
+            );
+        }
         let serve = if self.direct { self.serve_default()? } else { self.serve()? };
         Ok(RenderConfig {
             job,

@@ -12,7 +12,7 @@ use anyhow::Context;
 use tokio::runtime::Runtime;
 use worker::digest::digest;
 use worker::net::session::SessionConfig;
-use worker::net::wire::{job_to_wire, lease_from_wire, lease_to_wire, output_from_wire};
+use worker::net::wire::{job_to_wire, lease_from_wire, output_from_wire};
 use worker::{Budget, WorkItem, WorkOutput};
 
 use crate::config::RenderConfig;
@@ -51,9 +51,6 @@ impl Executor for GrpcExecutor {
         self.from_journal += resumed as u64;
         if resumed > 0 {
             tracing::info!(phase = p, resumed, "tiles taken from the journal");
-        }
-        if let Ok(mut cur) = st.current.lock() {
-            *cur = items.iter().map(|i| (i.tile, lease_to_wire(0, i, 0))).collect();
         }
         let n = items.len();
         st.progress.start_phase(phase, (n - resumed) as u64);
@@ -163,7 +160,7 @@ fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
     let header = journal_header(cfg, &scene_digest);
     let (journal, entries) = Journal::open(&journal_path(&cfg.output), &header, cfg.serve.fresh)?;
     // the header already holds the scene digest and every setting
-    let job_id = digest(format!("{header:?}").as_bytes());
+    let job_id = format!("{}/{:016x}", digest(format!("{header:?}").as_bytes()), process_epoch());
     let camera = cfg.camera.to_string();
     let spec = job_to_wire(job, &job_id, (!camera.is_empty()).then_some(camera.as_str()));
     let table = LeaseTable::new(cfg.serve.lease_timeout);
@@ -177,6 +174,17 @@ fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
         Progress::new(cfg.quiet),
     );
     Ok((Arc::new(state), index(entries)))
+}
+
+/// A random number per coordinator process: the job id's epoch, so that a
+/// worker of an earlier process (same job, same port) is told to re-join.
+fn process_epoch() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    // std seeds RandomState from the OS's random source
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u128(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos()));
+    h.write_u32(std::process::id());
+    h.finish()
 }
 
 /// Starts the in-process workers; each talks to `url` like a remote one.

@@ -115,7 +115,7 @@ impl Progress {
                 WorkOutput::Pilot(p) => return Err(EngineError::WrongOutput { tile: p.tile }),
             }
         }
-        self.traced += t;
+        self.traced = self.traced.saturating_add(t);
         Ok(t)
     }
 }
@@ -132,16 +132,16 @@ fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -
     let out = exec.run("pilot", items(tiles, Work::Pilot))?;
     progress.work_items += tiles.len() as u64;
     let mut pixels = Vec::new();
-    let mut traced = 0;
+    let mut traced = 0u64;
     for o in out {
         let WorkOutput::Pilot(p) = o else {
             return Err(EngineError::WrongOutput { tile: u32::MAX });
         };
-        traced += p.traced;
+        traced = traced.saturating_add(p.traced);
         progress.stats.add(&p.stats);
         pixels.extend(p.pixels);
     }
-    progress.traced += traced;
+    progress.traced = progress.traced.saturating_add(traced);
     // image order, not tile order: m and m_g are sums whose rounding must
     // not depend on how the image was cut
     pixels.sort_by_key(|p| (p.y, p.x));
@@ -154,11 +154,12 @@ fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -
 /// entropy-pilot's plan: λ over every pixel's pooled score, for `spp`.
 fn plan_lambda(job: &JobSettings, pilot: &Pilot, spp: u32) -> f64 {
     let (w, h) = (job.width, job.height);
-    let mut raw = vec![0.0f64; (w * h) as usize];
+    // indices in usize: w·h reaches 2^32 at the largest image the CLI allows
+    let mut raw = vec![0.0f64; w as usize * h as usize];
     for p in &pilot.pixels {
-        raw[(p.y * w + p.x) as usize] = p.score;
+        raw[p.y as usize * w as usize + p.x as usize] = p.score;
     }
-    let at = |x: u32, y: u32| raw[(y * w + x) as usize];
+    let at = |x: u32, y: u32| raw[y as usize * w as usize + x as usize];
     let scores: Vec<(f64, u32, u32)> =
         (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| (pooled_score(&at, x, y, w, h), x, y)).collect();
     solve_lambda(&scores, spp, job.seed)

@@ -35,10 +35,21 @@ pub enum ItemState {
     Done,
 }
 
+/// An attempt of the current phase: its item and the worker it went to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Issued {
+    idx: usize,
+    worker: WorkerId,
+}
+
 /// What became of a submitted result.
 #[derive(Clone, Debug, PartialEq)]
 pub enum SubmitOutcome {
-    Accepted,
+    /// The tile's result now; `phase` is the table's phase it belongs to
+    /// (read under the same lock, so the journal records the right one).
+    Accepted {
+        phase: u64,
+    },
     /// The item was already done; the result was dropped. `differs` flags a
     /// result whose bits differ from the accepted one (a determinism bug).
     Duplicate {
@@ -56,6 +67,8 @@ pub struct LeaseCounters {
     pub accepted: u64,
     pub duplicate_results: u64,
     pub refused: u64,
+    /// Leases handed back by workers that shut down.
+    pub released: u64,
 }
 
 pub struct LeaseTable {
@@ -72,7 +85,11 @@ pub struct LeaseTable {
     preferred: HashMap<WorkerId, VecDeque<usize>>,
     leased: BTreeSet<usize>,
     last_worker: HashMap<u32, WorkerId>,
-    attempts: HashMap<Attempt, (u64, usize)>,
+    /// Attempts of the current phase only (older ones are pruned when a
+    /// phase starts: every attempt below `phase_first_attempt` belongs to an
+    /// earlier phase, whose items are all done).
+    attempts: HashMap<Attempt, Issued>,
+    phase_first_attempt: Attempt,
     next_attempt: Attempt,
     remaining: usize,
     pub lease_timeout: Duration,
@@ -92,6 +109,7 @@ impl LeaseTable {
             leased: BTreeSet::new(),
             last_worker: HashMap::new(),
             attempts: HashMap::new(),
+            phase_first_attempt: 1,
             next_attempt: 1,
             remaining: 0,
             lease_timeout,
@@ -102,6 +120,8 @@ impl LeaseTable {
     /// Starts a phase. Items with a result already (from the journal) are done.
     pub fn start_phase(&mut self, items: Vec<WorkItem>, mut prefilled: Vec<Option<WorkOutput>>) {
         self.phase += 1;
+        self.attempts.clear();
+        self.phase_first_attempt = self.next_attempt;
         prefilled.resize(items.len(), None);
         self.state = prefilled.iter().map(|p| if p.is_some() { ItemState::Done } else { ItemState::Queued }).collect();
         self.remaining = prefilled.iter().filter(|p| p.is_none()).count();
@@ -151,10 +171,7 @@ impl LeaseTable {
     /// The item an attempt of the current phase was issued for, if any (so
     /// a result can be decoded against it outside the table's lock).
     pub fn item_of(&self, attempt: Attempt) -> Option<WorkItem> {
-        match self.attempts.get(&attempt) {
-            Some(&(phase, idx)) if phase == self.phase => Some(self.items[idx].clone()),
-            _ => None,
-        }
+        self.attempts.get(&attempt).map(|a| self.items[a.idx].clone())
     }
 
     /// The next item to lease. Queues may hold stale entries (an item that
@@ -195,7 +212,7 @@ impl LeaseTable {
             s => *s = ItemState::Leased(vec![h]),
         }
         self.leased.insert(idx);
-        self.attempts.insert(attempt, (self.phase, idx));
+        self.attempts.insert(attempt, Issued { idx, worker });
         self.counters.leases += 1;
         (attempt, self.items[idx].clone(), deadline)
     }
@@ -235,7 +252,7 @@ impl LeaseTable {
         let mut cancelled = Vec::new();
         for &a in attempts {
             match self.attempts.get(&a) {
-                Some(&(phase, idx)) if phase == self.phase => match &mut self.state[idx] {
+                Some(&Issued { idx, .. }) => match &mut self.state[idx] {
                     ItemState::Leased(holders) => {
                         if let Some(h) = holders.iter_mut().find(|h| h.attempt == a && h.worker == worker) {
                             h.deadline = now + self.lease_timeout;
@@ -280,14 +297,20 @@ impl LeaseTable {
         tile: u32,
         decode: impl FnOnce(&WorkItem) -> Result<WorkOutput, String>,
     ) -> SubmitOutcome {
-        let Some(&(phase, idx)) = self.attempts.get(&attempt) else {
-            self.counters.refused += 1;
-            return SubmitOutcome::Refused(format!("attempt {attempt} was never issued"));
-        };
-        if phase != self.phase {
+        if attempt >= 1 && attempt < self.phase_first_attempt {
             // every item of an earlier phase is done
             self.counters.duplicate_results += 1;
             return SubmitOutcome::Duplicate { differs: false };
+        }
+        let Some(&Issued { idx, worker: holder }) = self.attempts.get(&attempt) else {
+            self.counters.refused += 1;
+            return SubmitOutcome::Refused(format!("attempt {attempt} was never issued"));
+        };
+        if holder != worker {
+            self.counters.refused += 1;
+            return SubmitOutcome::Refused(format!(
+                "attempt {attempt} was issued to worker {holder}, not to worker {worker}"
+            ));
         }
         let item = &self.items[idx];
         if item.tile != tile {
@@ -314,7 +337,7 @@ impl LeaseTable {
                 self.remaining = self.remaining.saturating_sub(1);
                 self.last_worker.insert(tile, worker);
                 self.counters.accepted += 1;
-                SubmitOutcome::Accepted
+                SubmitOutcome::Accepted { phase: self.phase }
             }
             Err(reason) => {
                 self.counters.refused += 1;
@@ -331,12 +354,40 @@ impl LeaseTable {
         }
     }
 
+    /// A worker hands back leases it will not finish (it is shutting down):
+    /// items nobody else holds go to the front of the queue at once instead
+    /// of waiting for the lease timeout. Returns how many were released.
+    pub fn release(&mut self, worker: WorkerId, attempts: &[Attempt]) -> usize {
+        let mut released = 0;
+        for a in attempts {
+            let Some(&Issued { idx, worker: holder }) = self.attempts.get(a) else { continue };
+            if holder != worker {
+                continue;
+            }
+            if let ItemState::Leased(holders) = &mut self.state[idx] {
+                let before = holders.len();
+                holders.retain(|h| h.attempt != *a);
+                released += before - holders.len();
+                if holders.is_empty() {
+                    self.leased.remove(&idx);
+                    self.state[idx] = ItemState::Queued;
+                    self.queue.push_front(idx);
+                }
+            }
+        }
+        self.counters.released += released as u64;
+        released
+    }
+
     pub fn state(&self, idx: usize) -> &ItemState {
         &self.state[idx]
     }
 }
 
-/// A 64-bit digest of a result's bits (radiance, counts, pilot values).
+/// A 64-bit digest of every bit of a result that reaches the image:
+/// radiance and counts, and every pilot field (colour, g, count, tree nodes,
+/// steps, score, statistics). Path counters are left out: a worker that lost
+/// its tile cache traces more paths for the same result.
 fn digest(o: &WorkOutput) -> u64 {
     use worker::rng::mix64;
     let mut h = 0u64;
@@ -353,10 +404,22 @@ fn digest(o: &WorkOutput) -> u64 {
             for px in &p.pixels {
                 eat(((px.x as u64) << 32) | px.y as u64);
                 px.colour.iter().for_each(|c| eat(c.to_bits()));
-                px.nodes
-                    .iter()
-                    .for_each(|n| eat(n.parts.colour.to_bits() ^ n.parts.geometry.to_bits().rotate_left(17)));
-                px.steps.iter().for_each(|s| eat(s.0.to_bits() ^ s.1));
+                eat(px.g.to_bits());
+                eat(px.count as u64);
+                eat(px.score.to_bits());
+                eat(px.nodes.len() as u64);
+                for n in &px.nodes {
+                    eat(((n.parent.map_or(0, |p| p as u64 + 1)) << 32) | n.level as u64);
+                    eat(n.parts.colour.to_bits());
+                    eat(n.parts.geometry.to_bits());
+                }
+                eat(px.steps.len() as u64);
+                for s in &px.steps {
+                    eat(s.0.to_bits());
+                    eat(s.1);
+                }
+                eat(px.stats.len() as u64);
+                px.stats.iter().for_each(|s| eat(s.to_bits() as u64));
             }
         }
     }
@@ -364,135 +427,5 @@ fn digest(o: &WorkOutput) -> u64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use worker::{PathStats, Rect, TileResult, Work};
-
-    fn items(n: u32) -> Vec<WorkItem> {
-        (0..n)
-            .map(|i| WorkItem { tile: i, rect: Rect { x0: i, y0: 0, width: 1, height: 1 }, work: Work::Uniform })
-            .collect()
-    }
-
-    fn out(item: &WorkItem, v: f32) -> WorkOutput {
-        WorkOutput::Tile(TileResult {
-            rect: item.rect,
-            radiance: vec![[v; 3]],
-            samples: vec![1],
-            traced: 1,
-            stats: PathStats::default(),
-        })
-    }
-
-    fn table(n: u32) -> (LeaseTable, Instant) {
-        let mut t = LeaseTable::new(Duration::from_secs(10));
-        t.start_phase(items(n), Vec::new());
-        (t, Instant::now())
-    }
-
-    #[test]
-    fn lease_submit_complete() {
-        let (mut t, now) = table(3);
-        let l = t.lease(1, 5, now);
-        assert_eq!(l.len(), 3);
-        for (a, item, _) in &l {
-            assert_eq!(t.submit(1, *a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
-        }
-        assert!(t.is_complete());
-        assert_eq!(t.take_results().iter().filter(|r| r.is_some()).count(), 3);
-    }
-
-    #[test]
-    fn expired_lease_requeues_and_late_result_is_accepted() {
-        let (mut t, now) = table(1);
-        let (a, item, _) = t.lease(1, 1, now)[0].clone();
-        // no heartbeat: after the timeout the item goes to another worker
-        let later = now + Duration::from_secs(11);
-        let (b, _, _) = t.lease(2, 1, later)[0];
-        assert_ne!(a, b);
-        assert_eq!(t.counters.expired, 1);
-        // the late result of the expired lease still wins while pending
-        assert_eq!(t.submit(1, a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
-        assert_eq!(t.submit(2, b, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Duplicate { differs: false });
-        assert_eq!(t.submit(2, b, item.tile, |i| Ok(out(i, 2.0))), SubmitOutcome::Duplicate { differs: true });
-    }
-
-    #[test]
-    fn a_late_result_for_a_requeued_item_is_not_leased_again() {
-        let (mut t, now) = table(2);
-        let (a, item, _) = t.lease(1, 1, now)[0].clone();
-        // refused once, so the item is queued again …
-        assert!(matches!(t.submit(1, a, item.tile, |_| Err("bad".into())), SubmitOutcome::Refused(_)));
-        // … then a valid result for the same attempt arrives
-        assert_eq!(t.submit(1, a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
-        let next = t.lease(2, 5, now);
-        assert_eq!(next.len(), 1, "only the other item is still to do");
-        assert_ne!(next[0].1.tile, item.tile);
-        t.submit(2, next[0].0, next[0].1.tile, |i| Ok(out(i, 1.0)));
-        assert!(t.is_complete());
-        // a straggler after completion is a harmless duplicate
-        assert_eq!(t.submit(1, a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Duplicate { differs: false });
-    }
-
-    #[test]
-    fn heartbeats_keep_leases_alive() {
-        let (mut t, now) = table(1);
-        let (a, _, _) = t.lease(1, 1, now)[0];
-        for s in 1..5 {
-            assert!(t.heartbeat(1, &[a], now + Duration::from_secs(8 * s)).is_empty());
-        }
-        t.expire(now + Duration::from_secs(35));
-        assert!(matches!(t.state(0), ItemState::Leased(_)));
-        t.expire(now + Duration::from_secs(60));
-        assert_eq!(t.state(0), &ItemState::Queued);
-    }
-
-    #[test]
-    fn stragglers_get_duplicates_but_not_twice_to_the_same_worker() {
-        let (mut t, now) = table(2);
-        let l1 = t.lease(1, 2, now);
-        assert_eq!(l1.len(), 2);
-        assert!(t.lease(1, 2, now).is_empty(), "a worker never holds two leases of one item");
-        let l2 = t.lease(2, 2, now);
-        assert_eq!(l2.len(), 2);
-        assert_eq!(t.counters.duplicate_leases, 2);
-        assert!(t.lease(3, 2, now).is_empty(), "at most MAX_HOLDERS holders");
-    }
-
-    #[test]
-    fn refused_results_requeue_and_unknown_attempts_are_refused() {
-        let (mut t, now) = table(1);
-        let (a, item, _) = t.lease(1, 1, now)[0].clone();
-        assert!(
-            matches!(t.submit(1, 999, 0, |i| Ok(out(i, 1.0))), SubmitOutcome::Refused(r) if r.contains("never issued"))
-        );
-        assert!(matches!(t.submit(1, a, 7, |i| Ok(out(i, 1.0))), SubmitOutcome::Refused(r) if r.contains("tile 0")));
-        assert!(matches!(t.submit(1, a, item.tile, |_| Err("bad size".into())), SubmitOutcome::Refused(_)));
-        assert_eq!(t.state(0), &ItemState::Queued);
-        let (b, _, _) = t.lease(2, 1, now)[0];
-        assert_eq!(t.submit(2, b, 0, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted);
-    }
-
-    #[test]
-    fn prefilled_items_are_done_and_affinity_is_kept() {
-        let mut t = LeaseTable::new(Duration::from_secs(10));
-        let its = items(4);
-        let now = Instant::now();
-        t.start_phase(its.clone(), vec![Some(out(&its[0], 1.0)), None, None, None]);
-        assert_eq!(t.remaining(), 3);
-        // worker 7 renders tile 2, worker 8 the others
-        let l = t.lease(8, 1, now);
-        assert_eq!(l[0].1.tile, 1);
-        t.submit(8, l[0].0, 1, |i| Ok(out(i, 1.0)));
-        let l = t.lease(7, 1, now);
-        t.submit(7, l[0].0, 2, |i| Ok(out(i, 1.0)));
-        let l = t.lease(8, 1, now);
-        t.submit(8, l[0].0, 3, |i| Ok(out(i, 1.0)));
-        assert!(t.is_complete());
-        // next phase: tile 2 goes to worker 7 first
-        t.start_phase(its, Vec::new());
-        assert_eq!(t.lease(7, 1, now)[0].1.tile, 2);
-        // stale attempt from phase 1 is a harmless duplicate
-        assert_eq!(t.submit(8, 1, 1, |i| Ok(out(i, 1.0))), SubmitOutcome::Duplicate { differs: false });
-    }
-}
+#[path = "lease_tests.rs"]
+mod tests;

@@ -62,10 +62,24 @@ pub fn write_exr(path: &Path, image: &Image, attributes: &BTreeMap<String, Attr>
     let layer = Layer::new(size, layer_attributes, encoding, channels);
     let tmp = temp_path(path);
     exr::image::Image::from_layer(layer).write().to_file(&tmp).map_err(|e| err(e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
+    durable_rename(&tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
         err(e.to_string())
     })
+}
+
+/// Syncs `tmp` to disk, renames it to `path` and syncs the directory, so
+/// that once this returns the file survives a machine crash (the journal
+/// is deleted only after that).
+pub fn durable_rename(tmp: &Path, path: &Path) -> std::io::Result<()> {
+    std::fs::File::open(tmp)?.sync_all()?;
+    std::fs::rename(tmp, path)?;
+    #[cfg(unix)]
+    {
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::File::open(dir)?.sync_all()?;
+    }
+    Ok(())
 }
 
 /// `dir/.name.tmp-<pid>`: same directory, so the rename is atomic.

@@ -65,7 +65,7 @@ impl Progress {
     }
 
     pub fn tile_done(&self, paths: u64) {
-        let total = self.inner.paths.fetch_add(paths, Ordering::Relaxed) + paths;
+        let total = self.inner.paths.fetch_add(paths, Ordering::Relaxed).wrapping_add(paths);
         let done = self.inner.done.fetch_add(1, Ordering::Relaxed) + 1;
         let (rate, tiles) = match self.inner.phase_start.lock().ok().and_then(|p| p.clone()) {
             Some((_, tiles, t0)) => (total as f64 / t0.elapsed().as_secs_f64().max(1e-9), tiles),

@@ -2,7 +2,7 @@
 //! the journal, and maps domain outcomes to `tonic::Status` in one place.
 //! No policy lives here.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -58,8 +58,6 @@ pub struct JobState {
     next_worker: AtomicU64,
     pub journal: Option<Mutex<Journal>>,
     pub progress: Progress,
-    /// Items of the current phase by tile, to journal the work with the result.
-    pub current: Mutex<HashMap<u32, pb::Lease>>,
     /// Duplicate results whose bits differed from the accepted one.
     pub nondeterministic: AtomicU64,
     /// Set when the job cannot finish (e.g. an in-process worker failed).
@@ -91,7 +89,6 @@ impl JobState {
             next_worker: AtomicU64::new(1),
             journal: journal.map(Mutex::new),
             progress,
-            current: Mutex::new(HashMap::new()),
             nondeterministic: AtomicU64::new(0),
             failed: Mutex::new(None),
         }
@@ -198,6 +195,7 @@ impl Render for RenderService {
 
     async fn fetch_scene(&self, req: Request<pb::FetchSceneRequest>) -> Result<Response<SceneStream>, Status> {
         let r = req.into_inner();
+        self.this_job(&r.job_id)?;
         if r.scene_digest != self.state.digest {
             return Err(Status::not_found(format!("this coordinator serves only scene {}", self.state.digest)));
         }
@@ -212,6 +210,7 @@ impl Render for RenderService {
 
     async fn lease(&self, req: Request<pb::LeaseRequest>) -> Result<Response<pb::LeaseReply>, Status> {
         let r = req.into_inner();
+        self.this_job(&r.job_id)?;
         self.known(r.worker_id)?;
         let reply = match self.state.status() {
             JobStatus::Done => {
@@ -230,7 +229,10 @@ impl Render for RenderService {
                     let items = leases
                         .iter()
                         .map(|(a, item, deadline)| {
-                            lease_to_wire(*a, item, deadline.saturating_duration_since(now).as_millis() as u64)
+                            let mut l =
+                                lease_to_wire(*a, item, deadline.saturating_duration_since(now).as_millis() as u64);
+                            l.job_id.clone_from(&self.state.spec.job_id);
+                            l
                         })
                         .collect();
                     pb::lease_reply::Reply::Leases(pb::Leases { items })
@@ -242,6 +244,7 @@ impl Render for RenderService {
 
     async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatReply>, Status> {
         let r = req.into_inner();
+        self.this_job(&r.job_id)?;
         self.known(r.worker_id)?;
         let done = self.state.status() == JobStatus::Done;
         if done {
@@ -251,14 +254,27 @@ impl Render for RenderService {
         Ok(Response::new(pb::HeartbeatReply { cancelled, job_done: done }))
     }
 
+    async fn release(&self, req: Request<pb::ReleaseRequest>) -> Result<Response<pb::ReleaseReply>, Status> {
+        let r = req.into_inner();
+        self.this_job(&r.job_id)?;
+        self.known(r.worker_id)?;
+        let released = self.state.table.lock().map_err(internal)?.release(r.worker_id, &r.attempts);
+        if released > 0 {
+            tracing::info!(worker = r.worker_id, released, "a worker handed back its leases");
+        }
+        Ok(Response::new(pb::ReleaseReply { released: released as u32 }))
+    }
+
     async fn submit(&self, req: Request<pb::SubmitRequest>) -> Result<Response<pb::SubmitReply>, Status> {
         let r = req.into_inner();
+        self.this_job(&r.job_id)?;
         self.known(r.worker_id)?;
         let st = &self.state;
         // decode and validate outside the table's lock: it is the costly part
         let item = st.table.lock().map_err(internal)?.item_of(r.attempt);
-        let decoded =
-            item.map(|item| output_from_wire(r.result.as_ref(), &item, &st.job, &st.pilot_pixels).map_err(|e| e.0));
+        let decoded = item
+            .as_ref()
+            .map(|item| output_from_wire(r.result.as_ref(), item, &st.job, &st.pilot_pixels).map_err(|e| e.0));
         let (outcome, complete) = {
             let mut table = st.table.lock().map_err(internal)?;
             // `submit` decodes only attempts of the current phase, and those
@@ -269,17 +285,19 @@ impl Render for RenderService {
             (outcome, table.is_complete())
         };
         let reply = match outcome {
-            SubmitOutcome::Accepted => {
+            SubmitOutcome::Accepted { phase } => {
                 let paths = traced_of(&r);
                 st.worker_event(r.worker_id, |w| {
                     w.accepted += 1;
-                    w.paths += paths;
+                    w.paths = w.paths.saturating_add(paths);
                 });
                 st.progress.tile_done(paths);
-                if let Some(j) = &st.journal {
-                    let phase = st.phase_index.load(Ordering::Relaxed) as u32;
-                    let work = st.current.lock().map_err(internal)?.get(&r.tile).cloned().unwrap_or_default();
-                    if let Err(e) = j.lock().map_err(internal)?.append(phase, work, r.clone()) {
+                // the phase and the item were read under the table's lock with
+                // the acceptance, so a pass that starts meanwhile cannot
+                // relabel this result (an accepted attempt always has its item)
+                if let (Some(j), Some(item)) = (&st.journal, &item) {
+                    let work = lease_to_wire(0, item, 0);
+                    if let Err(e) = j.lock().map_err(internal)?.append(phase as u32, work, r.clone()) {
                         tracing::error!("{e}; the tile stays accepted but would be rendered again on resume");
                     }
                 }
@@ -318,6 +336,19 @@ fn traced_of(r: &pb::SubmitRequest) -> u64 {
 }
 
 impl RenderService {
+    /// Refuses a call for another job, or for this job under an earlier
+    /// coordinator process (its epoch differs): ABORTED tells the worker to
+    /// join again and re-read the job instead of rendering stale settings.
+    fn this_job(&self, job_id: &str) -> Result<(), Status> {
+        if job_id == self.state.spec.job_id {
+            return Ok(());
+        }
+        Err(Status::aborted(format!(
+            "this call is for job {job_id:?} but this coordinator runs job {:?} (another job, or a restarted coordinator): join again",
+            self.state.spec.job_id
+        )))
+    }
+
     fn known(&self, id: WorkerId) -> Result<(), Status> {
         let known = self.state.workers.lock().map_err(internal)?.contains_key(&id);
         if known {

@@ -117,6 +117,17 @@ fn bad_flags_are_clear_errors() {
     fails_with(&["render", s, "--background", "1,2"], "--background");
     fails_with(&["render", s, "--tile-size", "0"], "--tile-size");
     fails_with(&["render", s, "--camera", "nope"], "camera \"nope\" not found");
+    fails_with(&["render", s, "--sequence", "sobol"], "--sequence: unknown sequence 'sobol'");
+}
+
+#[test]
+fn an_oversized_tile_is_refused_before_any_work() {
+    // fully refined trees of 8 levels: ≈ 2 MiB per pilot pixel
+    let s = scene("cornell-box.gltf");
+    let args = ["render", s.to_str().unwrap(), "--sampler", "entropy", "--max-level", "8", "--spp", "64"];
+    let mut big = args.to_vec();
+    big.extend(["--tile-size", "512", "--width", "512", "--height", "512"]);
+    fails_with(&big, "over the 64 MiB message limit; use --tile-size");
 }
 
 #[test]

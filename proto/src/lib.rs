@@ -12,11 +12,15 @@ pub mod render {
 pub use render::*;
 
 /// The protocol version this build speaks. Bump it on any incompatible change.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Largest message either side accepts (bytes). Tile results of a 256×256
 /// tile are ≈ 1 MiB; scenes travel in 1 MiB chunks.
 pub const MAX_MESSAGE_BYTES: usize = 64 << 20;
+
+/// The largest scene a worker accepts (bytes): the stream is refused
+/// beyond it, and beyond the size the coordinator announced.
+pub const MAX_SCENE_BYTES: u64 = 16 << 30;
 
 /// Scene chunk size for FetchScene.
 pub const SCENE_CHUNK_BYTES: usize = 1 << 20;

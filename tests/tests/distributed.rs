@@ -144,6 +144,49 @@ fn a_killed_worker_does_not_change_the_image() {
 }
 
 #[test]
+fn a_worker_stopped_by_sigterm_hands_back_its_leases_and_exits_0() {
+    let dir = temp_dir("sigterm");
+    let scene = scene("cornell-box.gltf");
+    let args = [
+        "--width",
+        "64",
+        "--height",
+        "64",
+        "--tile-size",
+        "16",
+        "--max-depth",
+        "8",
+        "--sampler",
+        "uniform",
+        "--spp",
+        "512",
+    ];
+    let reference = embedded("ref", &dir, &scene, &args);
+    let out = dir.join("term.exr");
+    let report = dir.join("report.json");
+    let mut cargs = args.to_vec();
+    // a lease timeout far beyond the test's bound: only a release frees the tiles
+    cargs.extend(["--local-workers", "0", "--lease-timeout", "600", "--report", report.to_str().unwrap()]);
+    let (mut c, url) = served_coordinator(&scene, &out, &cargs);
+    let mut stopped = worker(&url, &["--threads", "1"]);
+    std::thread::sleep(Duration::from_millis(1500));
+    let t0 = Instant::now();
+    let st = std::process::Command::new("kill").args(["-TERM", &stopped.child.id().to_string()]).status().unwrap();
+    assert!(st.success());
+    let exit = stopped.wait(Duration::from_secs(10));
+    assert!(exit.success(), "SIGTERM must end the worker with 0, got {exit}: {}", stopped.log());
+    assert!(t0.elapsed() < Duration::from_secs(5), "the worker took {:?} to stop", t0.elapsed());
+    let mut rest = worker(&url, &["--threads", "2"]);
+    assert!(c.wait(LIMIT).success(), "{}", c.log());
+    assert!(rest.wait(Duration::from_secs(30)).success());
+    assert!(image(&out) == reference, "the image changed after a worker was stopped");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(r["leases"]["released"].as_u64().unwrap() > 0, "no lease was handed back: {r}");
+    assert_eq!(r["leases"]["expired"].as_u64().unwrap(), 0, "{r}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_killed_coordinator_resumes_from_its_journal() {
     let dir = temp_dir("resume");
     let scene = scene("cornell-box.gltf");
@@ -289,9 +332,11 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
             .unwrap()
             .into_inner();
         let wid = j.worker_id;
+        let job_id = j.job.as_ref().unwrap().job_id.clone();
         let job = worker::net::wire::job_from_wire(j.job.as_ref().unwrap()).unwrap();
         let lease = loop {
-            let r = cl.lease(proto::LeaseRequest { worker_id: wid, max_items: 1 }).await.unwrap().into_inner();
+            let req = proto::LeaseRequest { worker_id: wid, max_items: 1, job_id: job_id.clone() };
+            let r = cl.lease(req).await.unwrap().into_inner();
             if let Some(proto::lease_reply::Reply::Leases(l)) = r.reply {
                 break l.items[0].clone();
             }
@@ -309,7 +354,20 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
             attempt,
             tile,
             result: Some(result),
+            job_id: job_id.clone(),
         };
+        // a second client, to submit an attempt it was not issued
+        let other = cl
+            .join(proto::JoinRequest {
+                protocol_version: proto::PROTOCOL_VERSION,
+                features: vec!["uniform".into()],
+                worker_version: worker::BUILD.into(),
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id;
         let bad = |f: &dyn Fn(&mut proto::TileResult)| {
             let mut w = good_wire.clone();
             if let proto::submit_request::Result::TileResult(t) = &mut w {
@@ -334,10 +392,37 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
             ),
             ("unknown tile", submit(lease.attempt, 9999, good_wire.clone())),
             ("never issued", submit(987_654, lease.tile, good_wire.clone())),
+            (
+                "huge radiance",
+                submit(lease.attempt, lease.tile, bad(&|t| t.radiance[0..4].copy_from_slice(&1e35f32.to_le_bytes()))),
+            ),
+            (
+                "more paths than leased",
+                submit(lease.attempt, lease.tile, bad(&|t| t.stats.as_mut().unwrap().traced = u64::MAX)),
+            ),
+            (
+                "another worker's attempt",
+                proto::SubmitRequest { worker_id: other, ..submit(lease.attempt, lease.tile, good_wire.clone()) },
+            ),
         ];
         for (what, req) in cases {
             let r = cl.submit(req).await.unwrap().into_inner();
             assert!(!r.accepted && !r.duplicate && !r.reason.is_empty(), "{what} was not refused: {r:?}");
+        }
+        // another job's (or an earlier coordinator's) calls: ABORTED, re-join
+        let digest_part = job_id.split('/').next().unwrap().to_string();
+        for stale in ["sha256:0000/0123456789abcdef".to_string(), format!("{digest_part}/0000000000000000")] {
+            let e = cl
+                .submit(proto::SubmitRequest {
+                    job_id: stale.clone(),
+                    ..submit(lease.attempt, lease.tile, good_wire.clone())
+                })
+                .await
+                .unwrap_err();
+            assert_eq!(e.code(), tonic::Code::Aborted, "{stale}: {e:?}");
+            assert!(e.message().contains("join again"), "{}", e.message());
+            let e = cl.lease(proto::LeaseRequest { worker_id: wid, max_items: 1, job_id: stale }).await.unwrap_err();
+            assert_eq!(e.code(), tonic::Code::Aborted);
         }
         // the lease expires (no heartbeats); a valid late result still counts
         tokio::time::sleep(Duration::from_millis(900)).await;
@@ -350,6 +435,76 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
     assert!(c.wait(LIMIT).success(), "{}", c.log());
     assert!(w.wait(Duration::from_secs(30)).success());
     assert!(image(&out) == reference, "hostile submissions changed the image");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_replaced_coordinator_refuses_the_old_jobs_calls_and_renders_its_own() {
+    use proto::render_client::RenderClient;
+    let dir = temp_dir("replaced");
+    let scene_path = scene("cornell-box.gltf");
+    let a_args: Vec<&str> = SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "8"]).collect();
+    let b_args: Vec<&str> =
+        SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "4", "--seed", "5"]).collect();
+    let reference = embedded("b", &dir, &scene_path, &b_args);
+    let mut a_serve = a_args.clone();
+    a_serve.extend(["--local-workers", "0"]);
+    let (mut a, url) = served_coordinator(&scene_path, &dir.join("a.exr"), &a_serve);
+    let port = url.rsplit(':').next().unwrap().to_string();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let join = || proto::JoinRequest {
+        protocol_version: proto::PROTOCOL_VERSION,
+        features: vec!["uniform".into()],
+        worker_version: worker::BUILD.into(),
+        ..Default::default()
+    };
+    // a worker of job A holds a lease when A dies …
+    let channel = rt.block_on(tonic::transport::Endpoint::from_shared(url.clone()).unwrap().connect()).unwrap();
+    let mut old = RenderClient::new(channel);
+    let j = rt.block_on(old.join(join())).unwrap().into_inner();
+    let (old_id, old_job) = (j.worker_id, j.job.unwrap().job_id);
+    let _ = a.child.kill();
+    let _ = a.child.wait();
+    // … and B, another job, takes the same port
+    let listen = format!("127.0.0.1:{port}");
+    let mut b_serve = b_args.clone();
+    b_serve.extend(["--local-workers", "0", "--listen", &listen]);
+    let out = dir.join("b.exr");
+    let (mut b, _) = served_coordinator(&scene_path, &out, &b_serve);
+    // worker ids restart at 1: someone joins B, so A's worker id is known there
+    let new_id = rt.block_on(async {
+        let mut fresh = RenderClient::connect(url.clone()).await.unwrap();
+        fresh.join(join()).await.unwrap().into_inner().worker_id
+    });
+    assert_eq!(new_id, old_id, "the test needs the old worker id to exist in B");
+    // the old channel reconnects silently; its calls name job A and are refused
+    let e = rt
+        .block_on(async {
+            loop {
+                match old.lease(proto::LeaseRequest { worker_id: old_id, max_items: 1, job_id: old_job.clone() }).await
+                {
+                    Err(e) if e.code() == tonic::Code::Unavailable => {
+                        tokio::time::sleep(Duration::from_millis(50)).await
+                    }
+                    r => break r,
+                }
+            }
+        })
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::Aborted, "{e:?}");
+    let e = rt
+        .block_on(old.heartbeat(proto::HeartbeatRequest {
+            worker_id: old_id,
+            attempts: vec![1],
+            job_id: old_job.clone(),
+        }))
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::Aborted);
+    // a real worker renders B's job with B's settings
+    let mut w = worker(&url, &["--threads", "1"]);
+    assert!(b.wait(LIMIT).success(), "{}", b.log());
+    assert!(w.wait(Duration::from_secs(30)).success(), "{}", w.log());
+    assert!(image(&out) == reference, "B's image differs from its embedded render");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

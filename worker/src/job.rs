@@ -62,6 +62,22 @@ pub const MAX_IMAGE_SIDE: u32 = 65_536;
 pub const MAX_UNIFORM_SPP: u32 = 1 << 20;
 
 impl JobSettings {
+    /// The most paths one pixel can get under this job; `validate` keeps it
+    /// below 2^24, so counts are exact in the f32 `samples` channel.
+    pub fn max_pixel_count(&self) -> u64 {
+        match (self.sampler, self.budget) {
+            (SamplerKind::Uniform, Budget::Spp(n)) => n as u64,
+            (SamplerKind::Adaptive, Budget::Spp(n)) => {
+                crate::sampler::allocation::pilot_samples(n) as u64 + crate::sampler::allocation::cap(n) as u64
+            }
+            (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
+                PILOT_SAMPLES as u64 + crate::sampler::adaptive::cap(n).ceil() as u64 + 1
+            }
+            (SamplerKind::Variance, _) => self.variance.max_spp as u64,
+            _ => self.tree.max_count(),
+        }
+    }
+
     /// Every check a user can fail, with the flag to fix in the message.
     pub fn validate(&self) -> Result<(), String> {
         if self.width == 0 || self.height == 0 {
@@ -89,9 +105,11 @@ impl JobSettings {
                 return Err("--threshold only applies to the adaptive samplers; use --spp with uniform".into())
             }
             (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
-                if !(PILOT_SAMPLES..=MAX_UNIFORM_SPP).contains(&n) {
+                // the cap keeps every count below 2^24 (exact in the f32 `samples` channel)
+                let most = ((1u32 << 24) - PILOT_SAMPLES - 1) / (1 + crate::sampler::adaptive::CAP_FACTOR as u32);
+                if !(PILOT_SAMPLES..=most).contains(&n) {
                     return Err(format!(
-                        "--spp {n}: entropy-pilot needs at least its {PILOT_SAMPLES}-sample pilot and at most {MAX_UNIFORM_SPP}"
+                        "--spp {n}: entropy-pilot needs at least its {PILOT_SAMPLES}-sample pilot and at most {most}"
                     ));
                 }
             }

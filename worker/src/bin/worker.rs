@@ -73,9 +73,8 @@ fn start(cli: Cli) -> anyhow::Result<()> {
         give_up_after: Duration::from_secs(cli.give_up_after),
     };
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-    let summary = rt.block_on(run(cfg, async {
-        let _ = tokio::signal::ctrl_c().await;
-    }))?;
+    // SIGINT or SIGTERM: hand the leases in flight back and exit 0
+    let summary = rt.block_on(run(cfg, worker::net::shutdown_signal()))?;
     tracing::info!(jobs = summary.jobs, submitted = summary.submitted, accepted = summary.accepted, "worker finished");
     Ok(())
 }

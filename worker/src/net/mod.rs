@@ -4,4 +4,29 @@
 
 pub mod session;
 pub mod token;
+pub mod validate;
 pub mod wire;
+
+/// Resolves on SIGINT or SIGTERM (what Ctrl-C, `kill`, `scancel` and
+/// Kubernetes send), so both binaries shut down cleanly on either.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}

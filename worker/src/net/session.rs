@@ -66,6 +66,9 @@ pub enum SessionError {
     Job(String),
     #[error("render threads could not start: {0}")]
     Threads(String),
+    /// The coordinator runs another job (or was restarted): join again.
+    #[error("the coordinator no longer runs this worker's job: {0}")]
+    Rejoin(String),
 }
 
 /// What a session did, for logs and tests.
@@ -131,9 +134,16 @@ fn refused(s: &Status) -> bool {
     )
 }
 
-/// Runs until the job is done (or, with `stay`, until `shutdown`).
+/// How long a shutting-down worker waits for its leases to be handed back.
+const RELEASE_WITHIN: Duration = Duration::from_secs(3);
+
+/// Runs until the job is done (or, with `stay`, until `shutdown`). On
+/// `shutdown` the leases in flight are handed back to the coordinator
+/// (within [`RELEASE_WITHIN`]), so their tiles need not wait for the lease
+/// timeout, and the session ends with `Ok`.
 pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Result<SessionSummary, SessionError> {
     tokio::pin!(shutdown);
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let mut summary = SessionSummary::default();
     let mut finished: HashSet<String> = HashSet::new();
     let mut memory_scenes: HashMap<String, Arc<Vec<u8>>> = HashMap::new();
@@ -147,9 +157,19 @@ pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Resu
     let mut backoff = Duration::from_millis(100);
     let mut failing_since: Option<std::time::Instant> = None;
     loop {
-        let attempt = tokio::select! {
-            r = job_once(&cfg, &pool, &mut finished, &mut memory_scenes, &mut summary) => r,
-            _ = &mut shutdown => return Ok(summary),
+        let attempt = {
+            let session = job_once(&cfg, &pool, &mut finished, &mut memory_scenes, &mut summary, stop_rx.clone());
+            tokio::pin!(session);
+            tokio::select! {
+                r = &mut session => r,
+                _ = &mut shutdown => {
+                    let _ = stop_tx.send(true);
+                    // the session hands back its leases and returns; a
+                    // session still joining or loading is simply dropped
+                    let _ = tokio::time::timeout(RELEASE_WITHIN, &mut session).await;
+                    Ok(JobEnd::Stopped)
+                }
+            }
         };
         match attempt {
             Ok(JobEnd::Done) => {
@@ -159,10 +179,16 @@ pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Resu
                     return Ok(summary);
                 }
             }
+            Ok(JobEnd::Stopped) => return Ok(summary),
             Ok(JobEnd::AlreadyFinished) => {
                 if !cfg.stay {
                     return Ok(summary);
                 }
+            }
+            Err(SessionError::Rejoin(message)) => {
+                tracing::warn!("{message}");
+                failing_since = None;
+                backoff = Duration::from_millis(100);
             }
             Err(SessionError::Unreachable { url, message }) => {
                 let since = *failing_since.get_or_insert_with(std::time::Instant::now);
@@ -184,14 +210,27 @@ pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Resu
 enum JobEnd {
     Done,
     AlreadyFinished,
+    /// Shutdown: the leases in flight were handed back.
+    Stopped,
 }
 
 fn unreachable_from(cfg: &SessionConfig, s: &Status) -> SessionError {
-    if refused(s) {
+    if s.code() == Code::Aborted {
+        SessionError::Rejoin(s.message().to_string())
+    } else if refused(s) {
         SessionError::Refused(s.message().to_string())
     } else {
         SessionError::Unreachable { url: cfg.coordinator.clone(), message: format!("{}: {}", s.code(), s.message()) }
     }
+}
+
+/// A joined job: the connection, the worker's id and the job it names.
+struct Joined {
+    client: Client,
+    worker_id: u64,
+    job_id: String,
+    job: JobSettings,
+    lease_timeout_ms: u64,
 }
 
 async fn job_once(
@@ -200,6 +239,7 @@ async fn job_once(
     finished: &mut HashSet<String>,
     memory_scenes: &mut HashMap<String, Arc<Vec<u8>>>,
     summary: &mut SessionSummary,
+    stop: tokio::sync::watch::Receiver<bool>,
 ) -> Result<JobEnd, SessionError> {
     let mut client = connect(cfg).await?;
     let join = client
@@ -218,52 +258,79 @@ async fn job_once(
         return Ok(JobEnd::AlreadyFinished);
     }
     let job = job_from_wire(&spec).map_err(|e| SessionError::Job(e.0))?;
-    let worker_id = join.worker_id;
-    tracing::info!(worker_id, job = %spec.job_id, "joined");
-
-    let bytes = scene_bytes(cfg, &mut client, &join, memory_scenes, summary).await?;
+    tracing::info!(worker_id = join.worker_id, job = %spec.job_id, "joined");
+    let bytes = scene_bytes(cfg, &mut client, &join, &spec.job_id, memory_scenes, summary).await?;
     let world = load_world(bytes, &spec.camera, &job, &join.scene_digest).await?;
     let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));
+    let mut joined = Joined {
+        client,
+        worker_id: join.worker_id,
+        job_id: spec.job_id.clone(),
+        job,
+        lease_timeout_ms: join.lease_timeout_ms,
+    };
+    let end = render_job(cfg, &mut joined, &renderer, pool, summary, stop).await;
+    renderer.clear_caches();
+    if let Ok(JobEnd::Done) = end {
+        finished.insert(spec.job_id.clone());
+        summary.jobs += 1;
+        tracing::info!(worker_id = joined.worker_id, job = %spec.job_id, "job done");
+    }
+    end
+}
 
+/// Leases, renders, submits and heartbeats until the job is done, or hands
+/// the leases back when `stop` is set.
+async fn render_job(
+    cfg: &SessionConfig,
+    j: &mut Joined,
+    renderer: &Arc<Renderer>,
+    pool: &Arc<rayon::ThreadPool>,
+    summary: &mut SessionSummary,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) -> Result<JobEnd, SessionError> {
     let max_in_flight = pool.current_num_threads() + 1;
-    let heartbeat_every = Duration::from_millis((join.lease_timeout_ms / 3).clamp(50, proto::MAX_HEARTBEAT_MS));
+    let heartbeat_every = Duration::from_millis((j.lease_timeout_ms / 3).clamp(50, proto::MAX_HEARTBEAT_MS));
     let (tx, mut rx) = mpsc::unbounded_channel::<(u64, u32, WorkOutput)>();
     let mut in_flight: HashMap<u64, u32> = HashMap::new();
-    let mut done = false;
     let mut next_lease = tokio::time::Instant::now();
     let mut heartbeat = tokio::time::interval(heartbeat_every);
     heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
-        // once the job is done nothing in flight is needed any more (and the
-        // coordinator may already be gone): stop
-        if done {
-            break;
-        }
         let now = tokio::time::Instant::now();
-        if !done && in_flight.len() < max_in_flight && now >= next_lease {
+        if in_flight.len() < max_in_flight && now >= next_lease && !*stop.borrow() {
             let want = (max_in_flight - in_flight.len()) as u32;
-            match take_leases(&mut client, cfg, worker_id, want, &job, &renderer, pool, &tx, &mut in_flight).await? {
+            match take_leases(cfg, j, want, renderer, pool, &tx, &mut in_flight).await? {
                 LeaseStep::Leased => continue,
                 LeaseStep::RetryAfter(d) => next_lease = now + d,
-                LeaseStep::Done => {
-                    done = true;
-                    continue;
-                }
+                // nothing in flight is needed any more (and the coordinator
+                // may already be gone): stop
+                LeaseStep::Done => return Ok(JobEnd::Done),
             }
         }
-        let can_lease = !done && in_flight.len() < max_in_flight;
+        let can_lease = in_flight.len() < max_in_flight;
         tokio::select! {
+            _ = stop.changed() => {
+                let attempts: Vec<u64> = in_flight.keys().copied().collect();
+                let req = pb::ReleaseRequest { worker_id: j.worker_id, attempts, job_id: j.job_id.clone() };
+                match j.client.release(req).await {
+                    Ok(r) => tracing::info!(released = r.into_inner().released, "handed back the leases in flight"),
+                    Err(s) => tracing::warn!("could not hand back the leases in flight: {}", s.message()),
+                }
+                return Ok(JobEnd::Stopped);
+            }
             Some((attempt, tile, out)) = rx.recv() => {
                 in_flight.remove(&attempt);
-                submit(&mut client, cfg, worker_id, (attempt, tile, &out), summary).await?;
+                submit(cfg, j, (attempt, tile, &out), summary).await?;
             }
             _ = heartbeat.tick() => {
                 let attempts: Vec<u64> = in_flight.keys().copied().collect();
-                match client.heartbeat(pb::HeartbeatRequest { worker_id, attempts }).await {
+                let req = pb::HeartbeatRequest { worker_id: j.worker_id, attempts, job_id: j.job_id.clone() };
+                match j.client.heartbeat(req).await {
                     Ok(r) => {
                         let r = r.into_inner();
                         if r.job_done {
-                            done = true;
+                            return Ok(JobEnd::Done);
                         }
                         for c in r.cancelled {
                             tracing::debug!(attempt = c, "lease no longer needed");
@@ -277,11 +344,6 @@ async fn job_once(
         // results of cancelled attempts still arrive and are submitted while
         // the job runs: the coordinator acknowledges and drops duplicates
     }
-    renderer.clear_caches();
-    finished.insert(spec.job_id.clone());
-    summary.jobs += 1;
-    tracing::info!(worker_id, job = %spec.job_id, "job done");
-    Ok(JobEnd::Done)
 }
 
 /// What asking for leases led to.
@@ -294,24 +356,27 @@ enum LeaseStep {
 }
 
 /// Leases up to `want` items and starts rendering them on the pool.
-#[allow(clippy::too_many_arguments)]
 async fn take_leases(
-    client: &mut Client,
     cfg: &SessionConfig,
-    worker_id: u64,
+    j: &mut Joined,
     want: u32,
-    job: &JobSettings,
     renderer: &Arc<Renderer>,
     pool: &Arc<rayon::ThreadPool>,
     tx: &mpsc::UnboundedSender<(u64, u32, WorkOutput)>,
     in_flight: &mut HashMap<u64, u32>,
 ) -> Result<LeaseStep, SessionError> {
-    let reply =
-        client.lease(pb::LeaseRequest { worker_id, max_items: want }).await.map_err(|s| unreachable_from(cfg, &s))?;
+    let req = pb::LeaseRequest { worker_id: j.worker_id, max_items: want, job_id: j.job_id.clone() };
+    let reply = j.client.lease(req).await.map_err(|s| unreachable_from(cfg, &s))?;
     Ok(match reply.into_inner().reply {
         Some(pb::lease_reply::Reply::Leases(l)) if !l.items.is_empty() => {
             for lease in l.items {
-                let item = match lease_from_wire(&lease, job) {
+                if lease.job_id != j.job_id {
+                    return Err(SessionError::Rejoin(format!(
+                        "leased work of job {:?} while joined to {:?}",
+                        lease.job_id, j.job_id
+                    )));
+                }
+                let item = match lease_from_wire(&lease, &j.job) {
                     Ok(i) => i,
                     Err(e) => {
                         tracing::warn!(attempt = lease.attempt, "ignoring a malformed lease: {e}");
@@ -337,15 +402,20 @@ async fn take_leases(
 
 /// Submits one result; a refusal is logged and counted, not fatal.
 async fn submit(
-    client: &mut Client,
     cfg: &SessionConfig,
-    worker_id: u64,
+    j: &mut Joined,
     (attempt, tile, out): (u64, u32, &WorkOutput),
     summary: &mut SessionSummary,
 ) -> Result<(), SessionError> {
-    let req = pb::SubmitRequest { worker_id, attempt, tile, result: Some(output_to_wire(out)) };
+    let req = pb::SubmitRequest {
+        worker_id: j.worker_id,
+        attempt,
+        tile,
+        result: Some(output_to_wire(out)),
+        job_id: j.job_id.clone(),
+    };
     summary.submitted += 1;
-    let r = client.submit(req).await.map_err(|s| unreachable_from(cfg, &s))?.into_inner();
+    let r = j.client.submit(req).await.map_err(|s| unreachable_from(cfg, &s))?.into_inner();
     if r.accepted || r.duplicate {
         summary.accepted += r.accepted as u64;
     } else {
@@ -361,6 +431,7 @@ async fn scene_bytes(
     cfg: &SessionConfig,
     client: &mut Client,
     join: &pb::JoinReply,
+    job_id: &str,
     memory_scenes: &mut HashMap<String, Arc<Vec<u8>>>,
     summary: &mut SessionSummary,
 ) -> Result<Arc<Vec<u8>>, SessionError> {
@@ -370,7 +441,7 @@ async fn scene_bytes(
     let b = match cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest)) {
         Some(b) => b,
         None => {
-            let b = fetch_scene(client, join.worker_id, &join.scene_digest, join.scene_size)
+            let b = fetch_scene(client, join.worker_id, job_id, &join.scene_digest, join.scene_size)
                 .await
                 .map_err(|s| unreachable_from(cfg, &s))?;
             summary.scene_downloads += 1;
@@ -404,15 +475,34 @@ async fn load_world(bytes: Arc<Vec<u8>>, camera: &str, job: &JobSettings, digest
         .map_err(|e| SessionError::Job(e.to_string()))
 }
 
-async fn fetch_scene(client: &mut Client, worker_id: u64, digest: &str, size: u64) -> Result<Vec<u8>, Status> {
-    let mut stream =
-        client.fetch_scene(pb::FetchSceneRequest { worker_id, scene_digest: digest.to_string() }).await?.into_inner();
-    let mut bytes = Vec::with_capacity(size.min(1 << 30) as usize);
+async fn fetch_scene(
+    client: &mut Client,
+    worker_id: u64,
+    job_id: &str,
+    digest: &str,
+    size: u64,
+) -> Result<Vec<u8>, Status> {
+    let req = pb::FetchSceneRequest { worker_id, scene_digest: digest.to_string(), job_id: job_id.to_string() };
+    let mut stream = client.fetch_scene(req).await?.into_inner();
+    if size > proto::MAX_SCENE_BYTES {
+        return Err(Status::resource_exhausted(format!(
+            "the coordinator announces a {size}-byte scene, over this worker's limit of {} bytes",
+            proto::MAX_SCENE_BYTES
+        )));
+    }
+    // grow as chunks arrive: the announced size is the sender's word
+    let mut bytes = Vec::with_capacity(size.min(64 << 20) as usize);
     while let Some(chunk) = stream.message().await? {
         if chunk.offset != bytes.len() as u64 {
             return Err(Status::data_loss("scene chunks arrived out of order"));
         }
+        if bytes.len() as u64 + chunk.data.len() as u64 > size {
+            return Err(Status::data_loss(format!("the scene stream is longer than the announced {size} bytes")));
+        }
         bytes.extend_from_slice(&chunk.data);
+    }
+    if bytes.len() as u64 != size {
+        return Err(Status::data_loss(format!("the scene stream ended at {} of {size} bytes", bytes.len())));
     }
     Ok(bytes)
 }

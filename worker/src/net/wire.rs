@@ -5,11 +5,12 @@
 use proto as pb;
 
 use crate::job::{Budget, JobSettings, Rect, SamplerKind};
-use crate::refine::{ContrastParts, ImageMeans, NodeSummary, TreeParams};
+use crate::refine::{ImageMeans, TreeParams};
 use crate::sampler::PassParams;
-use crate::sampler::TileResult;
 use crate::trace::integrator::PathStats;
-use crate::work::{PilotPixel, PilotResult, Work, WorkItem, WorkOutput};
+use crate::work::{Work, WorkItem, WorkOutput};
+
+pub use super::validate::output_from_wire;
 
 /// A message that does not describe a valid value; the text says why.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -100,6 +101,37 @@ fn rect_from_wire(r: Option<&pb::Rect>, job: &JobSettings) -> Result<Rect, WireE
     Ok(Rect { x0: r.x0, y0: r.y0, width: r.width, height: r.height })
 }
 
+/// An upper bound on the encoded size of the largest message a tile of
+/// `tile_size` pixels a side produces under `job`: its tile result, its
+/// pilot result (every node of a fully refined tree, adaptive's statistics),
+/// or an adaptive pass lease with its per-pixel counts. Checked against
+/// [`proto::MAX_MESSAGE_BYTES`] before any work is leased.
+pub fn largest_message(job: &JobSettings, tile_size: u32) -> u64 {
+    let side = |n: u32| tile_size.min(n) as u64;
+    let pixels = side(job.width) * side(job.height);
+    let tile = 64 + pixels * (12 + 5 + 2);
+    let pilot_pixels = match job.sampler {
+        SamplerKind::EntropyPilot | SamplerKind::Adaptive => pixels,
+        SamplerKind::Tree(_) | SamplerKind::Variance => {
+            let s = crate::sampler::pilot::pilot_stride(job.width, job.height) as u64;
+            let per_axis = |n: u32| (side(n).div_ceil(s) + 1).min(side(n));
+            per_axis(job.width) * per_axis(job.height)
+        }
+        SamplerKind::Uniform => 0,
+    };
+    let nodes = match job.sampler {
+        SamplerKind::Tree(_) => (4u64.pow(job.tree.max_level + 1) - 1) / 3,
+        _ => 0,
+    };
+    let steps = job.variance.round_counts().len() as u64;
+    // x, y, colour, g, count, score and framing; 21 statistics; per node a
+    // parent, a level and two doubles; per step a double and a count
+    let per_pilot_pixel = 80 + 21 * 4 + nodes * (5 + 2 + 9 + 9) + steps * (9 + 10);
+    let pilot = 64 + pilot_pixels * per_pilot_pixel;
+    let lease = 128 + pixels * 5;
+    tile.max(pilot).max(lease)
+}
+
 pub fn lease_to_wire(attempt: u64, item: &WorkItem, expires_in_ms: u64) -> pb::Lease {
     let work = match &item.work {
         Work::Uniform => pb::lease::Work::Uniform(true),
@@ -119,7 +151,14 @@ pub fn lease_to_wire(attempt: u64, item: &WorkItem, expires_in_ms: u64) -> pb::L
             })
         }
     };
-    pb::Lease { attempt, tile: item.tile, rect: Some(rect_to_wire(item.rect)), work: Some(work), expires_in_ms }
+    pb::Lease {
+        attempt,
+        tile: item.tile,
+        rect: Some(rect_to_wire(item.rect)),
+        work: Some(work),
+        expires_in_ms,
+        job_id: String::new(),
+    }
 }
 
 pub fn lease_from_wire(l: &pb::Lease, job: &JobSettings) -> Result<WorkItem, WireError> {
@@ -166,11 +205,6 @@ fn stats_to_wire(traced: u64, s: &PathStats) -> pb::PathStats {
     pb::PathStats { traced, closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, discarded: s.discarded }
 }
 
-fn stats_from_wire(s: Option<&pb::PathStats>) -> (u64, PathStats) {
-    let s = s.cloned().unwrap_or_default();
-    (s.traced, PathStats { closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, discarded: s.discarded })
-}
-
 pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
     match o {
         WorkOutput::Tile(t) => {
@@ -211,162 +245,6 @@ pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
     }
 }
 
-fn finite_non_negative(x: f64) -> bool {
-    x.is_finite() && x >= 0.0
-}
-
-/// Decodes and validates a submitted result for `item` of `job`: the right
-/// kind, the right size, finite non-negative values, counts the sampler can
-/// produce, and (for the pilot) exactly the tile's pilot pixels.
-pub fn output_from_wire(
-    r: Option<&pb::submit_request::Result>,
-    item: &WorkItem,
-    job: &JobSettings,
-    pilot_pixels: &[(u32, u32)],
-) -> Result<WorkOutput, WireError> {
-    match (r, &item.work) {
-        (Some(pb::submit_request::Result::TileResult(t)), Work::Uniform | Work::Pass(_)) => {
-            tile_from_wire(t, item, job)
-        }
-        (Some(pb::submit_request::Result::PilotResult(p)), Work::Pilot) => pilot_from_wire(p, item, job, pilot_pixels),
-        (None, _) => err("submission carries no result"),
-        _ => err(format!("tile {}: result kind does not match the leased work", item.tile)),
-    }
-}
-
-/// A tile's pixels: the right size, finite non-negative radiance, counts
-/// the sampler can produce.
-fn tile_from_wire(t: &pb::TileResult, item: &WorkItem, job: &JobSettings) -> Result<WorkOutput, WireError> {
-    let rect = item.rect;
-    let n = rect.pixels();
-    if t.radiance.len() != n * 12 || t.samples.len() != n {
-        return err(format!(
-            "tile {} is {}x{} = {n} pixels but the result has {} radiance bytes and {} counts",
-            item.tile,
-            rect.width,
-            rect.height,
-            t.radiance.len(),
-            t.samples.len()
-        ));
-    }
-    let mut radiance = Vec::with_capacity(n);
-    for p in t.radiance.chunks_exact(12) {
-        let c = [0, 1, 2].map(|i| f32::from_le_bytes([p[4 * i], p[4 * i + 1], p[4 * i + 2], p[4 * i + 3]]));
-        if !c.iter().all(|v| finite_non_negative(*v as f64)) {
-            return err(format!("tile {} has non-finite or negative radiance {c:?}", item.tile));
-        }
-        radiance.push(c);
-    }
-    let valid = |s: u32| -> bool {
-        let s = s as u64;
-        match (job.sampler, job.budget) {
-            (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
-            (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
-            (SamplerKind::Adaptive, Budget::Spp(n)) => {
-                let k = crate::sampler::allocation::pilot_samples(n) as u64;
-                s >= k && s <= k + crate::sampler::allocation::cap(n) as u64
-            }
-            (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
-                let k = crate::sampler::adaptive::PILOT_SAMPLES as u64;
-                s >= k && s as f64 <= k as f64 + crate::sampler::adaptive::cap(n) + 1.0
-            }
-            _ => {
-                let (lo, hi) = (job.tree.min_count(), job.tree.max_count());
-                s >= lo && s <= hi && (s - lo).is_multiple_of(job.tree.split_cost())
-            }
-        }
-    };
-    if let Some(bad) = t.samples.iter().find(|&&s| !valid(s)) {
-        return err(format!("tile {} has a sample count {bad} the sampler cannot produce", item.tile));
-    }
-    let (traced, stats) = stats_from_wire(t.stats.as_ref());
-    Ok(WorkOutput::Tile(TileResult { rect, radiance, samples: t.samples.clone(), traced, stats }))
-}
-
-/// A pilot result: exactly the tile's pilot pixels, each well-formed.
-fn pilot_from_wire(
-    p: &pb::PilotResult,
-    item: &WorkItem,
-    job: &JobSettings,
-    pilot_pixels: &[(u32, u32)],
-) -> Result<WorkOutput, WireError> {
-    let rect = item.rect;
-    let expected = crate::sampler::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
-    let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
-    if got != expected {
-        return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
-    }
-    let mut pixels = Vec::with_capacity(p.pixels.len());
-    for px in &p.pixels {
-        pixels.push(pilot_pixel_from_wire(px, job)?);
-    }
-    let (traced, stats) = stats_from_wire(p.stats.as_ref());
-    Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))
-}
-
-/// One pilot pixel: node arrays consistent with the tree's rules, steps in
-/// range, finite non-negative values, adaptive's statistics well-formed.
-fn pilot_pixel_from_wire(px: &pb::PilotPixel, job: &JobSettings) -> Result<PilotPixel, WireError> {
-    let colour: [f64; 3] =
-        px.colour.as_slice().try_into().map_err(|_| WireError("pilot colour needs 3 values".into()))?;
-    let n = px.parent_plus_one.len();
-    let tree = matches!(job.sampler, SamplerKind::Tree(_));
-    if px.level.len() != n || px.colour_part.len() != n || px.geometry_part.len() != n || (tree && n == 0) {
-        return err(format!("pilot pixel ({}, {}) has ragged node arrays", px.x, px.y));
-    }
-    if px.step_threshold.len() != px.step_samples.len()
-        || px.step_threshold.iter().any(|t| !(*t >= 0.0))
-        || px.step_samples.iter().any(|&s| s == 0 || s > job.variance.max_spp as u64)
-    {
-        return err(format!("pilot pixel ({}, {}) has malformed steps", px.x, px.y));
-    }
-    let steps: Vec<(f64, u64)> = px.step_threshold.iter().copied().zip(px.step_samples.iter().copied()).collect();
-    if !colour.iter().all(|c| finite_non_negative(*c)) || !finite_non_negative(px.g) || !finite_non_negative(px.score) {
-        return err(format!("pilot pixel ({}, {}) has non-finite values", px.x, px.y));
-    }
-    let mut nodes = Vec::with_capacity(n);
-    for i in 0..n {
-        let parent = px.parent_plus_one[i].checked_sub(1);
-        let level = px.level[i];
-        let parts = ContrastParts { colour: px.colour_part[i], geometry: px.geometry_part[i] };
-        let parent_ok = match parent {
-            None => i == 0 && level == 0,
-            Some(p) => (p as usize) < i && px.level[p as usize] + 1 == level,
-        };
-        if !parent_ok || level > job.tree.max_level {
-            return err(format!("pilot pixel ({}, {}) node {i} has a bad parent or level", px.x, px.y));
-        }
-        if !finite_non_negative(parts.colour) || !finite_non_negative(parts.geometry) {
-            return err(format!("pilot pixel ({}, {}) node {i} has non-finite contrast", px.x, px.y));
-        }
-        nodes.push(NodeSummary { parent, level, parts });
-    }
-    if job.sampler == SamplerKind::Adaptive {
-        let score = crate::sampler::pooled::score_of(job);
-        let k = crate::sampler::allocation::pilot_samples(job.spp());
-        if crate::sampler::pooled::unpack(&px.stats, score).is_none() || px.count != k {
-            return err(format!(
-                "pilot pixel ({}, {}) has malformed statistics ({} values, count {})",
-                px.x,
-                px.y,
-                px.stats.len(),
-                px.count
-            ));
-        }
-    }
-    Ok(PilotPixel {
-        x: px.x,
-        y: px.y,
-        colour,
-        g: px.g,
-        count: px.count,
-        nodes,
-        steps,
-        score: px.score,
-        stats: px.stats.clone(),
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -400,37 +278,5 @@ mod tests {
         let mut bad = job_to_wire(&job, "j", None);
         bad.width = 0;
         assert!(job_from_wire(&bad).unwrap_err().0.contains("--width"));
-    }
-
-    #[test]
-    fn tile_results_are_validated() {
-        let job = JobSettings {
-            width: 4,
-            height: 4,
-            sampler: SamplerKind::Uniform,
-            budget: Budget::Spp(4),
-            ..Default::default()
-        };
-        let item = WorkItem { tile: 0, rect: Rect { x0: 0, y0: 0, width: 2, height: 2 }, work: Work::Uniform };
-        let good = WorkOutput::Tile(TileResult {
-            rect: item.rect,
-            radiance: vec![[0.5; 3]; 4],
-            samples: vec![4; 4],
-            traced: 16,
-            stats: PathStats::default(),
-        });
-        let wire = output_to_wire(&good);
-        assert_eq!(output_from_wire(Some(&wire), &item, &job, &[]).unwrap(), good);
-        let mutate = |f: &dyn Fn(&mut pb::TileResult)| {
-            let mut w = wire.clone();
-            if let pb::submit_request::Result::TileResult(t) = &mut w {
-                f(t);
-            }
-            output_from_wire(Some(&w), &item, &job, &[]).unwrap_err().0
-        };
-        assert!(mutate(&|t| t.samples.pop().map(|_| ()).unwrap_or(())).contains("pixels"));
-        assert!(mutate(&|t| t.radiance[0..4].copy_from_slice(&f32::NAN.to_le_bytes())).contains("non-finite"));
-        assert!(mutate(&|t| t.samples[0] = 5).contains("sample count 5"));
-        assert!(output_from_wire(None, &item, &job, &[]).is_err());
     }
 }

@@ -19,15 +19,21 @@ pub const PILOT_MIN_PIXELS: u64 = 64;
 /// The pilot pixels of a width × height image: the centre of every
 /// s × s block, with s the largest stride ≤ 16 that keeps ≥ 64 pixels.
 pub fn pilot_pixels(width: u32, height: u32) -> Vec<(u32, u32)> {
+    let stride = pilot_stride(width, height);
+    let axis = |n: u32| -> Vec<u32> { (0..n.div_ceil(stride)).map(|i| (i * stride + stride / 2).min(n - 1)).collect() };
+    let (xs, ys) = (axis(width), axis(height));
+    ys.iter().flat_map(|&y| xs.iter().map(move |&x| (x, y))).collect()
+}
+
+/// The stride s of [`pilot_pixels`].
+pub fn pilot_stride(width: u32, height: u32) -> u32 {
     let total = width as u64 * height as u64;
     let mut stride = PILOT_MAX_STRIDE;
     while stride > 1 && (width.div_ceil(stride) as u64) * (height.div_ceil(stride) as u64) < PILOT_MIN_PIXELS.min(total)
     {
         stride -= 1;
     }
-    let axis = |n: u32| -> Vec<u32> { (0..n.div_ceil(stride)).map(|i| (i * stride + stride / 2).min(n - 1)).collect() };
-    let (xs, ys) = (axis(width), axis(height));
-    ys.iter().flat_map(|&y| xs.iter().map(move |&x| (x, y))).collect()
+    stride
 }
 
 /// The pilot pixels inside `rect`, row-major: every pixel for entropy-pilot

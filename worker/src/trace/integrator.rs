@@ -97,10 +97,12 @@ pub struct PathStats {
 }
 
 impl PathStats {
+    /// Saturating: counters that arrive from the network are bounded, but
+    /// a sum must never wrap or panic.
     pub fn add(&mut self, o: &PathStats) {
-        self.closest_rays += o.closest_rays;
-        self.shadow_rays += o.shadow_rays;
-        self.discarded += o.discarded;
+        self.closest_rays = self.closest_rays.saturating_add(o.closest_rays);
+        self.shadow_rays = self.shadow_rays.saturating_add(o.shadow_rays);
+        self.discarded = self.discarded.saturating_add(o.discarded);
     }
 }
 
