@@ -211,6 +211,11 @@ pub struct RenderArgs {
     /// PEM private key for TLS.
     #[arg(long, requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+    /// PEM of the CA that signed --tls-cert, which the in-process workers
+    /// trust [default: --tls-cert itself, right for a self-signed
+    /// certificate]. They verify it for the name `localhost`.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_ca: Option<PathBuf>,
     /// Seconds a lease lives without a heartbeat before its tile is re-queued.
     #[arg(long, default_value_t = 30.0)]
     pub lease_timeout: f64,
@@ -392,7 +397,11 @@ impl RenderArgs {
             bail!("--lease-timeout {} must be at least 0.05 seconds", self.lease_timeout);
         }
         let tls = match (&self.tls_cert, &self.tls_key) {
-            (Some(cert), Some(key)) => Some(TlsFiles { cert: cert.clone(), key: key.clone() }),
+            (Some(cert), Some(key)) => Some(TlsFiles {
+                cert: cert.clone(),
+                key: key.clone(),
+                ca: self.tls_ca.clone().unwrap_or_else(|| cert.clone()),
+            }),
             _ => None,
         };
         Ok(ServeConfig {

@@ -63,6 +63,8 @@ pub struct ServeConfig {
 pub struct TlsFiles {
     pub cert: PathBuf,
     pub key: PathBuf,
+    /// What the in-process workers trust (the CA, or the self-signed cert).
+    pub ca: PathBuf,
 }
 
 impl RenderConfig {

@@ -201,7 +201,9 @@ fn start_local_workers(rt: &Runtime, cfg: &RenderConfig, url: &str, state: &Arc<
                 name: format!("local-{i}"),
                 stay: false,
                 cache_dir: None,
-                tls_ca: None,
+                // in-process workers trust the coordinator's own certificate
+                tls_ca: cfg.serve.tls.as_ref().map(|t| t.ca.clone()),
+                tls_domain: cfg.serve.tls.as_ref().map(|_| "localhost".to_string()),
                 give_up_after: Duration::from_secs(10),
             };
             let st = state.clone();
@@ -247,13 +249,14 @@ pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> 
     });
     let tiles = tiles(job.width, job.height, cfg.tile_size);
     let engine_state = state.clone();
+    let engine_start = Instant::now();
     let engine = std::thread::spawn(move || {
         let mut exec = GrpcExecutor { state: engine_state, journaled, from_journal: 0 };
         let r = render_job(&job, &tiles, &mut exec);
         (r, exec.from_journal)
     });
     let (outcome, from_journal) = engine.join().map_err(|_| anyhow::anyhow!("the render engine panicked"))?;
-    let outcome = match outcome {
+    let mut outcome = match outcome {
         Ok(o) => o,
         Err(e) => {
             let stopped = stop_journal(&state);
@@ -264,6 +267,7 @@ pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> 
             return Err(e.into());
         }
     };
+    outcome.waited = state.first_lease.get().map_or(Duration::ZERO, |t| t.saturating_duration_since(engine_start));
     state.set_status(JobStatus::Done);
     finish_serving(&rt, &state, sessions, shutdown_tx, server);
     rt.shutdown_timeout(Duration::from_secs(2));

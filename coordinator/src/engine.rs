@@ -54,7 +54,10 @@ pub struct RenderOutcome {
     pub pilot_pixels: usize,
     pub stats: PathStats,
     pub work_items: u64,
+    /// From the engine's start to its end, waiting for workers included.
     pub elapsed: Duration,
+    /// Distributed renders: how long the job waited for its first worker.
+    pub waited: Duration,
     /// adaptive: what the whole-image allocation chose.
     pub allocation: Option<AllocationRecord>,
 }
@@ -70,6 +73,11 @@ pub struct AllocationRecord {
 }
 
 impl RenderOutcome {
+    /// Render time from the first lease (the wait for workers left out).
+    pub fn render_time(&self) -> Duration {
+        self.elapsed.saturating_sub(self.waited)
+    }
+
     /// Paths traced that the final image does not use.
     pub fn wasted(&self) -> u64 {
         self.traced.saturating_sub(self.image.total_samples())
@@ -274,6 +282,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
             stats: progress.stats,
             work_items: progress.work_items,
             elapsed: start.elapsed(),
+            waited: Duration::ZERO,
             allocation: None,
         });
     }
@@ -307,6 +316,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         stats: progress.stats,
         work_items: progress.work_items,
         elapsed: start.elapsed(),
+        waited: Duration::ZERO,
         allocation,
     })
 }

@@ -136,7 +136,7 @@ pub fn exr_attributes(
     a.insert("sceneFile".into(), t(&scene.display().to_string()));
     a.insert("sceneDigest".into(), t(digest));
     a.insert("averageSpp".into(), Attr::F64(outcome.image.mean_spp()));
-    a.insert("renderTime".into(), Attr::F64(outcome.elapsed.as_secs_f64()));
+    a.insert("renderTime".into(), Attr::F64(outcome.render_time().as_secs_f64()));
     a.insert("background".into(), t(&format!("{:?}", job.background)));
     match job.budget {
         Budget::Spp(n) => a.insert("targetSpp".into(), Attr::I32(n as i32)),

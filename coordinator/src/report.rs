@@ -35,7 +35,11 @@ pub struct Report {
     pub shadow_rays: u64,
     pub work_items: u64,
     pub passes: Vec<PassRecord>,
+    /// Render time, from the first lease to the end.
     pub seconds: f64,
+    /// Before the first lease: waiting for workers to join (0 with in-process
+    /// workers that join at once, and with --direct).
+    pub waiting_seconds: f64,
     pub paths_per_second: f64,
     /// adaptive: β, λ, mean score and any shortfall of the allocation.
     pub allocation: Option<crate::engine::AllocationRecord>,
@@ -43,7 +47,7 @@ pub struct Report {
 
 pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
     let job = &cfg.job;
-    let secs = o.elapsed.as_secs_f64();
+    let secs = o.render_time().as_secs_f64();
     Report {
         version: worker::VERSION.to_string(),
         scene: cfg.scene.display().to_string(),
@@ -74,6 +78,7 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
         work_items: o.work_items,
         passes: o.passes.clone(),
         seconds: secs,
+        waiting_seconds: o.waited.as_secs_f64(),
         paths_per_second: o.traced as f64 / secs.max(1e-9),
         allocation: o.allocation,
     }
@@ -90,8 +95,13 @@ pub fn summary_line(r: &Report) -> String {
             target.push_str(&format!(" (the per-pixel cap left {:.2} spp unspent)", a.shortfall));
         }
     }
+    let waiting = if r.waiting_seconds >= 0.05 {
+        format!(" after {:.2} s waiting for workers", r.waiting_seconds)
+    } else {
+        String::new()
+    };
     format!(
-        "rendered {} {}x{} sampler={}{delta} spp={:.2}{target} paths={} waste={:.1}% discarded={} in {:.2} s ({:.2} M paths/s) -> {}",
+        "rendered {} {}x{} sampler={}{delta} spp={:.2}{target} paths={} waste={:.1}% discarded={} in {:.2} s ({:.2} M paths/s){waiting} -> {}",
         r.scene,
         r.width,
         r.height,

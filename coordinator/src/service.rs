@@ -58,6 +58,8 @@ pub struct JobState {
     next_worker: AtomicU64,
     pub journal: Option<Mutex<Journal>>,
     pub progress: Progress,
+    /// When the first lease went out (the render's start, as users see it).
+    pub first_lease: std::sync::OnceLock<Instant>,
     /// Duplicate results whose bits differed from the accepted one.
     pub nondeterministic: AtomicU64,
     /// Set when the job cannot finish (e.g. an in-process worker failed).
@@ -89,6 +91,7 @@ impl JobState {
             next_worker: AtomicU64::new(1),
             journal: journal.map(Mutex::new),
             progress,
+            first_lease: std::sync::OnceLock::new(),
             nondeterministic: AtomicU64::new(0),
             failed: Mutex::new(None),
         }
@@ -226,6 +229,7 @@ impl Render for RenderService {
                 if leases.is_empty() {
                     pb::lease_reply::Reply::RetryAfterMs(50)
                 } else {
+                    self.state.first_lease.get_or_init(|| now);
                     let items = leases
                         .iter()
                         .map(|(a, item, deadline)| {

@@ -187,6 +187,25 @@ fn a_worker_stopped_by_sigterm_hands_back_its_leases_and_exits_0() {
 }
 
 #[test]
+fn the_summary_separates_the_wait_for_workers_from_the_render() {
+    let dir = temp_dir("wait");
+    let scene = scene("cornell-box.gltf");
+    let report = dir.join("r.json");
+    let mut args: Vec<&str> = SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "4"]).collect();
+    args.extend(["--local-workers", "0", "--report", report.to_str().unwrap()]);
+    let (mut c, url) = served_coordinator(&scene, &dir.join("w.exr"), &args);
+    std::thread::sleep(Duration::from_secs(2));
+    let mut w = worker(&url, &[]);
+    assert!(c.wait(LIMIT).success(), "{}", c.log());
+    assert!(w.wait(Duration::from_secs(30)).success());
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let (waiting, render) = (r["waiting_seconds"].as_f64().unwrap(), r["seconds"].as_f64().unwrap());
+    assert!(waiting >= 1.9, "the wait for the worker is not reported: {r}");
+    assert!(render < waiting, "the render time still includes the wait: {r}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_killed_coordinator_resumes_from_its_journal() {
     let dir = temp_dir("resume");
     let scene = scene("cornell-box.gltf");

@@ -1,12 +1,17 @@
 //! `worker`: joins a coordinator and renders the tiles it leases. Parses the
 //! command line, sets up logging and hands off to `worker::net::session::run`.
+//!
+//! Exit codes: 0 the job is done (or SIGINT/SIGTERM: leases handed back),
+//! 1 an error, 2 refused by the coordinator (token, version, sampler),
+//! 3 the coordinator could not be reached within `--give-up-after` (on a
+//! farm: the render has ended, or has not started).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use worker::net::session::{run, SessionConfig};
+use worker::net::session::{run, SessionConfig, SessionError};
 use worker::net::token::resolve_token;
 
 #[derive(Parser, Debug)]
@@ -27,6 +32,9 @@ struct Cli {
     /// PEM file of the CA that signed the coordinator's TLS certificate.
     #[arg(long)]
     tls_ca: Option<PathBuf>,
+    /// Verify the coordinator's certificate for this name instead of the URL's host.
+    #[arg(long)]
+    tls_domain: Option<String>,
     /// After a job, wait (with backoff) for the next one instead of exiting.
     #[arg(long)]
     stay: bool,
@@ -49,7 +57,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             worker::console::err(&format!("error: {e:#}"));
-            ExitCode::FAILURE
+            match e.downcast_ref::<SessionError>() {
+                Some(SessionError::Refused(_)) => ExitCode::from(2),
+                Some(SessionError::Unreachable { .. }) => ExitCode::from(3),
+                _ => ExitCode::FAILURE,
+            }
         }
     }
 }
@@ -70,6 +82,7 @@ fn start(cli: Cli) -> anyhow::Result<()> {
         stay: cli.stay,
         cache_dir,
         tls_ca: cli.tls_ca,
+        tls_domain: cli.tls_domain,
         give_up_after: Duration::from_secs(cli.give_up_after),
     };
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;

@@ -46,8 +46,12 @@ pub struct SessionConfig {
     pub stay: bool,
     /// Where fetched scenes are cached by digest; None keeps them in memory only.
     pub cache_dir: Option<PathBuf>,
-    /// PEM file of the CA that signed the coordinator's certificate.
+    /// PEM file of the CA that signed the coordinator's certificate (None:
+    /// the system's trusted roots).
     pub tls_ca: Option<PathBuf>,
+    /// The name to verify the coordinator's certificate against, when it
+    /// differs from the URL's host (e.g. connecting by IP address).
+    pub tls_domain: Option<String>,
     /// Give up after failing to reach the coordinator for this long (ignored with `stay`).
     pub give_up_after: Duration,
 }
@@ -106,14 +110,30 @@ async fn connect(cfg: &SessionConfig) -> Result<Client, SessionError> {
         Endpoint::from_shared(url.clone()).map_err(|e| bad(e.to_string()))?.connect_timeout(Duration::from_secs(5));
     if url.starts_with("https://") {
         let mut tls = ClientTlsConfig::new();
-        if let Some(ca) = &cfg.tls_ca {
-            let pem = std::fs::read(ca).map_err(|e| SessionError::Tls(format!("cannot read {}: {e}", ca.display())))?;
-            tls = tls.ca_certificate(Certificate::from_pem(pem));
+        tls = match &cfg.tls_ca {
+            Some(ca) => {
+                let pem =
+                    std::fs::read(ca).map_err(|e| SessionError::Tls(format!("cannot read {}: {e}", ca.display())))?;
+                tls.ca_certificate(Certificate::from_pem(pem))
+            }
+            None => tls.with_native_roots(),
+        };
+        if let Some(d) = &cfg.tls_domain {
+            tls = tls.domain_name(d.clone());
         }
         ep = ep.tls_config(tls).map_err(|e| SessionError::Tls(e.to_string()))?;
     }
-    let channel =
-        ep.connect().await.map_err(|e| SessionError::Unreachable { url: url.clone(), message: e.to_string() })?;
+    let channel = ep.connect().await.map_err(|e| {
+        let message = error_chain(&e);
+        if message.contains("certificate") {
+            // retrying cannot help: the worker does not trust the coordinator
+            SessionError::Tls(format!(
+                "the coordinator's certificate was not accepted ({message}): give the worker the CA that signed it with --tls-ca (and --tls-domain if the URL's host is not a name in the certificate)"
+            ))
+        } else {
+            SessionError::Unreachable { url: url.clone(), message }
+        }
+    })?;
     let auth = match &cfg.token {
         Some(t) => Some(
             format!("Bearer {t}")
@@ -125,6 +145,19 @@ async fn connect(cfg: &SessionConfig) -> Result<Client, SessionError> {
     Ok(RenderClient::with_interceptor(channel, Auth(auth))
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES))
+}
+
+/// An error and its sources, "a: b: c" (tonic's transport errors say only
+/// "transport error" at the top).
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut source = e.source();
+    while let Some(inner) = source {
+        s.push_str(": ");
+        s.push_str(&inner.to_string());
+        source = inner.source();
+    }
+    s
 }
 
 fn refused(s: &Status) -> bool {
