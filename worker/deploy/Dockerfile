@@ -7,8 +7,8 @@
 FROM docker.io/library/rust:1.95-slim-bookworm AS build
 WORKDIR /src
 COPY . .
-# stripped: ~8 MB instead of ~70 MB of symbols
-RUN CARGO_PROFILE_RELEASE_STRIP=true cargo build --release --locked -p worker --bin worker
+# stripped: ~7 MB instead of ~72 MB with symbols
+RUN cargo build --release --locked -p worker --bin worker && strip target/release/worker
 
 FROM docker.io/library/debian:bookworm-slim
 COPY --from=build /src/target/release/worker /usr/local/bin/worker

@@ -41,6 +41,11 @@ const GLB_MAGIC: &[u8; 4] = b"glTF";
 pub fn parse(bytes: &[u8], base: Option<&Path>, path: &Path, warn: &mut Warnings) -> Result<Parsed, SceneError> {
     let parse_err = |message: String| SceneError::Parse { path: path.to_path_buf(), message };
     let (json, blob) = if bytes.starts_with(GLB_MAGIC) {
+        // the gltf crate subtracts the header's size from this length unchecked
+        let length = bytes.get(8..12).map(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]));
+        if length.is_none_or(|l| l < 12) {
+            return Err(parse_err(format!("the GLB header's length {length:?} is shorter than the header")));
+        }
         let glb = gltf::Glb::from_slice(bytes).map_err(|e| parse_err(e.to_string()))?;
         (glb.json.into_owned(), glb.bin.map(|b| b.into_owned()))
     } else {
@@ -49,6 +54,8 @@ pub fn parse(bytes: &[u8], base: Option<&Path>, path: &Path, warn: &mut Warnings
     let mut root: Value =
         serde_json::from_slice(&json).map_err(|e| parse_err(format!("the JSON is malformed: {e}")))?;
     check_extensions(&mut root, path, warn)?;
+    check_accessor_indices(&root).map_err(parse_err)?;
+    check_what_the_reader_unwraps(&root).map_err(parse_err)?;
     if let Some(scenes) = root.get_mut("scenes").and_then(Value::as_array_mut) {
         for s in scenes.iter_mut().filter_map(Value::as_object_mut) {
             s.entry("nodes").or_insert_with(|| Value::Array(Vec::new()));
@@ -61,6 +68,70 @@ pub fn parse(bytes: &[u8], base: Option<&Path>, path: &Path, warn: &mut Warnings
         other => parse_err(format!("a buffer could not be loaded: {other}")),
     })?;
     Ok(Parsed { document, buffers })
+}
+
+/// Every accessor a mesh primitive names exists: gltf-json 1.4.1's
+/// validation indexes the POSITION accessor without a bounds check and
+/// panics on a file that names a missing one.
+fn check_accessor_indices(root: &Value) -> Result<(), String> {
+    let n = root.get("accessors").and_then(Value::as_array).map_or(0, Vec::len) as u64;
+    let meshes = root.get("meshes").and_then(Value::as_array).map(Vec::as_slice).unwrap_or(&[]);
+    for (m, mesh) in meshes.iter().enumerate() {
+        let prims = mesh.get("primitives").and_then(Value::as_array).map(Vec::as_slice).unwrap_or(&[]);
+        for (p, prim) in prims.iter().enumerate() {
+            let attrs = prim.get("attributes").and_then(Value::as_object);
+            let targets = prim.get("targets").and_then(Value::as_array).map(Vec::as_slice).unwrap_or(&[]);
+            let named = attrs
+                .into_iter()
+                .chain(targets.iter().filter_map(Value::as_object))
+                .flat_map(|o| o.iter().map(|(k, v)| (k.as_str(), v)))
+                .chain(prim.get("indices").map(|v| ("indices", v)));
+            for (what, v) in named {
+                match v.as_u64() {
+                    Some(i) if i < n => {}
+                    _ => {
+                        return Err(format!(
+                            "mesh {m} primitive {p}: {what} names accessor {v}, but the file has {n} accessors"
+                        ))
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Rules of glTF 2.0 the `gltf` crate does not check but unwraps or
+/// subtracts from: accessors hold at least one element (§5.1.1), an image
+/// has a uri or a bufferView, and in a bufferView a mimeType (§5.18), and a relative URI
+/// percent-decodes to UTF-8 (§2.8).
+fn check_what_the_reader_unwraps(root: &Value) -> Result<(), String> {
+    let list = |key: &str| root.get(key).and_then(Value::as_array).map(Vec::as_slice).unwrap_or(&[]).to_vec();
+    for (i, a) in list("accessors").iter().enumerate() {
+        if a.get("count").and_then(Value::as_u64) == Some(0) {
+            return Err(format!("accessor {i} has count 0; glTF requires at least 1"));
+        }
+    }
+    for (i, img) in list("images").iter().enumerate() {
+        if img.get("bufferView").is_some() && img.get("mimeType").and_then(Value::as_str).is_none() {
+            return Err(format!("image {i} is in a bufferView but has no mimeType"));
+        }
+        if img.get("bufferView").is_none() && img.get("uri").and_then(Value::as_str).is_none() {
+            return Err(format!("image {i} has neither a uri nor a bufferView"));
+        }
+    }
+    for (key, what) in [("buffers", "buffer"), ("images", "image")] {
+        for (i, b) in list(key).iter().enumerate() {
+            let Some(uri) = b.get("uri").and_then(Value::as_str) else { continue };
+            if uri.starts_with("data:") {
+                continue;
+            }
+            if std::str::from_utf8(&percent_decode_bytes(uri)).is_err() {
+                return Err(format!("{what} {i}'s URI {uri:?} does not percent-decode to UTF-8"));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn strings(root: &Value, key: &str) -> Vec<String> {
@@ -181,6 +252,10 @@ fn encoded_image(
 /// Percent-decoding of a relative URI, byte by byte (a multi-byte
 /// character after `%` cannot panic a string slice).
 pub fn percent_decode(uri: &str) -> String {
+    String::from_utf8_lossy(&percent_decode_bytes(uri)).into_owned()
+}
+
+fn percent_decode_bytes(uri: &str) -> Vec<u8> {
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
@@ -195,7 +270,7 @@ pub fn percent_decode(uri: &str) -> String {
         out.push(b[i]);
         i += 1;
     }
-    String::from_utf8_lossy(&out).into_owned()
+    out
 }
 
 /// Any decoded image → RGBA8 (16-bit channels keep their high byte).

@@ -95,7 +95,23 @@ impl<'a> Loader<'a> {
             ));
         }
         for (sem, acc) in prim.attributes() {
+            use gltf::accessor::{DataType as D, Dimensions as V};
             use gltf::Semantic as S;
+            // the reader trusts these shapes (it asserts them only in debug builds)
+            let (dims, data) = (acc.dimensions(), acc.data_type());
+            let shape_ok = match sem {
+                S::Normals => dims == V::Vec3 && data == D::F32,
+                S::Tangents => dims == V::Vec4 && data == D::F32,
+                S::TexCoords(_) => dims == V::Vec2 && matches!(data, D::F32 | D::U8 | D::U16),
+                S::Colors(_) => matches!(dims, V::Vec3 | V::Vec4) && matches!(data, D::F32 | D::U8 | D::U16),
+                _ => true,
+            };
+            if !shape_ok {
+                return Err(self.invalid(
+                    element,
+                    format!("{sem:?} accessor {} cannot be {dims:?} of {data:?} (glTF 2.0 §3.7.2.1)", acc.index()),
+                ));
+            }
             match sem {
                 S::Normals | S::TexCoords(0 | 1) | S::Colors(0) | S::Tangents => {
                     self.check_accessor(&acc, element, &format!("{sem:?}"))?
@@ -218,8 +234,12 @@ impl<'a> Loader<'a> {
         for &[a, b, c] in &d.triangles {
             let (a, b) = if flip { (b, a) } else { (a, b) };
             let t = Triangle { v0: to_world(a), v1: to_world(b), v2: to_world(c), material };
-            if !(t.v0.is_finite() && t.v1.is_finite() && t.v2.is_finite()) {
-                return Err(self.invalid(element, "a vertex is not finite after the node transform"));
+            let within = |v: Vec3A| v.is_finite() && v.abs().max_element() <= MAX_COORDINATE;
+            if !(within(t.v0) && within(t.v1) && within(t.v2)) {
+                return Err(self.invalid(
+                    element,
+                    format!("a vertex is not finite or lies beyond ±{MAX_COORDINATE:e} after the node transform"),
+                ));
             }
             // Degenerate triangles have no area: they can never be hit or
             // sampled, so dropping them keeps NaN out of normals and pdfs.
@@ -281,6 +301,10 @@ pub(super) fn instance_transforms(
         if acc.data_type() != gltf::accessor::DataType::F32 {
             return Err(l.invalid(&element, format!("{name} must be FLOAT (normalized integers are not supported)")));
         }
+        let want = if name == "ROTATION" { gltf::accessor::Dimensions::Vec4 } else { gltf::accessor::Dimensions::Vec3 };
+        if acc.dimensions() != want {
+            return Err(l.invalid(&element, format!("{name} must be {want:?}, found {:?}", acc.dimensions())));
+        }
         Ok(Some(acc))
     };
     let buffers = l.buffers;
@@ -313,6 +337,11 @@ pub(super) fn instance_transforms(
     }
     Ok(out)
 }
+
+/// The largest coordinate accepted: far beyond any real scene (in metres,
+/// 7 AU), and small enough that the BVH's box areas and costs stay finite
+/// in f32 (obvhs misbuilds trees whose bounds overflow).
+pub const MAX_COORDINATE: f32 = 1e12;
 
 /// Index triples of a triangle list, strip or fan (glTF 2.0 §3.7.2.1).
 fn assemble_triangles(mode: gltf::mesh::Mode, idx: &[u32]) -> Vec<[u32; 3]> {
