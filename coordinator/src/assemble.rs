@@ -32,6 +32,23 @@ impl Image {
     }
 
     /// Σ samples, summed as integers (exact, order-independent).
+    /// Paints a result into a preview: a tile's pixels, or a pilot's pixel
+    /// means (every pixel for adaptive, a sparse subset for the trees).
+    pub fn paint(&mut self, o: &worker::WorkOutput) {
+        match o {
+            worker::WorkOutput::Tile(t) => self.place(t),
+            worker::WorkOutput::Pilot(p) => {
+                for px in &p.pixels {
+                    let i = px.y as usize * self.width as usize + px.x as usize;
+                    if i < self.rgb.len() {
+                        self.rgb[i] = px.colour.map(|c| c as f32);
+                        self.samples[i] = px.count;
+                    }
+                }
+            }
+        }
+    }
+
     pub fn total_samples(&self) -> u64 {
         self.samples.iter().map(|&s| s as u64).sum()
     }

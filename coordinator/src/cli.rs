@@ -202,6 +202,13 @@ pub struct RenderArgs {
     /// File whose first line is the shared token.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// Serve a live status page, /status.json and Prometheus /metrics on
+    /// HOST:PORT (off by default; off loopback it needs the token too).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub status: Option<String>,
+    /// Keep the status page up this many seconds after the render.
+    #[arg(long, default_value_t = 0.0, requires = "status")]
+    pub status_linger: f64,
     /// Allow a non-loopback --listen without a token.
     #[arg(long)]
     pub insecure: bool,
@@ -224,7 +231,7 @@ pub struct RenderArgs {
     pub fresh: bool,
     /// Render on this process's threads directly, without the gRPC layer
     /// (no remote workers, no journal; for measuring the layer's overhead).
-    #[arg(long, conflicts_with_all = ["listen", "local_workers", "token", "token_file", "tls_cert"])]
+    #[arg(long, conflicts_with_all = ["listen", "local_workers", "token", "token_file", "tls_cert", "status"])]
     pub direct: bool,
 }
 
@@ -378,6 +385,8 @@ impl RenderArgs {
             tls: None,
             lease_timeout: Duration::from_secs(30),
             fresh: self.fresh,
+            status: None,
+            status_linger: Duration::ZERO,
         })
     }
 
@@ -392,6 +401,24 @@ impl RenderArgs {
                 "--listen {listen} admits other machines, so workers must authenticate: give --token, --token-file or ${TOKEN_ENV} \
                  (or --insecure to run without one on a trusted network)"
             );
+        }
+        let status = match &self.status {
+            None => None,
+            Some(s) => {
+                let addr: SocketAddr = s.parse().with_context(|| {
+                    format!("--status {s:?} is not HOST:PORT with a numeric IP (e.g. 127.0.0.1:8080)")
+                })?;
+                if !addr.ip().is_loopback() && token.is_none() && !self.insecure {
+                    bail!(
+                        "--status {addr} admits other machines, so the page needs a token: give --token, --token-file or ${TOKEN_ENV} \
+                         (or --insecure on a trusted network)"
+                    );
+                }
+                Some(addr)
+            }
+        };
+        if !(self.status_linger.is_finite() && (0.0..=86_400.0).contains(&self.status_linger)) {
+            bail!("--status-linger {} must be between 0 and 86400 seconds", self.status_linger);
         }
         if !(self.lease_timeout.is_finite() && self.lease_timeout >= 0.05) {
             bail!("--lease-timeout {} must be at least 0.05 seconds", self.lease_timeout);
@@ -411,6 +438,8 @@ impl RenderArgs {
             tls,
             lease_timeout: Duration::from_secs_f64(self.lease_timeout),
             fresh: self.fresh,
+            status,
+            status_linger: Duration::from_secs_f64(self.status_linger),
         })
     }
 }

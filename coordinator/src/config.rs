@@ -57,6 +57,9 @@ pub struct ServeConfig {
     pub lease_timeout: Duration,
     /// Discard a journal of an earlier run instead of resuming.
     pub fresh: bool,
+    /// Where the status page listens (None: no page).
+    pub status: Option<SocketAddr>,
+    pub status_linger: Duration,
 }
 
 #[derive(Clone, Debug)]

@@ -164,7 +164,7 @@ fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
     let camera = cfg.camera.to_string();
     let spec = job_to_wire(job, &job_id, (!camera.is_empty()).then_some(camera.as_str()));
     let table = LeaseTable::new(cfg.serve.lease_timeout);
-    let state = JobState::new(
+    let mut state = JobState::new(
         job.clone(),
         spec,
         Arc::new(package),
@@ -173,6 +173,9 @@ fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
         Some(journal),
         Progress::new(cfg.quiet),
     );
+    if cfg.serve.status.is_some() {
+        state.preview = Some(std::sync::Mutex::new(crate::assemble::Image::new(job.width, job.height)));
+    }
     Ok((Arc::new(state), index(entries)))
 }
 
@@ -236,6 +239,7 @@ pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> 
     let server = rt.spawn(crate::server::run(listener, state.clone(), cfg.serve.token.clone(), tls, async {
         let _ = shutdown_rx.await;
     }));
+    let status_stop = start_status_page(&rt, cfg, &state)?;
     let local = if bound.ip().is_unspecified() { SocketAddr::from(([127, 0, 0, 1], bound.port())) } else { bound };
     let sessions = start_local_workers(&rt, cfg, &format!("{}://{local}", cfg.scheme()), &state);
 
@@ -270,8 +274,41 @@ pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> 
     outcome.waited = state.first_lease.get().map_or(Duration::ZERO, |t| t.saturating_duration_since(engine_start));
     state.set_status(JobStatus::Done);
     finish_serving(&rt, &state, sessions, shutdown_tx, server);
+    let written = write_distributed(cfg, &state, &outcome, bound, from_journal);
+    if let Some(stop) = status_stop {
+        std::thread::sleep(cfg.serve.status_linger);
+        let _ = stop.send(());
+    }
     rt.shutdown_timeout(Duration::from_secs(2));
-    write_distributed(cfg, &state, &outcome, bound, from_journal)
+    written
+}
+
+/// Starts the status page if `--status` asked for one; the sender stops it.
+fn start_status_page(
+    rt: &Runtime,
+    cfg: &RenderConfig,
+    state: &Arc<JobState>,
+) -> anyhow::Result<Option<tokio::sync::oneshot::Sender<()>>> {
+    let Some(addr) = cfg.serve.status else { return Ok(None) };
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind(addr))
+        .with_context(|| format!("cannot listen on --status {addr}"))?;
+    let bound = listener.local_addr()?;
+    // on loopback the page is open, like the gRPC port; elsewhere it needs the token
+    let token = (!bound.ip().is_loopback()).then(|| cfg.serve.token.clone().map(Arc::new)).flatten();
+    let router = crate::status::router(state.clone(), cfg.scene.display().to_string(), token);
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    rt.spawn(async move {
+        if let Err(e) = crate::status::serve(listener, router, async {
+            let _ = rx.await;
+        })
+        .await
+        {
+            tracing::warn!("the status page stopped: {e}");
+        }
+    });
+    worker::console::err(&format!("status page on http://{bound}/"));
+    Ok(Some(tx))
 }
 
 /// Flushes the journal of a job that stops before its end.

@@ -59,7 +59,7 @@ pub enum SubmitOutcome {
 }
 
 /// Counters for the report.
-#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LeaseCounters {
     pub leases: u64,
     pub duplicate_leases: u64,
@@ -92,6 +92,8 @@ pub struct LeaseTable {
     phase_first_attempt: Attempt,
     next_attempt: Attempt,
     remaining: usize,
+    /// Leases that expired, per worker (for the status page).
+    pub expired_by_worker: HashMap<WorkerId, u64>,
     pub lease_timeout: Duration,
     pub counters: LeaseCounters,
 }
@@ -112,6 +114,7 @@ impl LeaseTable {
             phase_first_attempt: 1,
             next_attempt: 1,
             remaining: 0,
+            expired_by_worker: HashMap::new(),
             lease_timeout,
             counters: LeaseCounters::default(),
         }
@@ -274,6 +277,9 @@ impl LeaseTable {
         for &i in &self.leased {
             if let ItemState::Leased(holders) = &mut self.state[i] {
                 let before = holders.len();
+                for h in holders.iter().filter(|h| h.deadline <= now) {
+                    *self.expired_by_worker.entry(h.worker).or_default() += 1;
+                }
                 holders.retain(|h| h.deadline > now);
                 self.counters.expired += (before - holders.len()) as u64;
                 if holders.is_empty() {
@@ -377,6 +383,19 @@ impl LeaseTable {
         }
         self.counters.released += released as u64;
         released
+    }
+
+    /// Outstanding leases per worker.
+    pub fn leases_held(&self) -> HashMap<WorkerId, usize> {
+        let mut held = HashMap::new();
+        for &i in &self.leased {
+            if let ItemState::Leased(holders) = &self.state[i] {
+                for h in holders {
+                    *held.entry(h.worker).or_default() += 1;
+                }
+            }
+        }
+        held
     }
 
     pub fn state(&self, idx: usize) -> &ItemState {

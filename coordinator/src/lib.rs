@@ -25,5 +25,6 @@ pub mod report;
 pub mod scene_package;
 pub mod server;
 pub mod service;
+pub mod status;
 pub mod sweep;
 pub mod tiling;

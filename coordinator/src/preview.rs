@@ -34,22 +34,35 @@ pub fn heat_position(count: u32, lo: u32, hi: u32) -> f64 {
     (c / lo as f64).ln() / (hi as f64 / lo as f64).ln()
 }
 
-fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8], text: &[(&str, String)]) -> Result<(), String> {
-    let file = std::fs::File::create(path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    for (k, v) in text {
-        enc.add_text_chunk(k.to_string(), v.clone()).map_err(|e| e.to_string())?;
+/// An 8-bit RGB PNG in memory, with text chunks.
+pub fn encode_png(width: u32, height: u32, rgb: &[u8], text: &[(&str, String)]) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        for (k, v) in text {
+            enc.add_text_chunk(k.to_string(), v.clone()).map_err(|e| e.to_string())?;
+        }
+        let mut w = enc.write_header().map_err(|e| e.to_string())?;
+        w.write_image_data(rgb).map_err(|e| e.to_string())?;
     }
-    let mut w = enc.write_header().map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    w.write_image_data(rgb).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    Ok(out)
+}
+
+fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8], text: &[(&str, String)]) -> Result<(), String> {
+    let bytes = encode_png(width, height, rgb, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    std::fs::write(path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// The sRGB preview's bytes (clamped, no tone mapping).
+pub fn preview_rgb(image: &Image) -> Vec<u8> {
+    image.rgb.iter().flat_map(|p| p.map(srgb8)).collect()
 }
 
 /// sRGB preview of the linear image.
 pub fn write_preview(path: &Path, image: &Image) -> Result<(), String> {
-    let data: Vec<u8> = image.rgb.iter().flat_map(|p| p.map(srgb8)).collect();
-    write_png(path, image.width, image.height, &data, &[])
+    write_png(path, image.width, image.height, &preview_rgb(image), &[])
 }
 
 /// Height of the colour bar under the heat map.
@@ -59,6 +72,12 @@ const LEGEND_ROWS: u32 = 8;
 /// scale from `lo` (blue) to `hi` (red), with a colour bar of that scale
 /// along the bottom (left = `lo`, right = `hi`; both also in the PNG's text).
 pub fn write_heatmap(path: &Path, image: &Image, lo: u32, hi: u32) -> Result<(), String> {
+    let (w, h, data, text) = heatmap(image, lo, hi);
+    write_png(path, w, h, &data, &text)
+}
+
+/// The heat map's size, RGB bytes and PNG text (see [`write_heatmap`]).
+pub fn heatmap(image: &Image, lo: u32, hi: u32) -> (u32, u32, Vec<u8>, [(&'static str, String); 2]) {
     let (w, h) = (image.width, image.height);
     let bar = if h >= 16 { LEGEND_ROWS.min(h / 8).max(2) } else { 0 };
     let mut data = Vec::with_capacity((w * (h + bar) * 3) as usize);
@@ -77,7 +96,7 @@ pub fn write_heatmap(path: &Path, image: &Image, lo: u32, hi: u32) -> Result<(),
             format!("logarithmic; blue = {lo}, red = {hi} samples; bottom rows: colour bar, left = {lo}, right = {hi}"),
         ),
     ];
-    write_png(path, w, h + bar, &data, &text)
+    (w, h + bar, data, text)
 }
 
 /// The heat map's fixed scale, the range a sampler's counts can take (so

@@ -8,6 +8,16 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+/// Where the current phase stands (for the status page).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct PhaseProgress {
+    pub name: String,
+    pub tiles_done: u64,
+    pub tiles_total: u64,
+    pub paths: u64,
+    pub seconds: f64,
+}
+
 #[derive(Clone)]
 pub struct Progress {
     inner: Arc<Inner>,
@@ -78,6 +88,21 @@ impl Progress {
             b.inc(1);
         } else if !self.inner.quiet && tiles > 0 && (done * 10 / tiles) != ((done - 1) * 10 / tiles) {
             tracing::info!(tiles_done = done, tiles, mpaths_per_s = format!("{:.2}", rate / 1e6), "progress");
+        }
+    }
+
+    /// The current phase: its name, tiles done and total, paths, seconds.
+    pub fn snapshot(&self) -> PhaseProgress {
+        let (name, total, elapsed) = match self.inner.phase_start.lock().ok().and_then(|p| p.clone()) {
+            Some((n, t, t0)) => (n, t, t0.elapsed().as_secs_f64()),
+            None => (String::new(), 0, 0.0),
+        };
+        PhaseProgress {
+            name,
+            tiles_done: self.inner.done.load(Ordering::Relaxed),
+            tiles_total: total,
+            paths: self.inner.paths.load(Ordering::Relaxed),
+            seconds: elapsed,
         }
     }
 

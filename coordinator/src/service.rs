@@ -39,6 +39,11 @@ pub struct WorkerRecord {
     pub paths: u64,
     #[serde(skip)]
     pub told_done: bool,
+    #[serde(skip)]
+    pub joined: Option<Instant>,
+    /// The worker's last call of any kind.
+    #[serde(skip)]
+    pub last_seen: Option<Instant>,
 }
 
 /// Everything the service shares with the executor that drives phases.
@@ -64,6 +69,12 @@ pub struct JobState {
     pub nondeterministic: AtomicU64,
     /// Set when the job cannot finish (e.g. an in-process worker failed).
     failed: Mutex<Option<String>>,
+    /// The image as accepted tiles land (kept only with `--status`).
+    pub preview: Option<Mutex<crate::assemble::Image>>,
+    /// Refused results by kind of reason (status page, metrics).
+    pub refused_by_reason: Mutex<BTreeMap<&'static str, u64>>,
+    /// When the engine started (ETA and the status page).
+    pub started: Instant,
 }
 
 impl JobState {
@@ -94,6 +105,9 @@ impl JobState {
             first_lease: std::sync::OnceLock::new(),
             nondeterministic: AtomicU64::new(0),
             failed: Mutex::new(None),
+            preview: None,
+            refused_by_reason: Mutex::new(BTreeMap::new()),
+            started: Instant::now(),
         }
     }
 
@@ -176,6 +190,8 @@ impl Render for RenderService {
                     name: r.worker_name.clone(),
                     version: r.worker_version,
                     threads: r.threads,
+                    joined: Some(Instant::now()),
+                    last_seen: Some(Instant::now()),
                     ..Default::default()
                 },
             );
@@ -279,6 +295,11 @@ impl Render for RenderService {
         let decoded = item
             .as_ref()
             .map(|item| output_from_wire(r.result.as_ref(), item, &st.job, &st.pilot_pixels).map_err(|e| e.0));
+        // the status page paints accepted results; keep a copy only when it runs
+        let paint = match (&st.preview, &decoded) {
+            (Some(_), Some(Ok(o))) => Some(o.clone()),
+            _ => None,
+        };
         let (outcome, complete) = {
             let mut table = st.table.lock().map_err(internal)?;
             // `submit` decodes only attempts of the current phase, and those
@@ -296,6 +317,11 @@ impl Render for RenderService {
                     w.paths = w.paths.saturating_add(paths);
                 });
                 st.progress.tile_done(paths);
+                if let (Some(p), Some(o)) = (&st.preview, &paint) {
+                    if let Ok(mut img) = p.lock() {
+                        img.paint(o);
+                    }
+                }
                 // the phase and the item were read under the table's lock with
                 // the acceptance, so a pass that starts meanwhile cannot
                 // relabel this result (an accepted attempt always has its item)
@@ -321,6 +347,9 @@ impl Render for RenderService {
             SubmitOutcome::Refused(reason) => {
                 tracing::warn!(worker = r.worker_id, attempt = r.attempt, tile = r.tile, "refused a result: {reason}");
                 st.worker_event(r.worker_id, |w| w.refused += 1);
+                if let Ok(mut by) = st.refused_by_reason.lock() {
+                    *by.entry(refusal_kind(&reason)).or_default() += 1;
+                }
                 pb::SubmitReply { accepted: false, duplicate: false, reason }
             }
         };
@@ -328,6 +357,19 @@ impl Render for RenderService {
             st.phase_done.notify_all();
         }
         Ok(Response::new(reply))
+    }
+}
+
+/// A refusal's kind, for counting (the reason text names the details).
+fn refusal_kind(reason: &str) -> &'static str {
+    if reason.contains("never issued") || reason.contains("not of the current phase") {
+        "not_issued"
+    } else if reason.contains("issued to worker") {
+        "other_workers_attempt"
+    } else if reason.contains("issued for tile") {
+        "wrong_tile"
+    } else {
+        "invalid_result"
     }
 }
 
@@ -353,8 +395,15 @@ impl RenderService {
         )))
     }
 
+    /// Checks the worker joined, and notes that it was seen now.
     fn known(&self, id: WorkerId) -> Result<(), Status> {
-        let known = self.state.workers.lock().map_err(internal)?.contains_key(&id);
+        let known = match self.state.workers.lock().map_err(internal)?.get_mut(&id) {
+            Some(w) => {
+                w.last_seen = Some(Instant::now());
+                true
+            }
+            None => false,
+        };
         if known {
             Ok(())
         } else {
@@ -382,6 +431,6 @@ impl tonic::service::Interceptor for TokenCheck {
     }
 }
 
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
