@@ -73,10 +73,8 @@ impl Executor for GrpcExecutor {
         drop(table);
         st.progress.finish_phase();
         if let Some(j) = &st.journal {
-            if let Ok(mut j) = j.lock() {
-                if let Err(e) = j.sync() {
-                    tracing::error!("{e}");
-                }
+            if let Err(e) = j.sync() {
+                tracing::error!("{e}");
             }
         }
         results
@@ -315,10 +313,8 @@ fn start_status_page(
 fn stop_journal(state: &JobState) -> Interrupted {
     let mut stopped = Interrupted { tiles: 0, journal: String::new() };
     if let Some(j) = &state.journal {
-        if let Ok(mut j) = j.lock() {
-            let _ = j.sync();
-            stopped = Interrupted { tiles: j.appended, journal: j.path().display().to_string() };
-        }
+        let _ = j.sync();
+        stopped = Interrupted { tiles: j.appended(), journal: j.path().display().to_string() };
     }
     stopped
 }

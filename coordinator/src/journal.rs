@@ -158,6 +158,82 @@ impl Journal {
     }
 }
 
+enum Msg {
+    Record(u32, Box<pb::Lease>, Box<pb::SubmitRequest>),
+    Sync(std::sync::mpsc::Sender<Result<(), String>>),
+}
+
+/// The journal on its own thread: the gRPC handlers hand records over a
+/// channel and never wait for the disk; the thread writes them as they come
+/// and syncs at least every [`SYNC_EVERY`] (a group commit), and whenever
+/// [`JournalWriter::sync`] asks (at the end of each phase).
+pub struct JournalWriter {
+    tx: std::sync::mpsc::Sender<Msg>,
+    path: PathBuf,
+    appended: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl JournalWriter {
+    pub fn spawn(mut journal: Journal) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel::<Msg>();
+        let path = journal.path.clone();
+        let appended = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let count = appended.clone();
+        let spawned = std::thread::Builder::new().name("journal".into()).spawn(move || loop {
+            match rx.recv_timeout(SYNC_EVERY) {
+                Ok(Msg::Record(phase, work, result)) => match journal.append(phase, *work, *result) {
+                    Ok(()) => {
+                        count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    Err(e) => tracing::error!("{e}; the tile stays accepted but would be rendered again on resume"),
+                },
+                Ok(Msg::Sync(reply)) => {
+                    let _ = reply.send(journal.sync().map_err(|e| e.to_string()));
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    if let Err(e) = journal.sync() {
+                        tracing::error!("{e}");
+                    }
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    let _ = journal.sync();
+                    return;
+                }
+            }
+        });
+        if let Err(e) = spawned {
+            tracing::error!("the journal thread could not start ({e}); accepted tiles are not journaled");
+        }
+        Self { tx, path, appended }
+    }
+
+    /// Queues a record; never blocks.
+    pub fn append(&self, phase: u32, work: pb::Lease, result: pb::SubmitRequest) {
+        if self.tx.send(Msg::Record(phase, Box::new(work), Box::new(result))).is_err() {
+            tracing::error!(
+                "the journal thread is gone; the tile stays accepted but would be rendered again on resume"
+            );
+        }
+    }
+
+    /// Waits until every record queued so far is on disk.
+    pub fn sync(&self) -> Result<(), JournalError> {
+        let io = |message: String| JournalError::Io { path: self.path.clone(), message };
+        let (reply, done) = std::sync::mpsc::channel();
+        self.tx.send(Msg::Sync(reply)).map_err(|_| io("the journal thread is gone".into()))?;
+        done.recv().map_err(|_| io("the journal thread is gone".into()))?.map_err(io)
+    }
+
+    /// Records written so far.
+    pub fn appended(&self) -> u64 {
+        self.appended.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
 /// Journal entries indexed by (phase, tile), for the executor's lookups.
 pub fn index(entries: Vec<Entry>) -> HashMap<(u32, u32), Entry> {
     entries.into_iter().map(|e| ((e.phase, e.work.tile), e)).collect()
@@ -206,6 +282,24 @@ mod tests {
         // --fresh discards it
         let (_, e) = Journal::open(&path, &header("classic"), true).unwrap();
         assert!(e.is_empty());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_writer_thread_persists_what_it_is_handed() {
+        let dir = std::env::temp_dir().join(format!("journal-writer-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("out.exr.journal");
+        let (j, _) = Journal::open(&path, &header("uniform"), true).unwrap();
+        let w = JournalWriter::spawn(j);
+        for t in 0..5 {
+            let (work, r) = rec(t);
+            w.append(1, work, r);
+        }
+        w.sync().unwrap();
+        assert_eq!(w.appended(), 5);
+        let (_, e) = Journal::open(&path, &header("uniform"), false).unwrap();
+        assert_eq!(e.iter().map(|e| e.work.tile).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

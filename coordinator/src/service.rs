@@ -14,7 +14,7 @@ use tonic::{Request, Response, Status};
 use worker::net::wire::{lease_to_wire, output_from_wire};
 use worker::JobSettings;
 
-use crate::journal::Journal;
+use crate::journal::{Journal, JournalWriter};
 use crate::lease::{LeaseTable, SubmitOutcome, WorkerId};
 use crate::progress::Progress;
 
@@ -61,7 +61,7 @@ pub struct JobState {
     pub phase_index: AtomicU64,
     pub workers: Mutex<BTreeMap<WorkerId, WorkerRecord>>,
     next_worker: AtomicU64,
-    pub journal: Option<Mutex<Journal>>,
+    pub journal: Option<JournalWriter>,
     pub progress: Progress,
     /// When the first lease went out (the render's start, as users see it).
     pub first_lease: std::sync::OnceLock<Instant>,
@@ -100,7 +100,7 @@ impl JobState {
             phase_index: AtomicU64::new(0),
             workers: Mutex::new(BTreeMap::new()),
             next_worker: AtomicU64::new(1),
-            journal: journal.map(Mutex::new),
+            journal: journal.map(JournalWriter::spawn),
             progress,
             first_lease: std::sync::OnceLock::new(),
             nondeterministic: AtomicU64::new(0),
@@ -326,10 +326,8 @@ impl Render for RenderService {
                 // the acceptance, so a pass that starts meanwhile cannot
                 // relabel this result (an accepted attempt always has its item)
                 if let (Some(j), Some(item)) = (&st.journal, &item) {
-                    let work = lease_to_wire(0, item, 0);
-                    if let Err(e) = j.lock().map_err(internal)?.append(phase as u32, work, r.clone()) {
-                        tracing::error!("{e}; the tile stays accepted but would be rendered again on resume");
-                    }
+                    // handed to the journal's thread: no disk wait on this one
+                    j.append(phase as u32, lease_to_wire(0, item, 0), r.clone());
                 }
                 pb::SubmitReply { accepted: true, duplicate: false, reason: String::new() }
             }

@@ -208,11 +208,7 @@ pub fn snapshot(st: &JobState, scene: &str) -> Status {
     let rate = phase.tiles_done as f64 / phase.seconds.max(1e-9);
     let eta = (!done && phase.tiles_done > 0)
         .then(|| (phase.tiles_total - phase.tiles_done.min(phase.tiles_total)) as f64 / rate);
-    let journal_bytes = st
-        .journal
-        .as_ref()
-        .and_then(|j| j.lock().ok().and_then(|j| std::fs::metadata(j.path()).ok()))
-        .map_or(0, |m| m.len());
+    let journal_bytes = st.journal.as_ref().and_then(|j| std::fs::metadata(j.path()).ok()).map_or(0, |m| m.len());
     Status {
         scene: scene.to_string(),
         width: st.job.width,
