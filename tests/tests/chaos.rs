@@ -33,12 +33,7 @@ fn free_port() -> u16 {
 fn random_kills_and_a_coordinator_restart_leave_the_image_bit_identical() {
     let dir = temp_dir("chaos");
     let scene = scene("cornell-box.gltf");
-    let reference = {
-        let out = dir.join("ref.exr");
-        let mut p = coordinator(&scene, &out, ARGS);
-        assert!(p.wait(LIMIT).success(), "{}", p.log());
-        image(&out)
-    };
+    let reference = embedded_image(&dir, "ref", &scene, ARGS);
     let out = dir.join("chaos.exr");
     let journal = dir.join("chaos.exr.journal");
     let report = dir.join("report.json");

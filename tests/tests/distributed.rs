@@ -9,14 +9,6 @@ use common::*;
 
 const SMALL: &[&str] = &["--width", "40", "--height", "32", "--tile-size", "8", "--max-depth", "6"];
 
-fn embedded(tag: &str, dir: &std::path::Path, scene: &std::path::Path, args: &[&str]) -> (Vec<u32>, Vec<u32>) {
-    let out = dir.join(format!("{tag}-embedded.exr"));
-    let mut p = coordinator(scene, &out, args);
-    let st = p.wait(LIMIT);
-    assert!(st.success(), "embedded render failed:\n{}", p.log());
-    image(&out)
-}
-
 #[test]
 fn three_worker_processes_match_the_embedded_render() {
     let dir = temp_dir("three");
@@ -27,7 +19,7 @@ fn three_worker_processes_match_the_embedded_render() {
         &["--sampler", "entropy-pilot", "--spp", "24"][..],
     ] {
         let args: Vec<&str> = SMALL.iter().chain(sampler).copied().collect();
-        let reference = embedded(sampler[1], &dir, &scene, &args);
+        let reference = embedded_image(&dir, sampler[1], &scene, &args);
         let out = dir.join(format!("{}-distributed.exr", sampler[1]));
         let mut cargs = args.clone();
         cargs.extend(["--local-workers", "0"]);
@@ -50,7 +42,7 @@ fn a_textured_scene_renders_the_same_on_three_workers() {
     let dir = temp_dir("textured");
     let scene = scene("textured.gltf");
     let args: Vec<&str> = SMALL.iter().chain(&["--sampler", "uniform", "--spp", "8"]).copied().collect();
-    let reference = embedded("textured", &dir, &scene, &args);
+    let reference = embedded_image(&dir, "textured", &scene, &args);
     let out = dir.join("textured-distributed.exr");
     let mut cargs = args.clone();
     cargs.extend(["--local-workers", "0"]);
@@ -122,7 +114,7 @@ fn a_killed_worker_does_not_change_the_image() {
         "--spp",
         "1024",
     ];
-    let reference = embedded("ref", &dir, &scene, &args);
+    let reference = embedded_image(&dir, "ref", &scene, &args);
     let out = dir.join("killed.exr");
     let report = dir.join("report.json");
     let mut cargs = args.to_vec();
@@ -161,7 +153,7 @@ fn a_worker_stopped_by_sigterm_hands_back_its_leases_and_exits_0() {
         "--spp",
         "512",
     ];
-    let reference = embedded("ref", &dir, &scene, &args);
+    let reference = embedded_image(&dir, "ref", &scene, &args);
     let out = dir.join("term.exr");
     let report = dir.join("report.json");
     let mut cargs = args.to_vec();
@@ -225,7 +217,7 @@ fn a_killed_coordinator_resumes_from_its_journal() {
         "--threads",
         "1",
     ];
-    let reference = embedded("ref", &dir, &scene, &args);
+    let reference = embedded_image(&dir, "ref", &scene, &args);
     let out = dir.join("resumed.exr");
     let journal = dir.join("resumed.exr.journal");
     let mut c = coordinator(&scene, &out, &args);
@@ -332,7 +324,7 @@ fn hostile_results_are_refused_and_the_image_is_unaffected() {
     let dir = temp_dir("hostile");
     let scene_path = scene("cornell-box.gltf");
     let args: Vec<&str> = SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "4"]).collect();
-    let reference = embedded("ref", &dir, &scene_path, &args);
+    let reference = embedded_image(&dir, "ref", &scene_path, &args);
     let out = dir.join("hostile.exr");
     let mut cargs = args.clone();
     cargs.extend(["--local-workers", "0", "--lease-timeout", "0.5"]);
@@ -465,7 +457,7 @@ fn a_replaced_coordinator_refuses_the_old_jobs_calls_and_renders_its_own() {
     let a_args: Vec<&str> = SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "8"]).collect();
     let b_args: Vec<&str> =
         SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "4", "--seed", "5"]).collect();
-    let reference = embedded("b", &dir, &scene_path, &b_args);
+    let reference = embedded_image(&dir, "b", &scene_path, &b_args);
     let mut a_serve = a_args.clone();
     a_serve.extend(["--local-workers", "0"]);
     let (mut a, url) = served_coordinator(&scene_path, &dir.join("a.exr"), &a_serve);

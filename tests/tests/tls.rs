@@ -35,12 +35,7 @@ fn certificates(dir: &Path, tag: &str) -> (std::path::PathBuf, std::path::PathBu
 fn tls_end_to_end_with_in_process_and_remote_workers() {
     let dir = temp_dir("tls");
     let scene = scene("cornell-box.gltf");
-    let reference = {
-        let out = dir.join("ref.exr");
-        let mut p = coordinator(&scene, &out, ARGS);
-        assert!(p.wait(LIMIT).success(), "{}", p.log());
-        image(&out)
-    };
+    let reference = embedded_image(&dir, "ref", &scene, ARGS);
     let (ca, cert, key) = certificates(&dir, "good");
     let (other_ca, _, _) = certificates(&dir, "other");
     let out = dir.join("tls.exr");

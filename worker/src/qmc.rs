@@ -150,23 +150,10 @@ impl PaddedSobol {
 mod tests {
     use super::*;
 
-    fn sobol1(mut i: u32) -> u32 {
-        let mut v = 1u32 << 31;
-        let mut r = 0;
-        while i != 0 {
-            if i & 1 != 0 {
-                r ^= v;
-            }
-            i >>= 1;
-            v ^= v >> 1;
-        }
-        r
-    }
-
     #[test]
     fn table_matches_the_generator_matrix() {
         for i in [0u32, 1, 2, 3, 255, 256, 1000, 65_535, 1 << 20, 0xdead_beef, u32::MAX] {
-            assert_eq!(sobol1_reversed(i).reverse_bits(), sobol1(i), "index {i}");
+            assert_eq!(sobol1_reversed(i).reverse_bits(), crate::sequence::sobol1(i), "index {i}");
         }
     }
 

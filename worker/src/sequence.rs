@@ -12,7 +12,7 @@ fn sobol0(i: u32) -> u32 {
 
 /// Point `i` of Sobol dimension 1 (generator: Pascal's matrix mod 2).
 #[inline]
-fn sobol1(mut i: u32) -> u32 {
+pub(crate) fn sobol1(mut i: u32) -> u32 {
     let mut v = 1u32 << 31;
     let mut r = 0;
     while i != 0 {

@@ -148,3 +148,11 @@ pub fn image(path: &Path) -> (Vec<u32>, Vec<u32>) {
 }
 
 pub const LIMIT: Duration = Duration::from_secs(120);
+
+/// The image of an embedded render (in-process workers) with `args`.
+pub fn embedded_image(dir: &Path, tag: &str, scene: &Path, args: &[&str]) -> (Vec<u32>, Vec<u32>) {
+    let out = dir.join(format!("{tag}-embedded.exr"));
+    let mut p = coordinator(scene, &out, args);
+    assert!(p.wait(LIMIT).success(), "embedded render failed:\n{}", p.log());
+    image(&out)
+}

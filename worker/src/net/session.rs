@@ -11,7 +11,7 @@
 
 use std::collections::{HashMap, HashSet};
 use std::future::Future;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -23,11 +23,8 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 use tonic::{Code, Request, Status};
 
-use crate::digest::digest;
 use crate::job::JobSettings;
 use crate::net::wire::{job_from_wire, lease_from_wire, output_to_wire};
-use crate::scene::CameraChoice;
-use crate::trace::integrator::World;
 use crate::work::{Renderer, WorkOutput};
 
 /// The features this worker can render (checked by the coordinator on join).
@@ -98,7 +95,7 @@ impl tonic::service::Interceptor for Auth {
     }
 }
 
-type Client = RenderClient<InterceptedService<Channel, Auth>>;
+pub(super) type Client = RenderClient<InterceptedService<Channel, Auth>>;
 
 async fn connect(cfg: &SessionConfig) -> Result<Client, SessionError> {
     let url = cfg.coordinator.clone();
@@ -247,7 +244,7 @@ enum JobEnd {
     Stopped,
 }
 
-fn unreachable_from(cfg: &SessionConfig, s: &Status) -> SessionError {
+pub(super) fn unreachable_from(cfg: &SessionConfig, s: &Status) -> SessionError {
     if s.code() == Code::Aborted {
         SessionError::Rejoin(s.message().to_string())
     } else if refused(s) {
@@ -292,8 +289,8 @@ async fn job_once(
     }
     let job = job_from_wire(&spec).map_err(|e| SessionError::Job(e.0))?;
     tracing::info!(worker_id = join.worker_id, job = %spec.job_id, "joined");
-    let bytes = scene_bytes(cfg, &mut client, &join, &spec.job_id, memory_scenes, summary).await?;
-    let world = load_world(bytes, &spec.camera, &job, &join.scene_digest).await?;
+    let bytes = super::scene_fetch::scene_bytes(cfg, &mut client, &join, &spec.job_id, memory_scenes, summary).await?;
+    let world = super::scene_fetch::load_world(bytes, &spec.camera, &job, &join.scene_digest).await?;
     let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));
     let mut joined = Joined {
         client,
@@ -456,107 +453,4 @@ async fn submit(
         tracing::warn!(attempt, tile, "result refused: {}", r.reason);
     }
     Ok(())
-}
-
-/// The job's scene: from memory, the disk cache, or the coordinator
-/// (checked against its digest).
-async fn scene_bytes(
-    cfg: &SessionConfig,
-    client: &mut Client,
-    join: &pb::JoinReply,
-    job_id: &str,
-    memory_scenes: &mut HashMap<String, Arc<Vec<u8>>>,
-    summary: &mut SessionSummary,
-) -> Result<Arc<Vec<u8>>, SessionError> {
-    if let Some(b) = memory_scenes.get(&join.scene_digest) {
-        return Ok(b.clone());
-    }
-    let b = match cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest)) {
-        Some(b) => b,
-        None => {
-            let b = fetch_scene(client, join.worker_id, job_id, &join.scene_digest, join.scene_size)
-                .await
-                .map_err(|s| unreachable_from(cfg, &s))?;
-            summary.scene_downloads += 1;
-            if digest(&b) != join.scene_digest {
-                return Err(SessionError::Job("the scene's bytes do not match its digest".into()));
-            }
-            if let Some(d) = &cfg.cache_dir {
-                write_cached(d, &join.scene_digest, &b);
-            }
-            b
-        }
-    };
-    let b = Arc::new(b);
-    memory_scenes.insert(join.scene_digest.clone(), b.clone());
-    Ok(b)
-}
-
-/// Parses the scene and builds its BVH on a blocking thread (CPU work must
-/// not hold the runtime's threads).
-async fn load_world(bytes: Arc<Vec<u8>>, camera: &str, job: &JobSettings, digest: &str) -> Result<World, SessionError> {
-    let choice: CameraChoice = if camera.is_empty() {
-        CameraChoice::First
-    } else {
-        camera.parse().map_err(|e| SessionError::Job(format!("the job's camera: {e}")))?
-    };
-    let opts = crate::scene::LoadOptions { camera: choice, aspect: (job.width, job.height) };
-    let name = format!("scene {digest}");
-    tokio::task::spawn_blocking(move || crate::scene::load_with(&bytes, None, Path::new(&name), &opts).map(World::new))
-        .await
-        .map_err(|e| SessionError::Job(format!("loading the scene failed: {e}")))?
-        .map_err(|e| SessionError::Job(e.to_string()))
-}
-
-async fn fetch_scene(
-    client: &mut Client,
-    worker_id: u64,
-    job_id: &str,
-    digest: &str,
-    size: u64,
-) -> Result<Vec<u8>, Status> {
-    let req = pb::FetchSceneRequest { worker_id, scene_digest: digest.to_string(), job_id: job_id.to_string() };
-    let mut stream = client.fetch_scene(req).await?.into_inner();
-    if size > proto::MAX_SCENE_BYTES {
-        return Err(Status::resource_exhausted(format!(
-            "the coordinator announces a {size}-byte scene, over this worker's limit of {} bytes",
-            proto::MAX_SCENE_BYTES
-        )));
-    }
-    // grow as chunks arrive: the announced size is the sender's word
-    let mut bytes = Vec::with_capacity(size.min(64 << 20) as usize);
-    while let Some(chunk) = stream.message().await? {
-        if chunk.offset != bytes.len() as u64 {
-            return Err(Status::data_loss("scene chunks arrived out of order"));
-        }
-        if bytes.len() as u64 + chunk.data.len() as u64 > size {
-            return Err(Status::data_loss(format!("the scene stream is longer than the announced {size} bytes")));
-        }
-        bytes.extend_from_slice(&chunk.data);
-    }
-    if bytes.len() as u64 != size {
-        return Err(Status::data_loss(format!("the scene stream ended at {} of {size} bytes", bytes.len())));
-    }
-    Ok(bytes)
-}
-
-fn cache_file(dir: &Path, digest: &str) -> PathBuf {
-    dir.join(format!("{}.scene", digest.replace(':', "-")))
-}
-
-fn read_cached(dir: &Path, d: &str) -> Option<Vec<u8>> {
-    let b = std::fs::read(cache_file(dir, d)).ok()?;
-    (digest(&b) == d).then_some(b)
-}
-
-fn write_cached(dir: &Path, d: &str, bytes: &[u8]) {
-    let path = cache_file(dir, d);
-    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-    let ok = std::fs::create_dir_all(dir).is_ok()
-        && std::fs::write(&tmp, bytes).is_ok()
-        && std::fs::rename(&tmp, &path).is_ok();
-    if !ok {
-        let _ = std::fs::remove_file(&tmp);
-        tracing::warn!("could not cache the scene in {}", dir.display());
-    }
 }
