@@ -190,9 +190,7 @@ fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, Engin
         return Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % w, i / w)));
     }
     let req = Request { width: job.width, height: job.height, spp: job.spp(), score, seed: job.seed };
-    let t0 = std::time::Instant::now();
     let a = allocate(&stats, &req);
-    tracing::debug!(seconds = t0.elapsed().as_secs_f64(), beta = a.beta, "allocation");
     if !(a.lambda.is_finite() && a.beta.is_finite()) {
         return Err(EngineError::Executor(format!("the allocation is not finite (λ {}, β {})", a.lambda, a.beta)));
     }

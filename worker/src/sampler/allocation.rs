@@ -10,11 +10,7 @@
 //! 3. Shrinkage β ∈ {0, 0.1, …, 1} by 2-fold cross-validation on the pilot's
 //!    halves: scores from one half predict the other half's relMSE; a score
 //!    that carries no information picks β = 0, i.e. uniform.
-//! 4. Cost: minimising Σ v_p/n_p for a fixed *time* Σ c_p·n_p gives
-//!    n_p ∝ √(v_p/c_p), so each score is divided by √(c̄_p / mean c̄), c̄_p
-//!    the pooled rays per path of p's neighbours (p excluded again), and β's
-//!    cross-validation scores predicted relMSE × predicted time.
-//! 5. Water filling: e_p = clip(λ·((1 − β)·mean(s) + β·s_p) − K, 0, cap), λ
+//! 4. Water filling: e_p = clip(λ·((1 − β)·mean(s) + β·s_p) − K, 0, cap), λ
 //!    for the budget, then stochastic rounding keyed by the pixel alone.
 
 use crate::rng::{hash_words, SampleRng};
@@ -58,8 +54,6 @@ pub struct PixelStats {
     pub var: [[f32; 3]; 2],
     /// Entropy defects of halves A, B and of the whole pilot (entropy score only).
     pub entropy: [[f32; 3]; 3],
-    /// The pilot's mean rays per path: what one more path here costs.
-    pub cost: f32,
 }
 
 impl PixelStats {
@@ -134,27 +128,10 @@ impl Pooling {
     /// s_p: the Gaussian-weighted mean of v over p's neighbours (p
     /// excluded), square-rooted; 0 where a pixel has no neighbours (1×1).
     pub fn scores(&self, v: &[f64]) -> Vec<f64> {
-        self.means(v).into_iter().map(|m| m.max(0.0).sqrt()).collect()
-    }
-
-    /// The Gaussian-weighted mean of x over each pixel's neighbours (the
-    /// pixel excluded); 0 where a pixel has none.
-    pub fn means(&self, x: &[f64]) -> Vec<f64> {
-        let num = gaussian_sum_excluding_centre(x, self.w, self.h);
+        let num = gaussian_sum_excluding_centre(v, self.w, self.h);
         let den = &self.den;
-        (0..self.w * self.h).map(|p| if den[p] > 1e-12 { num[p] / den[p] } else { 0.0 }).collect()
+        (0..self.w * self.h).map(|p| if den[p] > 1e-12 { (num[p] / den[p]).max(0.0).sqrt() } else { 0.0 }).collect()
     }
-}
-
-/// Per pixel: the cost weight √(mean c̄ / c̄_p) that turns a noise score
-/// into a time-optimal one, and c̄_p / mean c̄ itself (the relative time of
-/// one path there); all 1 when costs are unknown or uniform.
-fn cost_weights(stats: &[PixelStats], pool: &Pooling) -> (Vec<f64>, Vec<f64>) {
-    let c: Vec<f64> = stats.iter().map(|s| (s.cost as f64).max(1.0)).collect();
-    let pooled: Vec<f64> = pool.means(&c).into_iter().zip(&c).map(|(m, own)| if m > 0.0 { m } else { *own }).collect();
-    let mean = pooled.iter().sum::<f64>() / pooled.len().max(1) as f64;
-    let rel: Vec<f64> = pooled.iter().map(|p| p / mean).collect();
-    (rel.iter().map(|r| 1.0 / r.sqrt()).collect(), rel)
 }
 
 /// [`Pooling::scores`] for one field.
@@ -224,17 +201,8 @@ pub struct Request {
     pub seed: u64,
 }
 
-/// Cross-validated β: scores from half X predict the relMSE of half Y,
-/// times the predicted render time (Σ relative cost × paths), so that β
-/// is chosen for error at equal time.
-fn choose_beta(
-    stats: &[PixelStats],
-    pool: &Pooling,
-    req: &Request,
-    k: f64,
-    cap: f64,
-    cost: &(Vec<f64>, Vec<f64>),
-) -> f64 {
+/// Cross-validated β: scores from half X predict the relMSE of half Y.
+fn choose_beta(stats: &[PixelStats], pool: &Pooling, req: &Request, k: f64, cap: f64) -> f64 {
     let (w, h) = (pool.w, pool.h);
     let n = k / 2.0;
     // μ_p: the 3×3 mean of the whole pilot's means (p included)
@@ -267,8 +235,7 @@ fn choose_beta(
             .zip(&mu)
             .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
             .collect();
-        let s: Vec<f64> = pool.scores(&v).into_iter().zip(&cost.0).map(|(s, w)| s * w).collect();
-        (s, t)
+        (pool.scores(&v), t)
     };
     let (s_a, t_a) = half(0);
     let (s_b, t_b) = half(1);
@@ -280,17 +247,9 @@ fn choose_beta(
             let mean_s = s.iter().sum::<f64>() / s.len() as f64;
             let targets: Vec<f64> = s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect();
             let l = if mean_s > 0.0 { solve_continuous(&targets, k, cap, want) } else { 0.0 };
-            let mut fold = vec![0.0; w * h];
-            let mut time = 0.0;
-            for (p, acc) in fold.iter_mut().enumerate() {
+            for (p, acc) in per_pixel.iter_mut().enumerate() {
                 let e = if mean_s > 0.0 { extra(l, targets[p], k, cap) } else { want };
-                *acc = t[p] / (k + e);
-                time += cost.1[p] * (k + e);
-            }
-            // relative to uniform's time, the same paths everywhere
-            let time = time / ((w * h) as f64 * (k + want)).max(1e-300);
-            for (acc, f) in per_pixel.iter_mut().zip(fold) {
-                *acc += f * time;
+                *acc += t[p] / (k + e);
             }
         }
         per_pixel
@@ -337,12 +296,11 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
         })
         .collect();
     let pool = Pooling::new(w, h);
-    let cost = cost_weights(stats, &pool);
-    let s: Vec<f64> = pool.scores(&v).into_iter().zip(&cost.0).map(|(s, w)| s * w).collect();
+    let s = pool.scores(&v);
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
     // no noise anywhere (a black image): spend the budget uniformly
-    let beta = if mean_s > 0.0 { choose_beta(stats, &pool, req, k, cap, &cost) } else { 0.0 };
+    let beta = if mean_s > 0.0 { choose_beta(stats, &pool, req, k, cap) } else { 0.0 };
     let targets: Vec<f64> =
         if mean_s > 0.0 { s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p

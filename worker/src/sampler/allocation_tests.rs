@@ -4,7 +4,7 @@ use super::*;
 
 /// A pilot whose halves both have mean `m` and variance `var` in every channel.
 fn px(m: f32, var: f32) -> PixelStats {
-    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3], cost: 4.0 }
+    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3] }
 }
 
 /// A deterministic "random" number in [0, 1) per index.
@@ -138,33 +138,4 @@ fn extremes_stay_sound() {
     let total: u64 = a.extra.iter().map(|&e| e as u64 + 16).sum();
     assert_eq!(total, 3200);
     assert!(a.lambda.is_finite() && a.beta.is_finite());
-}
-
-#[test]
-fn expensive_pixels_get_fewer_paths_for_the_same_noise() {
-    // equal, informative noise everywhere except a dark band; the right
-    // half's paths cost 4 times as many rays: n ∝ √(v/c) gives it about half
-    let (w, h) = (64u32, 32u32);
-    let stats: Vec<PixelStats> = (0..(w * h) as usize)
-        .map(|i| {
-            let (x, y) = (i as u32 % w, i as u32 / w);
-            let var = if y < 8 { 0.001 } else { 1.0 + 0.1 * noise_at(i, 3) };
-            let mut s = px(0.5, var);
-            s.cost = if x >= w / 2 { 16.0 } else { 4.0 };
-            s
-        })
-        .collect();
-    let a = allocate(&stats, &req(w, h, 64));
-    assert!(a.beta > 0.5, "β {}", a.beta);
-    let mean = |x0: u32, x1: u32| {
-        let v: Vec<f64> = (16..h)
-            .flat_map(|y| (x0..x1).map(move |x| (y * w + x) as usize))
-            .map(|i| a.extra[i] as f64 + pilot_samples(64) as f64)
-            .collect();
-        v.iter().sum::<f64>() / v.len() as f64
-    };
-    // away from the seam, where the pooled cost is one side's
-    let (cheap, dear) = (mean(4, 20), mean(44, 60));
-    let ratio = dear / cheap;
-    assert!((0.4..0.65).contains(&ratio), "cheap {cheap:.1} dear {dear:.1} ratio {ratio:.3}");
 }

@@ -12,10 +12,9 @@ use crate::sampler::adaptive::ScoreKind;
 use crate::trace::{PathStats, World};
 
 /// Floats per pixel in a pilot result: means and variances of both halves,
-/// then (entropy score only) the entropy defects of A, B and the whole,
-/// then the pilot's mean rays per path (its cost).
-pub const STATS_VARIANCE: usize = 13;
-pub const STATS_ENTROPY: usize = 22;
+/// then (entropy score only) the entropy defects of A, B and the whole.
+pub const STATS_VARIANCE: usize = 12;
+pub const STATS_ENTROPY: usize = 21;
 
 /// The allocation's score for the job's `--score`.
 pub fn score_of(job: &JobSettings) -> Score {
@@ -51,9 +50,7 @@ fn defects(xs: &[[f32; 3]]) -> [f32; 3] {
 pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], Vec<f32>) {
     let k = pilot_samples(job.spp());
     let mut values = Vec::with_capacity(k as usize);
-    let rays_before = stats.closest_rays + stats.shadow_rays;
     for_each_progressive(world, job, (x, y), (0, k), stats, |c| values.push(c));
-    let cost = (stats.closest_rays + stats.shadow_rays - rays_before) as f64 / k.max(1) as f64;
     let mut sum = [0.0f64; 3];
     values.iter().for_each(|&c| add(&mut sum, c));
     let (a, b) = values.split_at(values.len() / 2);
@@ -64,7 +61,6 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
         packed.extend(defects(b));
         packed.extend(defects(&values));
     }
-    packed.push(cost as f32);
     (sum, packed)
 }
 
@@ -76,7 +72,7 @@ pub fn unpack(v: &[f32], score: Score) -> Option<PixelStats> {
         return None;
     }
     let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
-    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3], cost: v[want - 1] };
+    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3] };
     if score == Score::Entropy {
         s.entropy = [t(12), t(15), t(18)];
     }
