@@ -12,7 +12,7 @@ cd "$(dirname "$0")/../.."
 cargo build --release -q
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 for scene in ${scenes[@]}; do
-  for spp in 64 256; do
+  for spp in ${SPPS:-64 256}; do
     for seed in 1 2 3 4; do
       for sampler in uniform adaptive; do
         out="$tmp/o.exr"
