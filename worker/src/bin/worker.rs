@@ -29,7 +29,7 @@ struct Cli {
     /// File whose first line is the shared token.
     #[arg(long)]
     token_file: Option<PathBuf>,
-    /// PEM file of the CA that signed the coordinator's TLS certificate.
+    /// PEM file of the CA that signed the coordinator's TLS certificate [default: the system's trusted roots].
     #[arg(long)]
     tls_ca: Option<PathBuf>,
     /// Verify the coordinator's certificate for this name instead of the URL's host.
