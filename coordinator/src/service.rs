@@ -432,3 +432,7 @@ impl tonic::service::Interceptor for TokenCheck {
 pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
+
+#[cfg(test)]
+#[path = "service_tests.rs"]
+mod tests;
