@@ -22,7 +22,7 @@ const ARGS: &[&str] = &[
     "--sampler",
     "entropy-pilot",
     "--spp",
-    "48",
+    "256",
 ];
 
 fn free_port() -> u16 {
@@ -65,7 +65,8 @@ fn random_kills_and_a_coordinator_restart_leave_the_image_bit_identical() {
         workers[i] = worker(&url, &["--threads", "1"]);
         kills += 1;
         let journaled = std::fs::metadata(&journal).map(|m| m.len()).unwrap_or(0) > 4_000;
-        if !restarted && journaled {
+        // the coordinator goes once workers have already been killed mid-job
+        if !restarted && journaled && kills >= 2 {
             c.child.kill().expect("SIGKILL the coordinator");
             let _ = c.child.wait();
             let mut again = args.clone();
