@@ -151,7 +151,7 @@ fn a_worker_stopped_by_sigterm_hands_back_its_leases_and_exits_0() {
         "--sampler",
         "uniform",
         "--spp",
-        "512",
+        "2048",
     ];
     let reference = embedded_image(&dir, "ref", &scene, &args);
     let out = dir.join("term.exr");
