@@ -417,8 +417,7 @@ pub struct TokenCheck(pub Option<Arc<String>>);
 impl tonic::service::Interceptor for TokenCheck {
     fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
         let Some(token) = &self.0 else { return Ok(req) };
-        let given =
-            req.metadata().get("authorization").and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
+        let given = bearer(req.metadata().get("authorization").and_then(|v| v.to_str().ok()));
         match given {
             Some(g) if constant_time_eq(g.as_bytes(), token.as_bytes()) => Ok(req),
             Some(_) => Err(Status::unauthenticated("wrong token: give the worker the coordinator's --token")),
@@ -427,6 +426,11 @@ impl tonic::service::Interceptor for TokenCheck {
             )),
         }
     }
+}
+
+/// The token of an `authorization: Bearer <token>` value.
+pub fn bearer(header: Option<&str>) -> Option<&str> {
+    header?.strip_prefix("Bearer ")
 }
 
 pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {

@@ -94,8 +94,7 @@ pub async fn serve(
 
 fn authorised(app: &App, headers: &HeaderMap, query: &BTreeMap<String, String>) -> bool {
     let Some(want) = &app.token else { return true };
-    let bearer =
-        headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
+    let bearer = crate::service::bearer(headers.get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()));
     let given = bearer.or(query.get("token").map(String::as_str));
     given.is_some_and(|g| crate::service::constant_time_eq(g.as_bytes(), want.as_bytes()))
 }

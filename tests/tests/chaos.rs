@@ -25,10 +25,6 @@ const ARGS: &[&str] = &[
     "256",
 ];
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
 #[test]
 fn random_kills_and_a_coordinator_restart_leave_the_image_bit_identical() {
     let dir = temp_dir("chaos");

@@ -9,10 +9,6 @@ use std::time::{Duration, Instant};
 
 use common::*;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
 fn get(url: &str) -> Result<ureq::Response, Box<ureq::Error>> {
     ureq::get(url).timeout(Duration::from_secs(5)).call().map_err(Box::new)
 }

@@ -119,10 +119,11 @@ impl PaddedSobol {
         mix64(self.stream ^ slot.wrapping_add(1).wrapping_mul(GOLDEN))
     }
 
-    /// The slot's shuffled index (as `lk_permute` output, i.e. reversed).
+    /// The slot's shuffled index: a nested uniform permutation of the
+    /// index's bits, seeded by the low half of the slot's hash.
     #[inline(always)]
-    fn shuffled_reversed(&self, h: u64) -> u32 {
-        lk_permute(self.index_reversed, h as u32)
+    fn shuffled(&self, h: u64) -> u32 {
+        lk_permute(self.index_reversed, h as u32).reverse_bits()
     }
 
     /// A 1-D point of `slot`: a scrambled van der Corput sequence.
@@ -131,7 +132,7 @@ impl PaddedSobol {
         let h = self.slot_hash(slot);
         // Sobol dimension 0 is the bit reversal of the index, so its
         // reversed form is the shuffled index itself
-        let shuffled = self.shuffled_reversed(h).reverse_bits();
+        let shuffled = self.shuffled(h);
         unit(lk_permute(shuffled, (h >> 32) as u32).reverse_bits())
     }
 
@@ -139,7 +140,7 @@ impl PaddedSobol {
     #[inline]
     pub fn get_2d(&self, slot: u64) -> (f32, f32) {
         let h = self.slot_hash(slot);
-        let shuffled = self.shuffled_reversed(h).reverse_bits();
+        let shuffled = self.shuffled(h);
         let x = lk_permute(shuffled, (h >> 32) as u32).reverse_bits();
         let y = lk_permute(sobol1_reversed(shuffled), mix64(h) as u32).reverse_bits();
         (unit(x), unit(y))

@@ -149,6 +149,12 @@ pub fn image(path: &Path) -> (Vec<u32>, Vec<u32>) {
 
 pub const LIMIT: Duration = Duration::from_secs(120);
 
+/// A port on 127.0.0.1 that was free a moment ago (for a process that must
+/// listen on a known port, e.g. to be restarted on it).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
 /// The image of an embedded render (in-process workers) with `args`.
 pub fn embedded_image(dir: &Path, tag: &str, scene: &Path, args: &[&str]) -> (Vec<u32>, Vec<u32>) {
     let out = dir.join(format!("{tag}-embedded.exr"));

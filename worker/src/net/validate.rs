@@ -93,24 +93,22 @@ fn tile_from_wire(t: &pb::TileResult, item: &WorkItem, job: &JobSettings) -> Res
         }
         radiance.push(c);
     }
+    // the most a pixel can get comes from the job; what lies below it
+    // depends on the sampler
+    let most = job.max_pixel_count();
     let valid = |s: u32| -> bool {
         let s = s as u64;
-        match (job.sampler, job.budget) {
-            (SamplerKind::Uniform, Budget::Spp(n)) => s == n as u64,
-            (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
-            (SamplerKind::Adaptive, Budget::Spp(n)) => {
-                let k = crate::sampler::allocation::pilot_samples(n) as u64;
-                s >= k && s <= k + crate::sampler::allocation::cap(n) as u64
+        s <= most
+            && match (job.sampler, job.budget) {
+                (SamplerKind::Uniform, _) => s == most,
+                (SamplerKind::Variance, _) => job.variance.round_counts().contains(&(s as u32)),
+                (SamplerKind::Adaptive, Budget::Spp(n)) => s >= crate::sampler::allocation::pilot_samples(n) as u64,
+                (SamplerKind::EntropyPilot, _) => s >= crate::sampler::adaptive::PILOT_SAMPLES as u64,
+                _ => {
+                    let lo = job.tree.min_count();
+                    s >= lo && (s - lo).is_multiple_of(job.tree.split_cost())
+                }
             }
-            (SamplerKind::EntropyPilot, Budget::Spp(n)) => {
-                let k = crate::sampler::adaptive::PILOT_SAMPLES as u64;
-                s >= k && s as f64 <= k as f64 + crate::sampler::adaptive::cap(n) + 1.0
-            }
-            _ => {
-                let (lo, hi) = (job.tree.min_count(), job.tree.max_count());
-                s >= lo && s <= hi && (s - lo).is_multiple_of(job.tree.split_cost())
-            }
-        }
     };
     if let Some(bad) = t.samples.iter().find(|&&s| !valid(s)) {
         return err(format!("tile {} has a sample count {bad} the sampler cannot produce", item.tile));
