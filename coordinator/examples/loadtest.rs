@@ -76,6 +76,10 @@ fn main() -> anyhow::Result<()> {
     let t0 = Instant::now();
     let first = Arc::new(std::sync::Mutex::new(None::<Instant>));
     let cpu0 = cpu_seconds(pid).unwrap_or(0.0);
+    let me = std::process::id();
+    let gen0 = cpu_seconds(me).unwrap_or(0.0);
+    let gen_end = Arc::new(std::sync::Mutex::new(0.0f64));
+    let gen_end2 = gen_end.clone();
     let cpu_end = Arc::new(std::sync::Mutex::new(0.0f64));
     let cpu_end2 = cpu_end.clone();
     let (elapsed, total) = rt.block_on(async {
@@ -147,6 +151,7 @@ fn main() -> anyhow::Result<()> {
         }
         let end = Instant::now();
         *cpu_end2.lock().unwrap() = cpu_seconds(pid).unwrap_or(0.0);
+        *gen_end2.lock().unwrap() = cpu_seconds(me).unwrap_or(0.0);
         for t in tasks {
             t.await??;
         }
@@ -161,9 +166,11 @@ fn main() -> anyhow::Result<()> {
     }
     let status = child.wait()?;
     let cpu = *cpu_end.lock().unwrap() - cpu0;
+    let generator = *gen_end.lock().unwrap() - gen0;
     println!(
         "{} simulated workers, {}x{} image in {}-pixel tiles: {total} tile results in {:.2} s = {:.0} results/s (journal on), \
-         the coordinator using {cpu:.1} CPU-s = {:.0} results per coordinator CPU-second; \
+         the coordinator using {cpu:.1} CPU-s = {:.0} results per coordinator CPU-second \
+         (the load generator: {generator:.1} CPU-s, {:.0} % of the CPU time both used); \
          coordinator peak RSS {:.0} MiB while serving, {:.0} MiB including EXR assembly and writing; exit {status}",
         a.workers,
         a.size,
@@ -172,6 +179,7 @@ fn main() -> anyhow::Result<()> {
         elapsed.as_secs_f64(),
         total as f64 / elapsed.as_secs_f64(),
         total as f64 / cpu.max(1e-9),
+        100.0 * generator / (generator + cpu).max(1e-9),
         peak_serving as f64 / 1024.0,
         peak as f64 / 1024.0,
     );

@@ -56,14 +56,21 @@ impl Image {
     /// SHA-256 over the RGB bits and the counts, in image order: two
     /// renders are bit-identical exactly when their digests are equal.
     pub fn digest(&self) -> String {
-        let mut bytes = Vec::with_capacity(self.rgb.len() * 16);
-        for (c, n) in self.rgb.iter().zip(&self.samples) {
-            for v in c {
-                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+        // a row at a time: at 8192² the whole image as bytes is another 1 GiB
+        let w = (self.width as usize).max(1);
+        let mut h = worker::digest::Digester::default();
+        let mut row = Vec::with_capacity(w * 16);
+        for (c, n) in self.rgb.chunks(w).zip(self.samples.chunks(w)) {
+            row.clear();
+            for (c, n) in c.iter().zip(n) {
+                for v in c {
+                    row.extend_from_slice(&v.to_bits().to_le_bytes());
+                }
+                row.extend_from_slice(&n.to_le_bytes());
             }
-            bytes.extend_from_slice(&n.to_le_bytes());
+            h.update(&row);
         }
-        worker::digest::digest(&bytes)
+        h.finish()
     }
 
     pub fn mean_spp(&self) -> f64 {

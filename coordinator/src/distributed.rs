@@ -16,9 +16,9 @@ use worker::net::wire::{job_to_wire, lease_from_wire, output_from_wire};
 use worker::{Budget, WorkItem, WorkOutput};
 
 use crate::config::RenderConfig;
-use crate::engine::{render_job, EngineError, Executor, RenderOutcome};
+use crate::engine::{render_job, EngineError, Executor, RenderOutcome, Sink};
 use crate::journal::{index, journal_path, Entry, Journal};
-use crate::lease::{LeaseCounters, LeaseTable};
+use crate::lease::{result_digest, LeaseCounters, LeaseTable};
 use crate::progress::Progress;
 use crate::render::{load_scene, write_outputs};
 use crate::report::{write_report, Report};
@@ -33,43 +33,53 @@ pub struct GrpcExecutor {
 }
 
 impl Executor for GrpcExecutor {
-    fn run(&mut self, phase: &str, items: Vec<WorkItem>) -> Result<Vec<WorkOutput>, EngineError> {
+    fn run(&mut self, phase: &str, items: Vec<WorkItem>, sink: Sink) -> Result<(), EngineError> {
         let st = &self.state;
         let p = st.phase_index.fetch_add(1, Ordering::SeqCst) as u32 + 1;
-        let prefilled: Vec<Option<WorkOutput>> = items
-            .iter()
-            .map(|item| {
-                let e = self.journaled.get(&(p, item.tile))?;
-                let same = lease_from_wire(&e.work, &st.job).ok().is_some_and(|w| w == *item);
-                if !same {
-                    return None;
-                }
-                output_from_wire(e.result.result.as_ref(), item, &st.job, &st.pilot_pixels).ok()
-            })
-            .collect();
-        let resumed = prefilled.iter().filter(|p| p.is_some()).count();
+        // journaled results go to the sink one by one; the table keeps only
+        // their digests (to check late duplicates against)
+        let mut done = vec![None; items.len()];
+        for (slot, item) in done.iter_mut().zip(&items) {
+            if let Some(o) = self.journaled_output(p, item) {
+                *slot = Some(result_digest(&o));
+                sink(o)?;
+            }
+        }
+        let resumed = done.iter().filter(|d| d.is_some()).count();
         self.from_journal += resumed as u64;
         if resumed > 0 {
             tracing::info!(phase = p, resumed, "tiles taken from the journal");
         }
         let n = items.len();
         st.progress.start_phase(phase, (n - resumed) as u64);
-        let mut table = st.table.lock().map_err(|_| EngineError::Executor("lease table poisoned".into()))?;
-        table.start_phase(items, prefilled);
+        let poisoned = || EngineError::Executor("lease table poisoned".into());
+        let mut table = st.table.lock().map_err(|_| poisoned())?;
+        table.start_phase(items, done);
         st.set_status(JobStatus::Running);
-        while !table.is_complete() {
+        loop {
+            let arrived = table.take_arrived();
+            if !arrived.is_empty() {
+                // fold outside the lock: the service keeps accepting meanwhile
+                drop(table);
+                arrived.into_iter().try_for_each(&mut *sink)?;
+                table = st.table.lock().map_err(|_| poisoned())?;
+                continue;
+            }
+            if table.is_complete() {
+                break;
+            }
             if let Some(e) = st.failure() {
                 return Err(EngineError::Executor(e));
             }
-            let (t, _) = st
-                .phase_done
-                .wait_timeout(table, Duration::from_millis(200))
-                .map_err(|_| EngineError::Executor("lease table poisoned".into()))?;
+            // woken by every accepted result and by a failure; otherwise
+            // asleep until the first lease can expire
+            let now = Instant::now();
+            let wait = table.next_deadline(now).saturating_duration_since(now);
+            let (t, _) = st.phase_done.wait_timeout(table, wait).map_err(|_| poisoned())?;
             table = t;
             table.expire(Instant::now());
         }
         st.set_status(JobStatus::Between);
-        let results = table.take_results();
         drop(table);
         st.progress.finish_phase();
         if let Some(j) = &st.journal {
@@ -77,10 +87,20 @@ impl Executor for GrpcExecutor {
                 tracing::error!("{e}");
             }
         }
-        results
-            .into_iter()
-            .map(|r| r.ok_or_else(|| EngineError::Executor("a phase completed with a missing result".into())))
-            .collect()
+        Ok(())
+    }
+}
+
+impl GrpcExecutor {
+    /// The journal's result for `item` in phase `p`, if it is for this very item.
+    fn journaled_output(&self, p: u32, item: &WorkItem) -> Option<WorkOutput> {
+        let st = &self.state;
+        let e = self.journaled.get(&(p, item.tile))?;
+        let same = lease_from_wire(&e.work, &st.job).ok().is_some_and(|w| w == *item);
+        if !same {
+            return None;
+        }
+        output_from_wire(e.result.result.as_ref(), item, &st.job, &st.pilot_pixels).ok()
     }
 }
 

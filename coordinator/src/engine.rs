@@ -22,15 +22,20 @@ use crate::budget::DeltaSearch;
 pub enum EngineError {
     #[error("{0}")]
     Executor(String),
-    #[error("work item for tile {tile} came back as the wrong kind of result")]
-    WrongOutput { tile: u32 },
+    #[error("a work item of the {phase} phase came back as the wrong kind of result")]
+    WrongOutput { phase: &'static str },
     #[error("interrupted")]
     Interrupted,
 }
 
-/// Runs work items somewhere and returns their outputs in item order.
+/// Where an executor hands each output as it arrives.
+pub type Sink<'a> = &'a mut dyn FnMut(WorkOutput) -> Result<(), EngineError>;
+
+/// Runs work items somewhere and hands each output to `sink` as soon as it
+/// is accepted, in any order (the engine's folds do not depend on it), so
+/// that no phase's results are ever held all at once.
 pub trait Executor {
-    fn run(&mut self, phase: &str, items: Vec<WorkItem>) -> Result<Vec<WorkOutput>, EngineError>;
+    fn run(&mut self, phase: &str, items: Vec<WorkItem>, sink: Sink) -> Result<(), EngineError>;
 }
 
 /// One pass of the δ search: the threshold and the average it achieved.
@@ -110,19 +115,20 @@ impl Progress {
         phase: &str,
         items: Vec<WorkItem>,
     ) -> Result<u64, EngineError> {
-        let out = exec.run(phase, items)?;
-        self.work_items += tiles.len() as u64;
-        let mut t = 0;
-        for o in out {
-            match o {
-                WorkOutput::Tile(r) => {
-                    self.image.place(&r);
-                    self.stats.add(&r.stats);
-                    t += r.traced;
-                }
-                WorkOutput::Pilot(p) => return Err(EngineError::WrongOutput { tile: p.tile }),
+        let mut t = 0u64;
+        let (image, stats) = (&mut self.image, &mut self.stats);
+        exec.run(phase, items, &mut |o| match o {
+            WorkOutput::Tile(r) => {
+                // tiles are disjoint: placing them in arrival order gives
+                // the same image as any other order
+                image.place(&r);
+                stats.add(&r.stats);
+                t = t.saturating_add(r.traced);
+                Ok(())
             }
-        }
+            WorkOutput::Pilot(_) => Err(EngineError::WrongOutput { phase: "pass" }),
+        })?;
+        self.work_items += tiles.len() as u64;
         self.traced = self.traced.saturating_add(t);
         Ok(t)
     }
@@ -137,18 +143,19 @@ struct Pilot {
 }
 
 fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -> Result<Pilot, EngineError> {
-    let out = exec.run("pilot", items(tiles, Work::Pilot))?;
-    progress.work_items += tiles.len() as u64;
     let mut pixels = Vec::new();
     let mut traced = 0u64;
-    for o in out {
-        let WorkOutput::Pilot(p) = o else {
-            return Err(EngineError::WrongOutput { tile: u32::MAX });
-        };
-        traced = traced.saturating_add(p.traced);
-        progress.stats.add(&p.stats);
-        pixels.extend(p.pixels);
-    }
+    let stats = &mut progress.stats;
+    exec.run("pilot", items(tiles, Work::Pilot), &mut |o| match o {
+        WorkOutput::Pilot(p) => {
+            traced = traced.saturating_add(p.traced);
+            stats.add(&p.stats);
+            pixels.extend(p.pixels);
+            Ok(())
+        }
+        WorkOutput::Tile(_) => Err(EngineError::WrongOutput { phase: "pilot" }),
+    })?;
+    progress.work_items += tiles.len() as u64;
     progress.traced = progress.traced.saturating_add(traced);
     // image order, not tile order: m and m_g are sums whose rounding must
     // not depend on how the image was cut

@@ -75,8 +75,10 @@ pub struct LeaseTable {
     phase: u64,
     items: Vec<WorkItem>,
     state: Vec<ItemState>,
-    results: Vec<Option<WorkOutput>>,
-    /// A digest of each accepted result, kept after the results are handed
+    /// Results accepted since the engine last took them: it folds them
+    /// into the image as they come, so a phase's results are never all held.
+    arrived: Vec<WorkOutput>,
+    /// A digest of each accepted result, kept after the result is handed
     /// to the engine, to check late duplicates against.
     digests: Vec<u64>,
     queue: VecDeque<usize>,
@@ -104,7 +106,7 @@ impl LeaseTable {
             phase: 0,
             items: Vec::new(),
             state: Vec::new(),
-            results: Vec::new(),
+            arrived: Vec::new(),
             digests: Vec::new(),
             queue: VecDeque::new(),
             preferred: HashMap::new(),
@@ -120,16 +122,17 @@ impl LeaseTable {
         }
     }
 
-    /// Starts a phase. Items with a result already (from the journal) are done.
-    pub fn start_phase(&mut self, items: Vec<WorkItem>, mut prefilled: Vec<Option<WorkOutput>>) {
+    /// Starts a phase. `done` has the digest (see [`result_digest`]) of each
+    /// item whose result the engine has already (from the journal).
+    pub fn start_phase(&mut self, items: Vec<WorkItem>, mut done: Vec<Option<u64>>) {
         self.phase += 1;
         self.attempts.clear();
         self.phase_first_attempt = self.next_attempt;
-        prefilled.resize(items.len(), None);
-        self.state = prefilled.iter().map(|p| if p.is_some() { ItemState::Done } else { ItemState::Queued }).collect();
-        self.remaining = prefilled.iter().filter(|p| p.is_none()).count();
-        self.digests = prefilled.iter().map(|p| p.as_ref().map_or(0, digest)).collect();
-        self.results = prefilled;
+        done.resize(items.len(), None);
+        self.state = done.iter().map(|d| if d.is_some() { ItemState::Done } else { ItemState::Queued }).collect();
+        self.remaining = done.iter().filter(|d| d.is_none()).count();
+        self.digests = done.iter().map(|d| d.unwrap_or(0)).collect();
+        self.arrived.clear();
         self.queue.clear();
         self.preferred.clear();
         self.leased.clear();
@@ -165,10 +168,20 @@ impl LeaseTable {
         self.items.is_empty()
     }
 
-    /// The phase's results in item order (call once complete). Late
+    /// The results accepted since the last call, in arrival order. Late
     /// duplicates are still compared against their digests.
-    pub fn take_results(&mut self) -> Vec<Option<WorkOutput>> {
-        std::mem::take(&mut self.results)
+    pub fn take_arrived(&mut self) -> Vec<WorkOutput> {
+        std::mem::take(&mut self.arrived)
+    }
+
+    /// The earliest moment a lease can expire: the first deadline held, or
+    /// a full lease period from `now` (a lease issued later expires later).
+    pub fn next_deadline(&self, now: Instant) -> Instant {
+        let held = self.leased.iter().filter_map(|&i| match &self.state[i] {
+            ItemState::Leased(h) => h.iter().map(|h| h.deadline).min(),
+            _ => None,
+        });
+        held.min().map_or(now + self.lease_timeout, |d| d.min(now + self.lease_timeout))
     }
 
     /// The item an attempt of the current phase was issued for, if any (so
@@ -329,15 +342,15 @@ impl LeaseTable {
         if self.state[idx] == ItemState::Done {
             self.counters.duplicate_results += 1;
             let differs = match decode(item) {
-                Ok(o) => digest(&o) != self.digests[idx],
+                Ok(o) => result_digest(&o) != self.digests[idx],
                 Err(_) => false,
             };
             return SubmitOutcome::Duplicate { differs };
         }
         match decode(item) {
             Ok(output) => {
-                self.digests[idx] = digest(&output);
-                self.results[idx] = Some(output);
+                self.digests[idx] = result_digest(&output);
+                self.arrived.push(output);
                 self.state[idx] = ItemState::Done;
                 self.leased.remove(&idx);
                 self.remaining = self.remaining.saturating_sub(1);
@@ -407,7 +420,7 @@ impl LeaseTable {
 /// radiance and counts, and every pilot field (colour, g, count, tree nodes,
 /// steps, score, statistics). Path counters are left out: a worker that lost
 /// its tile cache traces more paths for the same result.
-fn digest(o: &WorkOutput) -> u64 {
+pub fn result_digest(o: &WorkOutput) -> u64 {
     use worker::rng::mix64;
     let mut h = 0u64;
     let mut eat = |w: u64| h = mix64(h ^ w);

@@ -34,7 +34,21 @@ fn lease_submit_complete() {
         assert_eq!(t.submit(1, *a, item.tile, |i| Ok(out(i, 1.0))), SubmitOutcome::Accepted { phase: 1 });
     }
     assert!(t.is_complete());
-    assert_eq!(t.take_results().iter().filter(|r| r.is_some()).count(), 3);
+    assert_eq!(t.take_arrived().len(), 3);
+    assert!(t.take_arrived().is_empty(), "each result is handed over once");
+}
+
+#[test]
+fn the_engine_sleeps_until_the_first_lease_can_expire() {
+    let (mut t, now) = table(2);
+    // nothing leased: no lease can expire before a full period from now
+    assert_eq!(t.next_deadline(now), now + Duration::from_secs(10));
+    let (a, _, _) = t.lease(1, 1, now)[0];
+    t.lease(2, 1, now + Duration::from_secs(3));
+    assert_eq!(t.next_deadline(now + Duration::from_secs(4)), now + Duration::from_secs(10));
+    // a heartbeat moves the first deadline to the other lease's
+    t.heartbeat(1, &[a], now + Duration::from_secs(5));
+    assert_eq!(t.next_deadline(now + Duration::from_secs(5)), now + Duration::from_secs(13));
 }
 
 #[test]
@@ -113,7 +127,7 @@ fn prefilled_items_are_done_and_affinity_is_kept() {
     let mut t = LeaseTable::new(Duration::from_secs(10));
     let its = items(4);
     let now = Instant::now();
-    t.start_phase(its.clone(), vec![Some(out(&its[0], 1.0)), None, None, None]);
+    t.start_phase(its.clone(), vec![Some(result_digest(&out(&its[0], 1.0))), None, None, None]);
     assert_eq!(t.remaining(), 3);
     // worker 7 renders tile 2, worker 8 the others
     let l = t.lease(8, 1, now);
@@ -184,7 +198,7 @@ fn duplicates_compare_every_pilot_field() {
     let pilot = |p: PilotPixel| {
         WorkOutput::Pilot(worker::PilotResult { tile: 0, pixels: vec![p], traced: 16, stats: PathStats::default() })
     };
-    let base = digest(&pilot(pixel.clone()));
+    let base = result_digest(&pilot(pixel.clone()));
     let changes: [(&str, PilotPixel); 4] = [
         ("score", PilotPixel { score: 0.5, ..pixel.clone() }),
         ("g", PilotPixel { g: 2.0, ..pixel.clone() }),
@@ -192,7 +206,7 @@ fn duplicates_compare_every_pilot_field() {
         ("stats", PilotPixel { stats: vec![0.2; 12], ..pixel.clone() }),
     ];
     for (what, p) in changes {
-        assert_ne!(digest(&pilot(p)), base, "{what} is not covered by the duplicate check");
+        assert_ne!(result_digest(&pilot(p)), base, "{what} is not covered by the duplicate check");
     }
     // path counters are not: a rebuilt cache traces more for the same bits
     let more = WorkOutput::Pilot(worker::PilotResult {
@@ -201,5 +215,5 @@ fn duplicates_compare_every_pilot_field() {
         traced: 99,
         stats: PathStats::default(),
     });
-    assert_eq!(digest(&more), base);
+    assert_eq!(result_digest(&more), base);
 }

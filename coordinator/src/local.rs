@@ -1,13 +1,12 @@
 //! The in-process executor: work items rendered on a rayon pool by one
 //! [`Renderer`] whose tile caches persist between phases.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use rayon::prelude::*;
 use worker::{Renderer, WorkItem, WorkOutput};
 
-use crate::engine::{EngineError, Executor};
+use crate::engine::{EngineError, Executor, Sink};
 use crate::progress::Progress;
 
 pub struct LocalExecutor {
@@ -28,27 +27,35 @@ impl LocalExecutor {
 }
 
 impl Executor for LocalExecutor {
-    fn run(&mut self, phase: &str, items: Vec<WorkItem>) -> Result<Vec<WorkOutput>, EngineError> {
+    fn run(&mut self, phase: &str, items: Vec<WorkItem>, sink: Sink) -> Result<(), EngineError> {
         self.progress.start_phase(phase, items.len() as u64);
-        let done = AtomicU64::new(0);
         let renderer = &self.renderer;
         let progress = &self.progress;
-        let out = self.pool.install(|| {
-            items
-                .par_iter()
-                .map(|item| {
-                    let o = renderer.run(item);
-                    let traced = match &o {
-                        WorkOutput::Tile(t) => t.traced,
-                        WorkOutput::Pilot(p) => p.traced,
-                    };
-                    done.fetch_add(1, Ordering::Relaxed);
-                    progress.tile_done(traced);
-                    o
+        let pool = &self.pool;
+        // a bounded channel: the render threads wait rather than pile up
+        // results the sink has not taken yet
+        let (tx, rx) = std::sync::mpsc::sync_channel::<WorkOutput>(2 * pool.current_num_threads().max(1));
+        let sunk = std::thread::scope(|scope| {
+            scope.spawn(move || {
+                pool.install(|| {
+                    // a send fails only once the sink has stopped taking
+                    // results (an error): the remaining items are skipped
+                    let _ = items.par_iter().try_for_each(|item| {
+                        let o = renderer.run(item);
+                        progress.tile_done(match &o {
+                            WorkOutput::Tile(t) => t.traced,
+                            WorkOutput::Pilot(p) => p.traced,
+                        });
+                        tx.send(o)
+                    });
                 })
-                .collect()
+            });
+            let sunk = rx.iter().try_for_each(sink);
+            // unblocks a render thread waiting to send after an error
+            drop(rx);
+            sunk
         });
         self.progress.finish_phase();
-        Ok(out)
+        sunk
     }
 }

@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use exr::prelude::{
-    read_first_flat_layer_from_file, AnyChannel, AnyChannels, AttributeValue, Blocks, Compression, Encoding,
-    FlatSamples, Layer, LayerAttributes, LineOrder, Text, WritableImage,
+    read_first_flat_layer_from_file, AttributeValue, Blocks, Compression, Encoding, Layer, LayerAttributes, LineOrder,
+    SpecificChannels, Text, Vec2, WritableImage,
 };
 
 use crate::assemble::Image;
@@ -34,18 +34,21 @@ pub enum OutputError {
 pub fn write_exr(path: &Path, image: &Image, attributes: &BTreeMap<String, Attr>) -> Result<(), OutputError> {
     let err = |message: String| OutputError::Write { path: path.display().to_string(), message };
     let size = (image.width as usize, image.height as usize);
-    let channel = |name: &str, f: &dyn Fn(usize) -> f32| {
-        AnyChannel::new(name, FlatSamples::F32((0..image.rgb.len()).map(f).collect()))
-    };
     // No NaN or Inf reaches the file: the integrator guarantees it and this
     // is the last line of defence.
     let finite = |v: f32| if v.is_finite() { v.max(0.0) } else { 0.0 };
-    let channels = AnyChannels::sort(smallvec::smallvec![
-        channel("R", &|i| finite(image.rgb[i][0])),
-        channel("G", &|i| finite(image.rgb[i][1])),
-        channel("B", &|i| finite(image.rgb[i][2])),
-        channel("samples", &|i| image.samples[i] as f32),
-    ]);
+    // pixels are read from the image as the file is written, never copied
+    // into per-channel buffers (at 8192² a copy is another 1 GiB)
+    let channels = SpecificChannels::build()
+        .with_channel("B")
+        .with_channel("G")
+        .with_channel("R")
+        .with_channel("samples")
+        .with_pixel_fn(|p: Vec2<usize>| {
+            let i = p.y() * size.0 + p.x();
+            let c = image.rgb[i];
+            (finite(c[2]), finite(c[1]), finite(c[0]), image.samples[i] as f32)
+        });
     let mut layer_attributes = LayerAttributes::default();
     for (k, v) in attributes {
         let value = match v {

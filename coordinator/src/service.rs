@@ -54,7 +54,7 @@ pub struct JobState {
     pub digest: String,
     pub pilot_pixels: Vec<(u32, u32)>,
     pub table: Mutex<LeaseTable>,
-    /// Signalled whenever a phase may have completed.
+    /// Signalled on every accepted result and on a failure.
     pub phase_done: Condvar,
     pub status: Mutex<JobStatus>,
     /// 1-based index of the current phase (journal key).
@@ -300,15 +300,17 @@ impl Render for RenderService {
             (Some(_), Some(Ok(o))) => Some(o.clone()),
             _ => None,
         };
-        let (outcome, complete) = {
+        let outcome = {
             let mut table = st.table.lock().map_err(internal)?;
             // `submit` decodes only attempts of the current phase, and those
             // have an item, so `decoded` is there whenever it is asked for
             let outcome = table.submit(r.worker_id, r.attempt, r.tile, |_| {
                 decoded.unwrap_or_else(|| Err(format!("attempt {} is not of the current phase", r.attempt)))
             });
-            (outcome, table.is_complete())
+            outcome
         };
+        // the engine folds each accepted result as it comes
+        let wake = matches!(outcome, SubmitOutcome::Accepted { .. });
         let reply = match outcome {
             SubmitOutcome::Accepted { phase } => {
                 let paths = traced_of(&r);
@@ -351,7 +353,7 @@ impl Render for RenderService {
                 pb::SubmitReply { accepted: false, duplicate: false, reason }
             }
         };
-        if complete {
+        if wake {
             st.phase_done.notify_all();
         }
         Ok(Response::new(reply))
