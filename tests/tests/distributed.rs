@@ -535,3 +535,40 @@ fn a_malformed_scene_stops_the_coordinator_before_any_work() {
     assert!(!log.contains("listening on"), "it served before refusing the scene: {log}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 11, item 8: the journal is deleted only once the image is durable.
+/// An output that cannot be written (here a directory squats on its name,
+/// so the final rename fails) leaves the journal, and the next run takes
+/// every tile from it instead of rendering them again.
+#[test]
+fn durable_output_a_failed_write_keeps_the_journal() {
+    let dir = temp_dir("durable");
+    let scene = scene("cornell-box.gltf");
+    let args: Vec<&str> =
+        SMALL.iter().copied().chain(["--sampler", "uniform", "--spp", "8", "--threads", "1"]).collect();
+    let out = dir.join("out.exr");
+    let journal = dir.join("out.exr.journal");
+    std::fs::create_dir_all(out.join("squatter")).unwrap();
+    let mut c = coordinator(&scene, &out, &args);
+    let st = c.wait(LIMIT);
+    assert!(!st.success(), "writing over a directory cannot succeed:\n{}", c.log());
+    assert!(c.log().contains("cannot write"), "the error names the write:\n{}", c.log());
+    assert!(journal.exists(), "the journal must outlive a failed write");
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty(), "the temporary file is removed: {leftovers:?}");
+    std::fs::remove_dir_all(&out).unwrap();
+    let report = dir.join("report.json");
+    let mut rargs = args.clone();
+    rargs.extend(["--report", report.to_str().unwrap()]);
+    let mut c2 = coordinator(&scene, &out, &rargs);
+    assert!(c2.wait(LIMIT).success(), "the second run failed:\n{}", c2.log());
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(r["items_from_journal"], r["work_items"], "every tile came from the journal: {r}");
+    assert_eq!(r["leases"]["leases"].as_u64(), Some(0), "nothing rendered twice: {r}");
+    assert!(out.is_file() && !journal.exists(), "image written, journal gone");
+    let _ = std::fs::remove_dir_all(&dir);
+}

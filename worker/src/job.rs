@@ -241,4 +241,62 @@ mod tests {
         assert!(j.validate().is_ok());
         assert!(SamplerKind::parse("bogus").unwrap_err().contains("uniform"));
     }
+
+    /// The largest `--spp` the job accepts (validate is monotone in it).
+    fn largest_accepted_spp(job: &JobSettings) -> Option<u32> {
+        let ok = |n: u32| JobSettings { budget: Budget::Spp(n), ..job.clone() }.validate().is_ok();
+        let mut lo = (1u32..=4096).filter(|&n| ok(n)).max()?;
+        let mut hi = u32::MAX;
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            if ok(mid) {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        Some(lo)
+    }
+
+    /// Issue 11, item 11: at the largest image and budget every sampler
+    /// accepts, counts stay exact in the f32 `samples` channel (< 2^24) and
+    /// the pixel count needs 64 bits.
+    #[test]
+    fn index_arithmetic_counts_stay_exact_in_f32_at_every_accepted_budget() {
+        let side = JobSettings { width: MAX_IMAGE_SIDE, height: MAX_IMAGE_SIDE, ..Default::default() };
+        assert!(side.validate().is_ok());
+        assert_eq!(side.pixel_count(), 1 << 32, "w·h overflows u32 at the largest image");
+        let exact = |n: u64| n < 1 << 24 && (n as f32) as u64 == n;
+        for name in crate::sampler::SAMPLER_NAMES {
+            let sampler = SamplerKind::parse(name).unwrap();
+            let mut configs = vec![JobSettings { sampler, ..side.clone() }];
+            if let SamplerKind::Tree(_) = sampler {
+                configs.clear();
+                for (node_samples, max_level, unbiased) in [4u32, 16, 36, 64]
+                    .into_iter()
+                    .flat_map(|k| (0..=8).flat_map(move |l| [(k, l, false), (k, l, true)]))
+                {
+                    let mut j = JobSettings { sampler, ..side.clone() };
+                    j.tree.node_samples = node_samples;
+                    j.tree.max_level = max_level;
+                    j.tree.unbiased = unbiased;
+                    if j.tree.validate().is_ok() {
+                        configs.push(j);
+                    }
+                }
+                assert!(!configs.is_empty());
+            }
+            if sampler == SamplerKind::Variance {
+                let mut j = configs[0].clone();
+                j.variance.max_spp = 1 << 20;
+                configs.push(j);
+            }
+            for job in configs {
+                let Some(n) = largest_accepted_spp(&job) else { continue };
+                let j = JobSettings { budget: Budget::Spp(n), ..job.clone() };
+                let most = j.max_pixel_count();
+                assert!(exact(most), "{name}: --spp {n} allows {most} paths in a pixel");
+            }
+        }
+    }
 }
