@@ -35,22 +35,41 @@ pub enum Command {
     Render(Box<RenderArgs>),
     /// Print error metrics of image A against reference B (relMSE, RMSE, MAE, mean ratios).
     Compare(CompareArgs),
-    /// Render every sampler × budget against a reference; write CSV (and a plot).
-    Sweep(SweepArgs),
+    /// Render every sampler × budget against a reference (or a whole suite of
+    /// scenes against uniform); write CSV (and a plot or a ratio table).
+    Sweep(Box<SweepArgs>),
     /// Put same-size PNGs side by side in one PNG.
     Montage(MontageArgs),
 }
 
 #[derive(Args, Debug, Clone)]
 pub struct SweepArgs {
-    pub scene: PathBuf,
+    /// The scene to sweep (or --suite DIR for every scene of a suite).
+    #[arg(required_unless_present = "suite", conflicts_with = "suite")]
+    pub scene: Option<PathBuf>,
     /// Reference EXR of the same size (ours at high spp, or Mitsuba's).
+    #[arg(long, required_unless_present = "suite")]
+    pub reference: Option<PathBuf>,
+    /// Sweep every scene listed in DIR/suite.txt (one `scene.gltf [render
+    /// flags]` per line), each against DIR's reference: the samplers'
+    /// ratios to uniform at equal spp and at equal time, over --seeds.
+    #[arg(long, value_name = "DIR")]
+    pub suite: Option<PathBuf>,
+    /// With --suite: where the references are (<scene>.exr); a missing one
+    /// is rendered with uniform at --reference-spp and kept there.
+    #[arg(long, value_name = "DIR")]
+    pub references: Option<PathBuf>,
+    /// With --suite: spp of the references it renders.
+    #[arg(long, default_value_t = 2048)]
+    pub reference_spp: u32,
+    /// Comma-separated samplers [default: every sampler; with --suite:
+    /// uniform,adaptive].
     #[arg(long)]
-    pub reference: PathBuf,
-    #[arg(long, default_value = "uniform,classic,entropy,binary-entropy,variance,entropy-pilot,adaptive")]
-    pub samplers: String,
-    #[arg(long, default_value = "4,8,16,32,60,128,256")]
-    pub spp: String,
+    pub samplers: Option<String>,
+    /// Comma-separated budgets [default: 4,8,16,32,60,128,256; with
+    /// --suite: 64,256].
+    #[arg(long)]
+    pub spp: Option<String>,
     /// Also sweep the tree samplers with --unbiased and with --node-samples 16.
     #[arg(long)]
     pub variants: bool,
@@ -60,14 +79,16 @@ pub struct SweepArgs {
     pub height: u32,
     #[arg(long, default_value_t = 8, allow_negative_numbers = true)]
     pub max_depth: i32,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Comma-separated seeds; each render is repeated per seed [default: 0;
+    /// with --suite: 1,2,3,4].
+    #[arg(long)]
+    pub seeds: Option<String>,
     /// Path dimensions from qmc or random numbers (as `render --sequence`).
     #[arg(long, default_value = "qmc")]
     pub sequence: String,
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// The CSV to write.
+    /// The CSV to write (with --suite also a Markdown summary beside it, .md).
     #[arg(short, long)]
     pub output: PathBuf,
     /// Also plot relMSE against time and spp (SVG).

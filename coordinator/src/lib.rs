@@ -26,5 +26,6 @@ pub mod scene_package;
 pub mod server;
 pub mod service;
 pub mod status;
+pub mod suite;
 pub mod sweep;
 pub mod tiling;

@@ -25,6 +25,9 @@ use crate::tiling::tiles;
 /// One render of the sweep.
 #[derive(Clone, Debug)]
 pub struct Row {
+    /// The scene's file name.
+    pub scene: String,
+    pub seed: u64,
     pub sampler: String,
     pub variant: String,
     pub target_spp: u32,
@@ -36,14 +39,16 @@ pub struct Row {
     pub note: String,
 }
 
-pub const CSV_HEADER: &str = "scene,sampler,variant,target_spp,achieved_spp,delta,seconds,paths,relmse,rmse,mae,mean_ratio_r,mean_ratio_g,mean_ratio_b,stuck_black,note";
+pub const CSV_HEADER: &str = "scene,seed,sampler,variant,target_spp,achieved_spp,delta,seconds,paths,relmse,rmse,mae,mean_ratio_r,mean_ratio_g,mean_ratio_b,stuck_black,note";
 
 impl Row {
-    pub fn csv(&self, scene: &str) -> String {
+    pub fn csv(&self) -> String {
         let f = |x: Option<f64>| x.map(|v| format!("{v:.6e}")).unwrap_or_default();
         let m = self.metrics;
         format!(
-            "{scene},{},{},{},{:.4},{},{:.3},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{:.4},{},{:.3},{},{},{},{},{},{},{},{},{}",
+            self.scene.replace(',', ";"),
+            self.seed,
             self.sampler,
             self.variant,
             self.target_spp,
@@ -91,25 +96,44 @@ pub fn configurations(samplers: &[String], variants: bool) -> Vec<Config> {
     out
 }
 
+/// One scene of a sweep: its file, the `render` flags it needs (e.g. an
+/// environment) and the reference its renders are measured against.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepScene {
+    pub path: PathBuf,
+    pub flags: Vec<String>,
+    pub reference: PathBuf,
+}
+
+impl SweepScene {
+    pub fn name(&self) -> String {
+        self.path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default()
+    }
+}
+
 /// The `render` arguments of one sweep point, parsed by clap from the same
 /// definition as `render` itself, so every default is `render`'s.
-fn base_args(a: &SweepArgs, sampler: &str, spp: u32) -> anyhow::Result<RenderArgs> {
-    let argv: Vec<String> = vec![
+pub fn base_args(a: &SweepArgs, scene: &SweepScene, sampler: &str, spp: u32, seed: u64) -> anyhow::Result<RenderArgs> {
+    let mut argv: Vec<String> = vec![
         "coordinator".into(),
         "render".into(),
-        a.scene.display().to_string(),
+        scene.path.display().to_string(),
         format!("--sampler={sampler}"),
         format!("--spp={spp}"),
         format!("--width={}", a.width),
         format!("--height={}", a.height),
         format!("--max-depth={}", a.max_depth),
-        format!("--seed={}", a.seed),
+        format!("--seed={seed}"),
         format!("--sequence={}", a.sequence),
         format!("--threads={}", a.threads),
         "--direct".into(),
         "--quiet".into(),
     ];
-    match Cli::try_parse_from(argv)?.command {
+    argv.extend(scene.flags.iter().cloned());
+    match Cli::try_parse_from(argv)
+        .with_context(|| format!("the render flags of {}: {:?}", scene.path.display(), scene.flags))?
+        .command
+    {
         Command::Render(r) => Ok(*r),
         _ => unreachable!("the argument list starts with `render`"),
     }
@@ -123,6 +147,8 @@ fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) 
     let o = render_job(job, &tiles(job.width, job.height, cfg.tile_size), &mut exec)?;
     let metrics = compare(&o.image, reference).map_err(anyhow::Error::msg)?;
     let row = Row {
+        scene: String::new(),
+        seed: job.seed,
         sampler: job.sampler.name().to_string(),
         variant: String::new(),
         target_spp: job.spp(),
@@ -136,92 +162,133 @@ fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) 
     Ok((o.image, row))
 }
 
-pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
-    let (reference, _) = crate::output::read_exr(&a.reference)?;
+/// A comma-separated list of numbers, or `default` when the flag is absent.
+pub fn number_list<T: std::str::FromStr>(flag: &str, value: Option<&str>, default: &str) -> anyhow::Result<Vec<T>> {
+    let text = value.unwrap_or(default);
+    let out: Vec<T> = text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<T>().map_err(|_| anyhow::anyhow!("{flag} {text:?}: {s:?} is not a whole number")))
+        .collect::<Result<_, _>>()?;
+    if out.is_empty() {
+        bail!("{flag} {text:?} names nothing to render");
+    }
+    Ok(out)
+}
+
+/// What a sweep renders: samplers × budgets × seeds.
+pub struct Plan {
+    pub configs: Vec<Config>,
+    pub budgets: Vec<u32>,
+    pub seeds: Vec<u64>,
+}
+
+/// Every point of one scene, the samplers alternating within each budget
+/// and seed so that machine load falls on all of them alike.
+pub fn sweep_scene(a: &SweepArgs, scene: &SweepScene, plan: &Plan, bar: &Progress) -> anyhow::Result<Vec<Row>> {
+    let (reference, _) = crate::output::read_exr(&scene.reference)?;
     if (reference.width, reference.height) != (a.width, a.height) {
         bail!(
             "the reference {} is {}x{} but the sweep renders {}x{}: pass --width/--height to match",
-            a.reference.display(),
+            scene.reference.display(),
             reference.width,
             reference.height,
             a.width,
             a.height
         );
     }
-    let samplers: Vec<String> = a.samplers.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
-    let budgets: Vec<u32> = a
-        .spp
-        .split(',')
-        .map(|s| s.trim().parse::<u32>().with_context(|| format!("--spp {:?}: {s:?} is not a whole number", a.spp)))
-        .collect::<Result<_, _>>()?;
-    let configs = configurations(&samplers, a.variants);
-    let world = Arc::new(worker::World::new(load_scene(&base_args(a, "uniform", 1)?.config()?)?.scene));
-    let total = (configs.len() * budgets.len()) as u64;
-    let bar = Progress::new(a.quiet);
-    bar.start_phase("sweep", total);
+    let world = Arc::new(worker::World::new(load_scene(&base_args(a, scene, "uniform", 1, 0)?.config()?)?.scene));
     let mut rows = Vec::new();
     if let Some(d) = &a.images {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
-    for Config { sampler, variant, unbiased, node_samples } in &configs {
-        for &spp in &budgets {
-            let mut args = base_args(a, sampler, spp)?;
-            args.node_samples = *node_samples;
-            args.unbiased = *unbiased;
-            if variant == "score-variance" {
-                args.score = Some("variance".into());
-            }
-            let row = match args.config() {
-                Err(e) => Row {
-                    sampler: sampler.clone(),
-                    variant: variant.clone(),
-                    target_spp: spp,
-                    achieved_spp: 0.0,
-                    delta: None,
-                    seconds: 0.0,
-                    paths: 0,
-                    metrics: None,
-                    note: format!("skipped: {e}"),
-                },
-                Ok(cfg) => {
-                    let (image, mut row) = render_one(&cfg, world.clone(), &reference)?;
-                    row.variant = variant.clone();
-                    if let Some(d) = &a.images {
-                        let stem = format!(
-                            "{sampler}{}-{spp}",
-                            if variant.is_empty() { String::new() } else { format!("-{variant}") }
-                        );
-                        crate::preview::write_preview(&d.join(format!("{stem}.png")), &image)
-                            .map_err(anyhow::Error::msg)?;
-                        let (lo, hi) = heat_scale(&cfg.job, &image);
-                        crate::preview::write_heatmap(&d.join(format!("{stem}-heat.png")), &image, lo, hi)
-                            .map_err(anyhow::Error::msg)?;
-                    }
-                    row
+    for &spp in &plan.budgets {
+        for &seed in &plan.seeds {
+            for Config { sampler, variant, unbiased, node_samples } in &plan.configs {
+                let mut args = base_args(a, scene, sampler, spp, seed)?;
+                args.node_samples = *node_samples;
+                args.unbiased = *unbiased;
+                if variant == "score-variance" {
+                    args.score = Some("variance".into());
                 }
-            };
-            tracing::info!(sampler = %row.sampler, variant = %row.variant, spp, relmse = ?row.metrics.map(|m| m.relmse), "sweep point");
-            rows.push(row);
-            bar.tile_done(0);
+                let mut row = match args.config() {
+                    Err(e) => Row {
+                        scene: String::new(),
+                        seed,
+                        sampler: sampler.clone(),
+                        variant: variant.clone(),
+                        target_spp: spp,
+                        achieved_spp: 0.0,
+                        delta: None,
+                        seconds: 0.0,
+                        paths: 0,
+                        metrics: None,
+                        note: format!("skipped: {e}"),
+                    },
+                    Ok(cfg) => {
+                        let (image, mut row) = render_one(&cfg, world.clone(), &reference)?;
+                        row.variant = variant.clone();
+                        if let Some(d) = &a.images {
+                            let stem = format!(
+                                "{}{sampler}{}-{spp}{}",
+                                if a.suite.is_some() { format!("{}-", scene.name()) } else { String::new() },
+                                if variant.is_empty() { String::new() } else { format!("-{variant}") },
+                                if plan.seeds.len() > 1 { format!("-seed{seed}") } else { String::new() },
+                            );
+                            crate::preview::write_preview(&d.join(format!("{stem}.png")), &image)
+                                .map_err(anyhow::Error::msg)?;
+                            let (lo, hi) = heat_scale(&cfg.job, &image);
+                            crate::preview::write_heatmap(&d.join(format!("{stem}-heat.png")), &image, lo, hi)
+                                .map_err(anyhow::Error::msg)?;
+                        }
+                        row
+                    }
+                };
+                row.scene = scene.path.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+                tracing::info!(scene = %row.scene, sampler = %row.sampler, variant = %row.variant, spp, seed, relmse = ?row.metrics.map(|m| m.relmse), "sweep point");
+                rows.push(row);
+                bar.tile_done(0);
+            }
         }
     }
-    bar.finish_phase();
-    let scene = a.scene.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+    Ok(rows)
+}
+
+/// The CSV of a sweep: a comment line with the settings, the header, rows.
+pub fn write_csv(a: &SweepArgs, what: &str, rows: &[Row]) -> anyhow::Result<()> {
     let mut f = std::fs::File::create(&a.output).with_context(|| format!("cannot write {}", a.output.display()))?;
-    writeln!(
-        f,
-        "# relMSE epsilon {RELMSE_EPSILON}; reference {}; {}x{}, max-depth {}",
-        a.reference.display(),
-        a.width,
-        a.height,
-        a.max_depth
-    )?;
+    writeln!(f, "# relMSE epsilon {RELMSE_EPSILON}; {what}; {}x{}, max-depth {}", a.width, a.height, a.max_depth)?;
     writeln!(f, "{CSV_HEADER}")?;
-    for r in &rows {
-        writeln!(f, "{}", r.csv(&scene))?;
+    for r in rows {
+        writeln!(f, "{}", r.csv())?;
     }
+    Ok(())
+}
+
+pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
+    if let Some(dir) = &a.suite {
+        return crate::suite::run(a, dir);
+    }
+    let (Some(path), Some(reference)) = (&a.scene, &a.reference) else {
+        bail!("sweep needs a SCENE and --reference, or --suite DIR");
+    };
+    let samplers =
+        a.samplers.as_deref().unwrap_or("uniform,classic,entropy,binary-entropy,variance,entropy-pilot,adaptive");
+    let samplers: Vec<String> = samplers.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+    let plan = Plan {
+        configs: configurations(&samplers, a.variants),
+        budgets: number_list("--spp", a.spp.as_deref(), "4,8,16,32,60,128,256")?,
+        seeds: number_list("--seeds", a.seeds.as_deref(), "0")?,
+    };
+    let scene = SweepScene { path: path.clone(), flags: Vec::new(), reference: reference.clone() };
+    let bar = Progress::new(a.quiet);
+    bar.start_phase("sweep", (plan.configs.len() * plan.budgets.len() * plan.seeds.len()) as u64);
+    let rows = sweep_scene(a, &scene, &plan, &bar)?;
+    bar.finish_phase();
+    write_csv(a, &format!("reference {}", reference.display()), &rows)?;
     if let Some(p) = &a.plot {
-        plot(p, &scene, &rows)?;
+        plot(p, &scene.name(), &rows)?;
     }
     Ok(rows)
 }
