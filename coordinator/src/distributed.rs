@@ -12,7 +12,7 @@ use anyhow::Context;
 use tokio::runtime::Runtime;
 use worker::digest::digest;
 use worker::net::session::SessionConfig;
-use worker::net::wire::{job_to_wire, lease_from_wire, output_from_wire};
+use worker::net::wire::job_to_wire;
 use worker::{Budget, WorkItem, WorkOutput};
 
 use crate::config::RenderConfig;
@@ -34,8 +34,7 @@ pub struct GrpcExecutor {
 
 impl Executor for GrpcExecutor {
     fn run(&mut self, phase: &str, items: Vec<WorkItem>, sink: Sink) -> Result<(), EngineError> {
-        let st = &self.state;
-        let p = st.phase_index.fetch_add(1, Ordering::SeqCst) as u32 + 1;
+        let p = self.state.phase_index.fetch_add(1, Ordering::SeqCst) as u32 + 1;
         // journaled results go to the sink one by one; the table keeps only
         // their digests (to check late duplicates against)
         let mut done = vec![None; items.len()];
@@ -47,6 +46,7 @@ impl Executor for GrpcExecutor {
         }
         let resumed = done.iter().filter(|d| d.is_some()).count();
         self.from_journal += resumed as u64;
+        let st = &self.state;
         if resumed > 0 {
             tracing::info!(phase = p, resumed, "tiles taken from the journal");
         }
@@ -92,15 +92,11 @@ impl Executor for GrpcExecutor {
 }
 
 impl GrpcExecutor {
-    /// The journal's result for `item` in phase `p`, if it is for this very item.
-    fn journaled_output(&self, p: u32, item: &WorkItem) -> Option<WorkOutput> {
-        let st = &self.state;
-        let e = self.journaled.get(&(p, item.tile))?;
-        let same = lease_from_wire(&e.work, &st.job).ok().is_some_and(|w| w == *item);
-        if !same {
-            return None;
-        }
-        output_from_wire(e.result.result.as_ref(), item, &st.job, &st.pilot_pixels).ok()
+    /// The journal's result for `item` in phase `p`, if it is for this very
+    /// item (taken: each is handed to the engine once).
+    fn journaled_output(&mut self, p: u32, item: &WorkItem) -> Option<WorkOutput> {
+        let e = self.journaled.remove(&(p, item.tile))?;
+        (e.item == *item).then_some(e.output)
     }
 }
 
@@ -176,7 +172,7 @@ fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
     let package = crate::scene_package::package(&cfg.scene, loaded.bytes, None).map_err(anyhow::Error::msg)?;
     let scene_digest = digest(&package);
     let header = journal_header(cfg, &scene_digest);
-    let (journal, entries) = Journal::open(&journal_path(&cfg.output), &header, cfg.serve.fresh)?;
+    let (journal, entries) = Journal::open(&journal_path(&cfg.output), &header, cfg.serve.fresh, job)?;
     // the header already holds the scene digest and every setting
     let job_id = format!("{}/{:016x}", digest(format!("{header:?}").as_bytes()), process_epoch());
     let camera = cfg.camera.to_string();

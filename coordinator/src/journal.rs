@@ -4,7 +4,11 @@
 //!
 //! Format: a text line `entropy-tree journal v1`, a JSON line with the job's
 //! settings, then records framed as [u32 length][u32 CRC-32][payload], the
-//! payload a prost-encoded `JournalRecord`. Records are written straight to
+//! payload a prost-encoded `JournalRecord` (the wire form of a work item and
+//! its output: the protocol's own encoding, validated again on the way
+//! back). Callers see domain values only: `append` takes a `WorkItem` and
+//! its `WorkOutput`, `open` returns them decoded and validated against the
+//! job. Records are written straight to
 //! the file (so a killed process loses nothing the OS has), and synced to
 //! disk in groups (a machine crash may lose the last unsynced records, which
 //! are then rendered again). A truncated or corrupt tail is ignored and cut
@@ -18,6 +22,8 @@ use std::time::{Duration, Instant};
 
 use prost::Message;
 use proto as pb;
+use worker::net::wire::{lease_from_wire, lease_to_wire, output_from_wire, output_to_wire};
+use worker::{JobSettings, WorkItem, WorkOutput};
 
 const MAGIC: &str = "entropy-tree journal v1";
 /// Sync to disk at least this often while records arrive.
@@ -36,12 +42,29 @@ pub enum JournalError {
     NotAJournal { path: PathBuf },
 }
 
-/// A record read back on resume.
+/// A record read back on resume: an accepted output and the item it was for.
 #[derive(Clone, Debug)]
 pub struct Entry {
     pub phase: u32,
-    pub work: pb::Lease,
-    pub result: pb::SubmitRequest,
+    pub item: WorkItem,
+    pub output: WorkOutput,
+}
+
+/// The framed payload of one record.
+fn encode(phase: u32, item: &WorkItem, output: &WorkOutput) -> Vec<u8> {
+    let result = pb::SubmitRequest { tile: item.tile, result: Some(output_to_wire(output)), ..Default::default() };
+    pb::JournalRecord { phase, work: Some(lease_to_wire(0, item, 0)), result: Some(result) }.encode_to_vec()
+}
+
+/// A record's payload as domain values, validated as a worker's result is.
+fn decode(payload: &[u8], job: &JobSettings, pilot_pixels: &[(u32, u32)]) -> Option<Result<Entry, String>> {
+    let rec = pb::JournalRecord::decode(payload).ok()?;
+    let (Some(work), Some(result)) = (rec.work, rec.result) else { return None };
+    Some((|| {
+        let item = lease_from_wire(&work, job).map_err(|e| e.0)?;
+        let output = output_from_wire(result.result.as_ref(), &item, job, pilot_pixels).map_err(|e| e.0)?;
+        Ok(Entry { phase: rec.phase, item, output })
+    })())
 }
 
 pub struct Journal {
@@ -66,6 +89,7 @@ impl Journal {
         path: &Path,
         header: &BTreeMap<String, String>,
         fresh: bool,
+        job: &JobSettings,
     ) -> Result<(Self, Vec<Entry>), JournalError> {
         let io = |e: std::io::Error| JournalError::Io { path: path.to_path_buf(), message: e.to_string() };
         if fresh || !path.exists() {
@@ -102,6 +126,7 @@ impl Journal {
         }
         let mut good_end = (magic.len() + json.len()) as u64;
         let mut entries = Vec::new();
+        let pilot_pixels = worker::sampler::pilot::pilot_pixels(job.width, job.height);
         loop {
             let mut head = [0u8; 8];
             if reader.read_exact(&mut head).is_err() {
@@ -116,9 +141,13 @@ impl Journal {
             if reader.read_exact(&mut payload).is_err() || crc32fast::hash(&payload) != crc {
                 break;
             }
-            let Ok(rec) = pb::JournalRecord::decode(payload.as_slice()) else { break };
-            let (Some(work), Some(result)) = (rec.work, rec.result) else { break };
-            entries.push(Entry { phase: rec.phase, work, result });
+            match decode(&payload, job, &pilot_pixels) {
+                None => break,
+                Some(Ok(e)) => entries.push(e),
+                // intact but not for this job's items (the header matched,
+                // so this is a bug): the tile is rendered again
+                Some(Err(e)) => tracing::warn!(path = %path.display(), "a journal record is not usable: {e}"),
+            }
             good_end += 8 + len as u64;
         }
         let mut file = OpenOptions::new().write(true).open(path).map_err(io)?;
@@ -128,8 +157,8 @@ impl Journal {
         Ok((Self { path: path.to_path_buf(), file, last_sync: Instant::now(), unsynced: 0, appended: 0 }, entries))
     }
 
-    pub fn append(&mut self, phase: u32, work: pb::Lease, result: pb::SubmitRequest) -> Result<(), JournalError> {
-        let payload = pb::JournalRecord { phase, work: Some(work), result: Some(result) }.encode_to_vec();
+    pub fn append(&mut self, phase: u32, item: &WorkItem, output: &WorkOutput) -> Result<(), JournalError> {
+        let payload = encode(phase, item, output);
         let mut buf = Vec::with_capacity(payload.len() + 8);
         buf.extend_from_slice(&(payload.len() as u32).to_le_bytes());
         buf.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
@@ -159,7 +188,7 @@ impl Journal {
 }
 
 enum Msg {
-    Record(u32, Box<pb::Lease>, Box<pb::SubmitRequest>),
+    Record(u32, Box<WorkItem>, Box<WorkOutput>),
     Sync(std::sync::mpsc::Sender<Result<(), String>>),
 }
 
@@ -181,7 +210,8 @@ impl JournalWriter {
         let count = appended.clone();
         let spawned = std::thread::Builder::new().name("journal".into()).spawn(move || loop {
             match rx.recv_timeout(SYNC_EVERY) {
-                Ok(Msg::Record(phase, work, result)) => match journal.append(phase, *work, *result) {
+                // encoded here, off the gRPC handlers
+                Ok(Msg::Record(phase, item, output)) => match journal.append(phase, &item, &output) {
                     Ok(()) => {
                         count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     }
@@ -208,8 +238,8 @@ impl JournalWriter {
     }
 
     /// Queues a record; never blocks.
-    pub fn append(&self, phase: u32, work: pb::Lease, result: pb::SubmitRequest) {
-        if self.tx.send(Msg::Record(phase, Box::new(work), Box::new(result))).is_err() {
+    pub fn append(&self, phase: u32, item: WorkItem, output: WorkOutput) {
+        if self.tx.send(Msg::Record(phase, Box::new(item), Box::new(output))).is_err() {
             tracing::error!(
                 "the journal thread is gone; the tile stays accepted but would be rendered again on resume"
             );
@@ -236,7 +266,7 @@ impl JournalWriter {
 
 /// Journal entries indexed by (phase, tile), for the executor's lookups.
 pub fn index(entries: Vec<Entry>) -> HashMap<(u32, u32), Entry> {
-    entries.into_iter().map(|e| ((e.phase, e.work.tile), e)).collect()
+    entries.into_iter().map(|e| ((e.phase, e.item.tile), e)).collect()
 }
 
 #[cfg(test)]
@@ -247,8 +277,20 @@ mod tests {
         [("sampler".to_string(), sampler.to_string()), ("seed".into(), "0".into())].into_iter().collect()
     }
 
-    fn rec(tile: u32) -> (pb::Lease, pb::SubmitRequest) {
-        (pb::Lease { tile, ..Default::default() }, pb::SubmitRequest { tile, attempt: 9, ..Default::default() })
+    fn job() -> JobSettings {
+        JobSettings { width: 8, height: 1, budget: worker::Budget::Spp(1), ..Default::default() }
+    }
+
+    fn rec(tile: u32) -> (WorkItem, WorkOutput) {
+        let rect = worker::Rect { x0: tile, y0: 0, width: 1, height: 1 };
+        let output = WorkOutput::Tile(worker::TileResult {
+            rect,
+            radiance: vec![[tile as f32; 3]],
+            samples: vec![1],
+            traced: 1,
+            stats: worker::PathStats::default(),
+        });
+        (WorkItem { tile, rect, work: worker::Work::Uniform }, output)
     }
 
     #[test]
@@ -256,11 +298,11 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("journal-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("out.exr.journal");
-        let (mut j, e) = Journal::open(&path, &header("entropy"), true).unwrap();
+        let (mut j, e) = Journal::open(&path, &header("entropy"), true, &job()).unwrap();
         assert!(e.is_empty());
         for t in 0..3 {
             let (w, r) = rec(t);
-            j.append(1, w, r).unwrap();
+            j.append(1, &w, &r).unwrap();
         }
         j.sync().unwrap();
         drop(j);
@@ -268,19 +310,19 @@ mod tests {
         let mut f = OpenOptions::new().append(true).open(&path).unwrap();
         f.write_all(&[200, 0, 0, 0, 1, 2]).unwrap();
         drop(f);
-        let (mut j, e) = Journal::open(&path, &header("entropy"), false).unwrap();
+        let (mut j, e) = Journal::open(&path, &header("entropy"), false, &job()).unwrap();
         assert_eq!(e.len(), 3);
-        assert_eq!(e[2].work.tile, 2);
+        assert_eq!((e[2].item.clone(), e[2].output.clone()), rec(2), "domain values in, the same out");
         let (w, r) = rec(3);
-        j.append(2, w, r).unwrap();
+        j.append(2, &w, &r).unwrap();
         drop(j);
-        let (_, e) = Journal::open(&path, &header("entropy"), false).unwrap();
+        let (_, e) = Journal::open(&path, &header("entropy"), false, &job()).unwrap();
         assert_eq!(e.len(), 4, "the record after the cut tail is readable");
         // another job's journal is refused, naming the setting
-        let err = Journal::open(&path, &header("classic"), false).err().unwrap().to_string();
+        let err = Journal::open(&path, &header("classic"), false, &job()).err().unwrap().to_string();
         assert!(err.contains("sampler is entropy there but classic here") && err.contains("--fresh"), "{err}");
         // --fresh discards it
-        let (_, e) = Journal::open(&path, &header("classic"), true).unwrap();
+        let (_, e) = Journal::open(&path, &header("classic"), true, &job()).unwrap();
         assert!(e.is_empty());
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -290,16 +332,33 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("journal-writer-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("out.exr.journal");
-        let (j, _) = Journal::open(&path, &header("uniform"), true).unwrap();
+        let (j, _) = Journal::open(&path, &header("uniform"), true, &job()).unwrap();
         let w = JournalWriter::spawn(j);
         for t in 0..5 {
-            let (work, r) = rec(t);
-            w.append(1, work, r);
+            let (item, output) = rec(t);
+            w.append(1, item, output);
         }
         w.sync().unwrap();
         assert_eq!(w.appended(), 5);
-        let (_, e) = Journal::open(&path, &header("uniform"), false).unwrap();
-        assert_eq!(e.iter().map(|e| e.work.tile).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
+        let (_, e) = Journal::open(&path, &header("uniform"), false, &job()).unwrap();
+        assert_eq!(e.iter().map(|e| e.item.tile).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_record_that_does_not_fit_the_job_is_skipped_not_trusted() {
+        let dir = std::env::temp_dir().join(format!("journal-skip-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("out.exr.journal");
+        let (mut j, _) = Journal::open(&path, &header("uniform"), true, &job()).unwrap();
+        for t in [1, 9, 2] {
+            let (w, r) = rec(t);
+            j.append(1, &w, &r).unwrap();
+        }
+        drop(j);
+        // tile 9 lies outside the 8-pixel image: validated away, the rest kept
+        let (_, e) = Journal::open(&path, &header("uniform"), false, &job()).unwrap();
+        assert_eq!(e.iter().map(|e| e.item.tile).collect::<Vec<_>>(), vec![1, 2]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

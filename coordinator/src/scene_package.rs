@@ -82,13 +82,34 @@ pub fn package(path: &Path, bytes: Vec<u8>, environment: Option<&EnvironmentMap>
         return Ok(bytes);
     }
     let base = path.parent();
-    // one BIN: every buffer, 4-byte aligned, then external images
+    // one BIN: every buffer, 4-byte aligned, then external images, then the environment
     let mut blob: Vec<u8> = Vec::new();
+    merge_buffers(&mut doc, glb_bin, base, &mut blob)?;
+    embed_images(&mut doc, base, &mut blob)?;
+    if let Some(env) = environment {
+        embed_environment(&mut doc, env, &mut blob)?;
+    }
+    align4(&mut blob);
+    doc["buffers"] = json!([{"byteLength": blob.len()}]);
+    write_glb(&doc, &blob)
+}
+
+fn align4(blob: &mut Vec<u8>) {
+    while !blob.len().is_multiple_of(4) {
+        blob.push(0);
+    }
+}
+
+/// Every buffer into `blob`, and every bufferView pointed at its new place.
+fn merge_buffers(
+    doc: &mut Value,
+    glb_bin: Option<Vec<u8>>,
+    base: Option<&Path>,
+    blob: &mut Vec<u8>,
+) -> Result<(), String> {
     let mut offsets = Vec::new();
     for (i, b) in doc["buffers"].as_array().cloned().unwrap_or_default().iter().enumerate() {
-        while !blob.len().is_multiple_of(4) {
-            blob.push(0);
-        }
+        align4(blob);
         offsets.push(blob.len() as u64);
         let data = match b.get("uri").and_then(Value::as_str) {
             Some(uri) => decode_uri(uri, base, &format!("buffer {i}"))?,
@@ -106,15 +127,18 @@ pub fn package(path: &Path, bytes: Vec<u8>, environment: Option<&EnvironmentMap>
             v["byteOffset"] = json!(base_off + off);
         }
     }
+    Ok(())
+}
+
+/// External image files into `blob`, each behind a new bufferView.
+fn embed_images(doc: &mut Value, base: Option<&Path>, blob: &mut Vec<u8>) -> Result<(), String> {
     let images = doc.get("images").and_then(Value::as_array).cloned().unwrap_or_default();
     let mut new_images = Vec::new();
     for (i, mut img) in images.into_iter().enumerate() {
         if let Some(uri) = img.get("uri").and_then(Value::as_str).map(str::to_string) {
             if is_external(&uri) {
                 let data = decode_uri(&uri, base, &format!("image {i}"))?;
-                while !blob.len().is_multiple_of(4) {
-                    blob.push(0);
-                }
+                align4(blob);
                 let views = doc["bufferViews"].as_array_mut().ok_or("images need bufferViews")?;
                 views.push(json!({"buffer": 0, "byteOffset": blob.len(), "byteLength": data.len()}));
                 let view = views.len() - 1;
@@ -130,35 +154,37 @@ pub fn package(path: &Path, bytes: Vec<u8>, environment: Option<&EnvironmentMap>
     if !new_images.is_empty() {
         doc["images"] = Value::Array(new_images);
     }
-    if let Some(env) = environment {
-        while !blob.len().is_multiple_of(4) {
-            blob.push(0);
+    Ok(())
+}
+
+/// The environment map's texels into `blob`, described in the scene's extras.
+fn embed_environment(doc: &mut Value, env: &EnvironmentMap, blob: &mut Vec<u8>) -> Result<(), String> {
+    align4(blob);
+    let start = blob.len();
+    for c in &env.rgb {
+        for v in c {
+            blob.extend_from_slice(&v.to_le_bytes());
         }
-        let start = blob.len();
-        for c in &env.rgb {
-            for v in c {
-                blob.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        if doc.get("bufferViews").and_then(Value::as_array).is_none() {
-            doc["bufferViews"] = json!([]);
-        }
-        let views = doc["bufferViews"].as_array_mut().ok_or("bufferViews is not an array")?;
-        views.push(json!({"buffer": 0, "byteOffset": start, "byteLength": blob.len() - start}));
-        let view = views.len() - 1;
-        if !doc.get("extras").is_some_and(Value::is_object) {
-            doc["extras"] = json!({});
-        }
-        doc["extras"][worker::scene::ENVIRONMENT_EXTRA] = json!({"environment": {
-            "bufferView": view, "width": env.width, "height": env.height,
-            "strength": env.strength, "rotation": env.rotation_deg,
-        }});
     }
-    while !blob.len().is_multiple_of(4) {
-        blob.push(0);
+    if doc.get("bufferViews").and_then(Value::as_array).is_none() {
+        doc["bufferViews"] = json!([]);
     }
-    doc["buffers"] = json!([{"byteLength": blob.len()}]);
-    let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| e.to_string())?;
+    let views = doc["bufferViews"].as_array_mut().ok_or("bufferViews is not an array")?;
+    views.push(json!({"buffer": 0, "byteOffset": start, "byteLength": blob.len() - start}));
+    let view = views.len() - 1;
+    if !doc.get("extras").is_some_and(Value::is_object) {
+        doc["extras"] = json!({});
+    }
+    doc["extras"][worker::scene::ENVIRONMENT_EXTRA] = json!({"environment": {
+        "bufferView": view, "width": env.width, "height": env.height,
+        "strength": env.strength, "rotation": env.rotation_deg,
+    }});
+    Ok(())
+}
+
+/// A GLB container of `doc` and `blob` (already 4-byte aligned).
+fn write_glb(doc: &Value, blob: &[u8]) -> Result<Vec<u8>, String> {
+    let mut json_bytes = serde_json::to_vec(doc).map_err(|e| e.to_string())?;
     while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
@@ -170,7 +196,7 @@ pub fn package(path: &Path, bytes: Vec<u8>, environment: Option<&EnvironmentMap>
     out.extend_from_slice(&json_bytes);
     out.extend_from_slice(&(blob.len() as u32).to_le_bytes());
     out.extend_from_slice(&CHUNK_BIN.to_le_bytes());
-    out.extend_from_slice(&blob);
+    out.extend_from_slice(blob);
     Ok(out)
 }
 

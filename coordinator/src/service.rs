@@ -295,9 +295,10 @@ impl Render for RenderService {
         let decoded = item
             .as_ref()
             .map(|item| output_from_wire(r.result.as_ref(), item, &st.job, &st.pilot_pixels).map_err(|e| e.0));
-        // the status page paints accepted results; keep a copy only when it runs
-        let paint = match (&st.preview, &decoded) {
-            (Some(_), Some(Ok(o))) => Some(o.clone()),
+        // the journal records accepted results and the status page paints
+        // them; keep a copy only when one of them runs
+        let copy = match (st.preview.is_some() || st.journal.is_some(), &decoded) {
+            (true, Some(Ok(o))) => Some(o.clone()),
             _ => None,
         };
         let outcome = {
@@ -319,7 +320,7 @@ impl Render for RenderService {
                     w.paths = w.paths.saturating_add(paths);
                 });
                 st.progress.tile_done(paths);
-                if let (Some(p), Some(o)) = (&st.preview, &paint) {
+                if let (Some(p), Some(o)) = (&st.preview, &copy) {
                     if let Ok(mut img) = p.lock() {
                         img.paint(o);
                     }
@@ -327,9 +328,9 @@ impl Render for RenderService {
                 // the phase and the item were read under the table's lock with
                 // the acceptance, so a pass that starts meanwhile cannot
                 // relabel this result (an accepted attempt always has its item)
-                if let (Some(j), Some(item)) = (&st.journal, &item) {
+                if let (Some(j), Some(item), Some(o)) = (&st.journal, item, copy) {
                     // handed to the journal's thread: no disk wait on this one
-                    j.append(phase as u32, lease_to_wire(0, item, 0), r.clone());
+                    j.append(phase as u32, item, o);
                 }
                 pb::SubmitReply { accepted: true, duplicate: false, reason: String::new() }
             }

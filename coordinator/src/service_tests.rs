@@ -20,8 +20,8 @@ fn a_result_is_journaled_under_the_phase_it_was_accepted_in() {
     std::fs::create_dir_all(&dir).unwrap();
     let jpath = journal_path(&dir.join("out.exr"));
     let header: BTreeMap<String, String> = [("k".to_string(), "v".to_string())].into_iter().collect();
-    let (journal, _) = Journal::open(&jpath, &header, true).unwrap();
     let job = JobSettings { width: 2, height: 2, budget: Budget::Spp(1), ..Default::default() };
+    let (journal, _) = Journal::open(&jpath, &header, true, &job).unwrap();
     let spec = worker::net::wire::job_to_wire(&job, "sha256:00/1", None);
     let table = LeaseTable::new(Duration::from_secs(60));
     let state = Arc::new(JobState::new(
@@ -68,9 +68,10 @@ fn a_result_is_journaled_under_the_phase_it_was_accepted_in() {
     let reply = rt.block_on(service.submit(Request::new(submit))).unwrap().into_inner();
     assert!(reply.accepted, "{reply:?}");
     state.journal.as_ref().unwrap().sync().unwrap();
-    let (_, entries) = Journal::open(&jpath, &header, false).unwrap();
+    let (_, entries) = Journal::open(&jpath, &header, false, &job).unwrap();
     assert_eq!(entries.len(), 1);
     assert_eq!(entries[0].phase, 1, "the record names the phase the result was accepted in");
-    assert_eq!(worker::net::wire::lease_from_wire(&entries[0].work, &job).unwrap(), item);
+    assert_eq!(entries[0].item, item);
+    assert_eq!(entries[0].output, result);
     let _ = std::fs::remove_dir_all(&dir);
 }

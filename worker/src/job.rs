@@ -126,43 +126,41 @@ impl JobSettings {
             (SamplerKind::Adaptive, Budget::Threshold(_)) => {
                 return Err("adaptive allocates a budget: use --spp, not --threshold".into())
             }
-            (SamplerKind::Tree(_) | SamplerKind::Variance, budget) => {
-                let (lo, hi, flags) = match self.sampler {
-                    SamplerKind::Variance => {
-                        self.variance.validate()?;
-                        (
-                            self.variance.min_spp as u64,
-                            self.variance.max_spp as u64,
-                            "--min-spp and --max-spp".to_string(),
-                        )
-                    }
-                    _ => {
-                        self.tree.validate()?;
-                        (
-                            self.tree.min_count(),
-                            self.tree.max_count(),
-                            format!(
-                                "--node-samples {} and --max-level {}{}",
-                                self.tree.node_samples,
-                                self.tree.max_level,
-                                if self.tree.unbiased { " (unbiased)" } else { "" }
-                            ),
-                        )
-                    }
-                };
-                match budget {
-                    Budget::Spp(n) => {
-                        if (n as u64) < lo || n as u64 > hi {
-                            return Err(format!(
-                                "--spp {n} is outside what the sampler can reach with {flags}: [{lo}, {hi}]"
-                            ));
-                        }
-                    }
-                    Budget::Threshold(d) => {
-                        if !(d.is_finite() && d >= 0.0) {
-                            return Err(format!("--threshold {d} must be a finite number ≥ 0"));
-                        }
-                    }
+            (SamplerKind::Tree(_) | SamplerKind::Variance, budget) => self.validate_refinement(budget)?,
+        }
+        Ok(())
+    }
+
+    /// The trees' and variance's budget: within what their parameters reach.
+    fn validate_refinement(&self, budget: Budget) -> Result<(), String> {
+        let (lo, hi, flags) = match self.sampler {
+            SamplerKind::Variance => {
+                self.variance.validate()?;
+                (self.variance.min_spp as u64, self.variance.max_spp as u64, "--min-spp and --max-spp".to_string())
+            }
+            _ => {
+                self.tree.validate()?;
+                (
+                    self.tree.min_count(),
+                    self.tree.max_count(),
+                    format!(
+                        "--node-samples {} and --max-level {}{}",
+                        self.tree.node_samples,
+                        self.tree.max_level,
+                        if self.tree.unbiased { " (unbiased)" } else { "" }
+                    ),
+                )
+            }
+        };
+        match budget {
+            Budget::Spp(n) => {
+                if (n as u64) < lo || n as u64 > hi {
+                    return Err(format!("--spp {n} is outside what the sampler can reach with {flags}: [{lo}, {hi}]"));
+                }
+            }
+            Budget::Threshold(d) => {
+                if !(d.is_finite() && d >= 0.0) {
+                    return Err(format!("--threshold {d} must be a finite number ≥ 0"));
                 }
             }
         }

@@ -161,6 +161,24 @@ fn pilot_pixel_from_wire(px: &pb::PilotPixel, job: &JobSettings) -> Result<Pilot
             px.x, px.y, px.g, px.score
         ));
     }
+    let nodes = nodes_from_wire(px, job)?;
+    check_pilot_count(px, job, tree)?;
+    Ok(PilotPixel {
+        x: px.x,
+        y: px.y,
+        colour,
+        g: px.g,
+        count: px.count,
+        nodes,
+        steps,
+        score: px.score,
+        stats: px.stats.clone(),
+    })
+}
+
+/// A pilot pixel's tree nodes: each after its parent, one level below it.
+fn nodes_from_wire(px: &pb::PilotPixel, job: &JobSettings) -> Result<Vec<NodeSummary>, WireError> {
+    let n = px.parent_plus_one.len();
     let mut nodes = Vec::with_capacity(n);
     for i in 0..n {
         let parent = px.parent_plus_one[i].checked_sub(1);
@@ -178,6 +196,12 @@ fn pilot_pixel_from_wire(px: &pb::PilotPixel, job: &JobSettings) -> Result<Pilot
         }
         nodes.push(NodeSummary { parent, level, parts });
     }
+    Ok(nodes)
+}
+
+/// A pilot pixel's count and statistics: what this job's pilot can produce.
+fn check_pilot_count(px: &pb::PilotPixel, job: &JobSettings, tree: bool) -> Result<(), WireError> {
+    let n = px.parent_plus_one.len();
     if px.count == 0 || px.count as u64 > job.max_pixel_count() {
         return err(format!(
             "pilot pixel ({}, {}) has count {}, outside [1, {}] for this job",
@@ -227,17 +251,7 @@ fn pilot_pixel_from_wire(px: &pb::PilotPixel, job: &JobSettings) -> Result<Pilot
             ));
         }
     }
-    Ok(PilotPixel {
-        x: px.x,
-        y: px.y,
-        colour,
-        g: px.g,
-        count: px.count,
-        nodes,
-        steps,
-        score: px.score,
-        stats: px.stats.clone(),
-    })
+    Ok(())
 }
 
 #[cfg(test)]

@@ -73,11 +73,9 @@ impl<'a> Loader<'a> {
         Ok(())
     }
 
-    fn read_primitive(
-        &mut self,
-        prim: &gltf::Primitive<'a>,
-        element: &str,
-    ) -> Result<Option<PrimitiveData>, SceneError> {
+    /// POSITION is VEC3 of FLOAT and every attribute has the shape glTF
+    /// allows (the reader trusts them; it asserts them only in debug builds).
+    fn check_attribute_shapes(&mut self, prim: &gltf::Primitive<'a>, element: &str) -> Result<(), SceneError> {
         let pos_acc =
             prim.get(&gltf::Semantic::Positions).ok_or_else(|| self.invalid(element, "has no POSITION attribute"))?;
         self.check_accessor(&pos_acc, element, "POSITION")?;
@@ -121,15 +119,21 @@ impl<'a> Loader<'a> {
                 _ => {}
             }
         }
-        let buffers = self.buffers;
-        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-        let positions: Vec<[f32; 3]> =
-            reader.read_positions().ok_or_else(|| self.invalid(element, "POSITION data is missing"))?.collect();
-        if let Some((i, _)) = positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
-            return Err(self.invalid(element, format!("vertex {i} has a NaN or infinite position")));
-        }
-        let n = positions.len();
-        let indices: Vec<u32> = match prim.indices() {
+        Ok(())
+    }
+
+    /// The primitive's indices (or 0..n when it has none), shape-checked.
+    fn read_indices<'s, F>(
+        &self,
+        prim: &gltf::Primitive<'a>,
+        reader: &gltf::mesh::Reader<'a, 's, F>,
+        n: usize,
+        element: &str,
+    ) -> Result<Vec<u32>, SceneError>
+    where
+        F: Clone + Fn(gltf::Buffer<'a>) -> Option<&'s [u8]>,
+    {
+        Ok(match prim.indices() {
             Some(acc) => {
                 self.check_accessor(&acc, element, "indices")?;
                 use gltf::accessor::DataType as D;
@@ -148,7 +152,24 @@ impl<'a> Loader<'a> {
                     .collect()
             }
             None => (0..n as u32).collect(),
-        };
+        })
+    }
+
+    fn read_primitive(
+        &mut self,
+        prim: &gltf::Primitive<'a>,
+        element: &str,
+    ) -> Result<Option<PrimitiveData>, SceneError> {
+        self.check_attribute_shapes(prim, element)?;
+        let buffers = self.buffers;
+        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+        let positions: Vec<[f32; 3]> =
+            reader.read_positions().ok_or_else(|| self.invalid(element, "POSITION data is missing"))?.collect();
+        if let Some((i, _)) = positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
+            return Err(self.invalid(element, format!("vertex {i} has a NaN or infinite position")));
+        }
+        let n = positions.len();
+        let indices = self.read_indices(prim, &reader, n, element)?;
         if let Some(bad) = indices.iter().find(|&&i| i as usize >= n) {
             return Err(self.invalid(element, format!("index {bad} is out of range: the primitive has {n} vertices")));
         }

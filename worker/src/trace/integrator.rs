@@ -313,6 +313,42 @@ fn escape(world: &World, settings: &TraceSettings, dir: Vec3A, st: &mut PathStat
     }
 }
 
+/// The next direction from a surface vertex, by the material's BSDF (with
+/// next-event estimation where the BSDF is not a delta).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn scatter_at(
+    world: &World,
+    material: &crate::scene::material::Material,
+    s: &Surface,
+    ray_dir: Vec3A,
+    origin: Vec3A,
+    st: &mut PathState,
+    dims: &mut PathDims,
+    stats: &mut PathStats,
+) -> Option<Scatter> {
+    match material.kind {
+        BsdfKind::Diffuse => {
+            let vd = dims.vertex(st.segments);
+            let numbers = [vd.light_choice, vd.light.0, vd.light.1, vd.bsdf.0, vd.bsdf.1];
+            scatter_diffuse(world, s, origin, st, numbers, &mut dims.rng, stats)
+        }
+        BsdfKind::Mirror => {
+            let wi = reflect(ray_dir, s.ns);
+            let f = crate::trace::microfacet::schlick(s.base, s.ns.dot(wi).clamp(0.0, 1.0));
+            st.beta *= f;
+            st.prev_bsdf_pdf = None;
+            (wi.dot(s.ng) > 0.0).then_some(Scatter { wi, through: false })
+        }
+        BsdfKind::Pbr | BsdfKind::Unlit => {
+            let vd = dims.vertex(st.segments);
+            let u_lobe = dims.lobe(st.segments);
+            let numbers = [vd.light_choice, vd.light.0, vd.light.1, vd.bsdf.0, vd.bsdf.1, u_lobe];
+            scatter_pbr(world, material, s, -ray_dir, st, numbers, &mut dims.rng, stats)
+        }
+    }
+}
+
 /// Traces one camera path; `dims` gives each vertex's numbers (the caller
 /// has used the pixel position's).
 pub fn trace_path(
@@ -368,26 +404,7 @@ pub fn trace_path(
 
         // shade the side the ray arrived on: BSDFs are two-sided
         let origin = s.p + s.ng * world.ray_epsilon;
-        let scatter = match material.kind {
-            BsdfKind::Diffuse => {
-                let vd = dims.vertex(st.segments);
-                let numbers = [vd.light_choice, vd.light.0, vd.light.1, vd.bsdf.0, vd.bsdf.1];
-                scatter_diffuse(world, &s, origin, &mut st, numbers, &mut dims.rng, stats)
-            }
-            BsdfKind::Mirror => {
-                let wi = reflect(ray.dir, s.ns);
-                let f = crate::trace::microfacet::schlick(s.base, s.ns.dot(wi).clamp(0.0, 1.0));
-                st.beta *= f;
-                st.prev_bsdf_pdf = None;
-                (wi.dot(s.ng) > 0.0).then_some(Scatter { wi, through: false })
-            }
-            BsdfKind::Pbr | BsdfKind::Unlit => {
-                let vd = dims.vertex(st.segments);
-                let u_lobe = dims.lobe(st.segments);
-                let numbers = [vd.light_choice, vd.light.0, vd.light.1, vd.bsdf.0, vd.bsdf.1, u_lobe];
-                scatter_pbr(world, material, &s, -ray.dir, &mut st, numbers, &mut dims.rng, stats)
-            }
-        };
+        let scatter = scatter_at(world, material, &s, ray.dir, origin, &mut st, dims, stats);
         let Some(Scatter { wi, through }) = scatter else { break };
         st.segments += 1;
 
