@@ -65,6 +65,8 @@ pub struct RenderOutcome {
     pub waited: Duration,
     /// adaptive: what the whole-image allocation chose.
     pub allocation: Option<AllocationRecord>,
+    /// From the engine's start to the first result it folded in.
+    pub first_result: Option<Duration>,
 }
 
 /// The adaptive sampler's allocation, for the report and the EXR header.
@@ -100,6 +102,8 @@ struct Progress {
     stats: PathStats,
     traced: u64,
     work_items: u64,
+    start: Instant,
+    first_result: Option<Duration>,
 }
 
 impl Progress {
@@ -116,9 +120,10 @@ impl Progress {
         items: Vec<WorkItem>,
     ) -> Result<u64, EngineError> {
         let mut t = 0u64;
-        let (image, stats) = (&mut self.image, &mut self.stats);
+        let (image, stats, start, first) = (&mut self.image, &mut self.stats, self.start, &mut self.first_result);
         exec.run(phase, items, &mut |o| match o {
             WorkOutput::Tile(r) => {
+                first.get_or_insert_with(|| start.elapsed());
                 // tiles are disjoint: placing them in arrival order gives
                 // the same image as any other order
                 image.place(&r);
@@ -145,9 +150,10 @@ struct Pilot {
 fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -> Result<Pilot, EngineError> {
     let mut pixels = Vec::new();
     let mut traced = 0u64;
-    let stats = &mut progress.stats;
+    let (stats, start, first) = (&mut progress.stats, progress.start, &mut progress.first_result);
     exec.run("pilot", items(tiles, Work::Pilot), &mut |o| match o {
         WorkOutput::Pilot(p) => {
+            first.get_or_insert_with(|| start.elapsed());
             traced = traced.saturating_add(p.traced);
             stats.add(&p.stats);
             pixels.extend(p.pixels);
@@ -274,8 +280,14 @@ fn search_passes(
 /// A job's phases: (uniform: one pass) or pilot → plan → pass → adjust.
 pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) -> Result<RenderOutcome, EngineError> {
     let start = Instant::now();
-    let mut progress =
-        Progress { image: Image::new(job.width, job.height), stats: PathStats::default(), traced: 0, work_items: 0 };
+    let mut progress = Progress {
+        image: Image::new(job.width, job.height),
+        stats: PathStats::default(),
+        traced: 0,
+        work_items: 0,
+        start,
+        first_result: None,
+    };
     if !job.sampler.is_adaptive() {
         progress.pass(exec, tiles, "render", Work::Uniform)?;
         return Ok(RenderOutcome {
@@ -291,6 +303,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
             elapsed: start.elapsed(),
             waited: Duration::ZERO,
             allocation: None,
+            first_result: progress.first_result,
         });
     }
     let pilot = run_pilot(exec, tiles, &mut progress)?;
@@ -325,5 +338,6 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         elapsed: start.elapsed(),
         waited: Duration::ZERO,
         allocation,
+        first_result: progress.first_result,
     })
 }

@@ -70,11 +70,30 @@ pub fn write_outputs(cfg: &RenderConfig, digest: &str, outcome: &RenderOutcome) 
 /// `render`, in-process: every tile on this machine's cores.
 pub fn run_local(cfg: &RenderConfig) -> anyhow::Result<Report> {
     let job = &cfg.job;
+    let t0 = std::time::Instant::now();
     let loaded = load_scene(cfg)?;
-    let renderer = Arc::new(Renderer::new(Arc::new(World::new(loaded.scene)), job.clone()));
+    let t1 = std::time::Instant::now();
+    let triangles = loaded.scene.triangles.len() as u64;
+    // the file's bytes are not needed once parsed (a big scene's are tens of MB)
+    let LoadedScene { scene, digest, bytes } = loaded;
+    drop(bytes);
+    let world = World::new(scene);
+    let preparation = crate::report::Preparation {
+        triangles,
+        parse_seconds: (t1 - t0).as_secs_f64(),
+        build_seconds: t1.elapsed().as_secs_f64(),
+    };
+    tracing::info!(
+        triangles,
+        parse_seconds = preparation.parse_seconds,
+        build_seconds = preparation.build_seconds,
+        "scene ready"
+    );
+    let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));
     let mut exec = LocalExecutor::new(renderer, cfg.threads, Progress::new(cfg.quiet))?;
     let outcome = render_job(job, &tiles(job.width, job.height, cfg.tile_size), &mut exec)?;
-    let report = write_outputs(cfg, &loaded.digest, &outcome)?;
+    let mut report = write_outputs(cfg, &digest, &outcome)?;
+    report.preparation = Some(preparation);
     if let Some(p) = &cfg.outputs.report {
         write_report(p, &report)?;
     }

@@ -43,6 +43,20 @@ pub struct Report {
     pub paths_per_second: f64,
     /// adaptive: β, λ, mean score and any shortfall of the allocation.
     pub allocation: Option<crate::engine::AllocationRecord>,
+    /// From the first lease to the first result folded into the image.
+    pub first_result_seconds: Option<f64>,
+    /// In-process renders: what it took to get the scene ready.
+    pub preparation: Option<Preparation>,
+}
+
+/// Scene parsing and the acceleration structure, for big-scene benchmarks.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Preparation {
+    pub triangles: u64,
+    /// Reading and parsing the file (glTF, textures, vertex data).
+    pub parse_seconds: f64,
+    /// The BVH, the light table and the per-triangle normals.
+    pub build_seconds: f64,
 }
 
 pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
@@ -81,6 +95,8 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
         waiting_seconds: o.waited.as_secs_f64(),
         paths_per_second: o.traced as f64 / secs.max(1e-9),
         allocation: o.allocation,
+        first_result_seconds: o.first_result.map(|d| d.saturating_sub(o.waited).as_secs_f64()),
+        preparation: None,
     }
 }
 

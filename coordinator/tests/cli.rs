@@ -64,6 +64,22 @@ fn render_writes_exr_with_attributes_png_heatmap_and_report() {
     assert!(out.with_extension("png").exists() && heat.exists());
     let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert!(rep["delta"].as_f64().is_some() && rep["total_samples"].as_u64().unwrap() > 0);
+    let first = rep["first_result_seconds"].as_f64().unwrap();
+    assert!(first >= 0.0 && first <= rep["seconds"].as_f64().unwrap(), "{rep}");
+    // what a big-scene benchmark reads from an in-process render: the
+    // scene's preparation (the coordinator of a distributed one builds no BVH)
+    assert!(rep["preparation"].is_null(), "{rep}");
+    let direct = d.join("direct.json");
+    let st = bin()
+        .args(["render", scene("cornell-box.gltf").to_str().unwrap(), "-o", d.join("d.exr").to_str().unwrap()])
+        .args(["--width", "16", "--height", "12", "--spp", "4", "--sampler", "uniform", "--direct", "-q"])
+        .args(["--report", direct.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&direct).unwrap()).unwrap();
+    assert_eq!(rep["preparation"]["triangles"].as_u64(), Some(32), "{rep}");
+    assert!(rep["preparation"]["build_seconds"].as_f64().unwrap() >= 0.0, "{rep}");
     // no temporary file is left behind
     let left: Vec<_> =
         std::fs::read_dir(&d).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().contains(".tmp")).collect();

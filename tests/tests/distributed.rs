@@ -3,6 +3,7 @@
 
 mod common;
 
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use common::*;
@@ -570,5 +571,35 @@ fn durable_output_a_failed_write_keeps_the_journal() {
     assert_eq!(r["items_from_journal"], r["work_items"], "every tile came from the journal: {r}");
     assert_eq!(r["leases"]["leases"].as_u64(), Some(0), "nothing rendered twice: {r}");
     assert!(out.is_file() && !journal.exists(), "image written, journal gone");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 12, item 3: a `--stay` worker parses the scene and builds its BVH
+/// once, and reuses them for the next job on the same scene.
+#[test]
+fn a_staying_worker_keeps_the_scene_and_its_bvh_across_jobs() {
+    let dir = temp_dir("stay");
+    let scene = scene("cornell-box.gltf");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let job = |spp: &'static str, out: &str| {
+        let args: Vec<&str> = SMALL
+            .iter()
+            .copied()
+            .chain(["--sampler", "uniform", "--spp", spp, "--local-workers", "0", "--listen", &listen])
+            .collect();
+        served_coordinator(&scene, &dir.join(out), &args).0
+    };
+    let mut first = job("4", "a.exr");
+    let mut w = Command::new(&bins().1);
+    w.args(["--coordinator", &format!("http://{listen}"), "--stay", "--threads", "1"]);
+    w.env("RUST_LOG", "info").env_remove("ENTROPY_TREE_TOKEN");
+    let mut worker = Proc::spawn("worker", w);
+    assert!(first.wait(LIMIT).success(), "first job failed:\n{}", first.log());
+    let mut second = job("8", "b.exr");
+    assert!(second.wait(LIMIT).success(), "second job failed:\n{}", second.log());
+    let log = worker.log();
+    assert_eq!(log.matches("parsed the scene and built its BVH").count(), 1, "{log}");
+    assert_eq!(log.matches("reused the scene's world and BVH").count(), 1, "{log}");
+    assert!(worker.child.try_wait().unwrap().is_none(), "a --stay worker outlives its jobs");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,7 +3,6 @@
 //! the coordinator (bounded by the announced size) — then parsed and its
 //! BVH built on a blocking thread.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -16,6 +15,20 @@ use crate::job::JobSettings;
 use crate::scene::CameraChoice;
 use crate::trace::integrator::World;
 
+/// The last scene a worker rendered, kept across jobs (`--stay`): its
+/// bytes, and its parsed world with the BVH while the next job's scene
+/// digest, camera and image size are the same. Only the latest is kept, so
+/// a worker that serves many scenes holds one at a time.
+#[derive(Default)]
+pub struct SceneCache {
+    bytes: Option<(String, Arc<Vec<u8>>)>,
+    world: Option<(WorldKey, Arc<World>)>,
+}
+
+/// What a world is built from besides the bytes: the camera choice and the
+/// image's aspect (the default camera frames for it).
+type WorldKey = (String, String, u32, u32);
+
 /// The job's scene: from memory, the disk cache, or the coordinator
 /// (checked against its digest).
 pub(super) async fn scene_bytes(
@@ -23,11 +36,13 @@ pub(super) async fn scene_bytes(
     client: &mut Client,
     join: &pb::JoinReply,
     job_id: &str,
-    memory_scenes: &mut HashMap<String, Arc<Vec<u8>>>,
+    cache: &mut SceneCache,
     summary: &mut SessionSummary,
 ) -> Result<Arc<Vec<u8>>, SessionError> {
-    if let Some(b) = memory_scenes.get(&join.scene_digest) {
-        return Ok(b.clone());
+    if let Some((d, b)) = &cache.bytes {
+        if *d == join.scene_digest {
+            return Ok(b.clone());
+        }
     }
     let b = match cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest)) {
         Some(b) => b,
@@ -46,18 +61,45 @@ pub(super) async fn scene_bytes(
         }
     };
     let b = Arc::new(b);
-    memory_scenes.insert(join.scene_digest.clone(), b.clone());
+    cache.bytes = Some((join.scene_digest.clone(), b.clone()));
     Ok(b)
 }
 
-/// Parses the scene and builds its BVH on a blocking thread (CPU work must
-/// not hold the runtime's threads).
-pub(super) async fn load_world(
+/// The job's world: the cached one when it was built from the same scene,
+/// camera and image size, else parsed and built anew (and cached).
+pub(super) async fn world(
     bytes: Arc<Vec<u8>>,
     camera: &str,
     job: &JobSettings,
     digest: &str,
-) -> Result<World, SessionError> {
+    cache: &mut SceneCache,
+    summary: &mut SessionSummary,
+) -> Result<Arc<World>, SessionError> {
+    let key = (digest.to_string(), camera.to_string(), job.width, job.height);
+    if let Some((k, w)) = &cache.world {
+        if *k == key {
+            tracing::info!(scene = digest, "reused the scene's world and BVH from the previous job");
+            return Ok(w.clone());
+        }
+    }
+    // the old world goes before the new one is built: one at a time
+    cache.world = None;
+    let t0 = std::time::Instant::now();
+    let w = Arc::new(load_world(bytes, camera, job, digest).await?);
+    summary.world_builds += 1;
+    tracing::info!(
+        scene = digest,
+        triangles = w.scene.triangles.len(),
+        seconds = t0.elapsed().as_secs_f64(),
+        "parsed the scene and built its BVH"
+    );
+    cache.world = Some((key, w.clone()));
+    Ok(w)
+}
+
+/// Parses the scene and builds its BVH on a blocking thread (CPU work must
+/// not hold the runtime's threads).
+async fn load_world(bytes: Arc<Vec<u8>>, camera: &str, job: &JobSettings, digest: &str) -> Result<World, SessionError> {
     let choice: CameraChoice = if camera.is_empty() {
         CameraChoice::First
     } else {

@@ -80,6 +80,8 @@ pub struct SessionSummary {
     pub accepted: u64,
     pub refused: u64,
     pub scene_downloads: u64,
+    /// Scenes parsed and BVHs built (a `--stay` worker reuses the last).
+    pub world_builds: u64,
 }
 
 /// Adds the bearer token to every call.
@@ -176,7 +178,7 @@ pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Resu
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let mut summary = SessionSummary::default();
     let mut finished: HashSet<String> = HashSet::new();
-    let mut memory_scenes: HashMap<String, Arc<Vec<u8>>> = HashMap::new();
+    let mut scenes = super::scene_fetch::SceneCache::default();
     let pool = Arc::new(
         rayon::ThreadPoolBuilder::new()
             .num_threads(cfg.threads)
@@ -188,7 +190,7 @@ pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Resu
     let mut failing_since: Option<std::time::Instant> = None;
     loop {
         let attempt = {
-            let session = job_once(&cfg, &pool, &mut finished, &mut memory_scenes, &mut summary, stop_rx.clone());
+            let session = job_once(&cfg, &pool, &mut finished, &mut scenes, &mut summary, stop_rx.clone());
             tokio::pin!(session);
             tokio::select! {
                 r = &mut session => r,
@@ -267,7 +269,7 @@ async fn job_once(
     cfg: &SessionConfig,
     pool: &Arc<rayon::ThreadPool>,
     finished: &mut HashSet<String>,
-    memory_scenes: &mut HashMap<String, Arc<Vec<u8>>>,
+    scenes: &mut super::scene_fetch::SceneCache,
     summary: &mut SessionSummary,
     stop: tokio::sync::watch::Receiver<bool>,
 ) -> Result<JobEnd, SessionError> {
@@ -289,9 +291,9 @@ async fn job_once(
     }
     let job = job_from_wire(&spec).map_err(|e| SessionError::Job(e.0))?;
     tracing::info!(worker_id = join.worker_id, job = %spec.job_id, "joined");
-    let bytes = super::scene_fetch::scene_bytes(cfg, &mut client, &join, &spec.job_id, memory_scenes, summary).await?;
-    let world = super::scene_fetch::load_world(bytes, &spec.camera, &job, &join.scene_digest).await?;
-    let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));
+    let bytes = super::scene_fetch::scene_bytes(cfg, &mut client, &join, &spec.job_id, scenes, summary).await?;
+    let world = super::scene_fetch::world(bytes, &spec.camera, &job, &join.scene_digest, scenes, summary).await?;
+    let renderer = Arc::new(Renderer::new(world, job.clone()));
     let mut joined = Joined {
         client,
         worker_id: join.worker_id,

@@ -119,19 +119,25 @@ impl Bvh {
     pub fn build(triangles: &[Triangle]) -> Self {
         // the leaves of a binary SAH BVH with at most four triangles per leaf
         // are the groups: spatially tight, so their boxes cull well
-        let input: Vec<BvhTriangle> = triangles.iter().map(|t| BvhTriangle { v0: t.v0, v1: t.v1, v2: t.v2 }).collect();
         let mut build_time = std::time::Duration::ZERO;
-        let mut leaf_params = BvhBuildParams::medium_build();
-        leaf_params.max_prims_per_leaf = LANES as u32;
-        let bvh2 = obvhs::bvh2::builder::build_bvh2_from_tris(&input, leaf_params, &mut build_time);
-        let mut groups: Vec<Group4> = Vec::new();
-        for node in bvh2.nodes.iter().filter(|n| n.is_leaf()) {
-            let range = node.first_index as usize..(node.first_index + node.prim_count) as usize;
-            let ids: Vec<u32> = bvh2.primitive_indices[range].to_vec();
-            for c in ids.chunks(LANES) {
-                groups.push(Group4::new(&c.iter().map(|&i| (i, &triangles[i as usize])).collect::<Vec<_>>()));
+        // the binary BVH and its input are dropped before the wide BVH is
+        // built: at millions of triangles they are the peak of memory
+        let groups = {
+            let input: Vec<BvhTriangle> =
+                triangles.iter().map(|t| BvhTriangle { v0: t.v0, v1: t.v1, v2: t.v2 }).collect();
+            let mut leaf_params = BvhBuildParams::medium_build();
+            leaf_params.max_prims_per_leaf = LANES as u32;
+            let bvh2 = obvhs::bvh2::builder::build_bvh2_from_tris(&input, leaf_params, &mut build_time);
+            drop(input);
+            let mut groups: Vec<Group4> = Vec::new();
+            for node in bvh2.nodes.iter().filter(|n| n.is_leaf()) {
+                let range = node.first_index as usize..(node.first_index + node.prim_count) as usize;
+                for c in bvh2.primitive_indices[range].chunks(LANES) {
+                    groups.push(Group4::new(&c.iter().map(|&i| (i, &triangles[i as usize])).collect::<Vec<_>>()));
+                }
             }
-        }
+            groups
+        };
         let cwbvh = build_cwbvh(&groups, BvhBuildParams::medium_build(), &mut build_time);
         let groups = cwbvh.primitive_indices.iter().map(|&i| groups[i as usize]).collect();
         Self { cwbvh, groups }
