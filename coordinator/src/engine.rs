@@ -310,8 +310,14 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
     let mut allocation = None;
     let (value, passes) = match (job.sampler, job.budget) {
         (SamplerKind::Adaptive, Budget::Spp(_)) => {
+            let t0 = Instant::now();
             let a = plan_allocation(job, &pilot)?;
-            tracing::info!(lambda = a.lambda, beta = a.beta, "allocation planned");
+            tracing::info!(
+                lambda = a.lambda,
+                beta = a.beta,
+                seconds = t0.elapsed().as_secs_f64(),
+                "allocation planned"
+            );
             let t = progress.pass_items(exec, tiles, "pass", allocated_items(job, tiles, &a))?;
             let lambda = a.lambda;
             allocation =

@@ -145,10 +145,11 @@ fn extra(lambda: f64, target: f64, k: f64, cap: f64) -> f64 {
     (lambda * target - k).clamp(0.0, cap)
 }
 
-/// λ with mean_p extra(λ, target_p) = `want` (continuous), by bisection.
-fn solve_continuous(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
+/// λ with mean_p extra(λ, target_p) = `want` (continuous), by bisection:
+/// the reference the exact solver is tested against.
+#[cfg(test)]
+fn solve_continuous_bisection(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
     let mean = |l: f64| targets.iter().map(|&t| extra(l, t, k, cap)).sum::<f64>() / targets.len().max(1) as f64;
-    // λ·mean(target) ≈ K + want when nothing clips: start the bracket there
     let avg = targets.iter().sum::<f64>() / targets.len().max(1) as f64;
     let guess = if avg > 0.0 { (k + want) / avg } else { 1.0 };
     let (mut lo, mut hi) = (0.0f64, guess.max(f64::MIN_POSITIVE));
@@ -158,7 +159,6 @@ fn solve_continuous(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
         hi *= 2.0;
         guard += 1;
     }
-    // 48 halvings: λ to 4e-15 of the bracket, far below one path's worth
     for _ in 0..48 {
         let mid = 0.5 * (lo + hi);
         if mean(mid) < want {
@@ -168,6 +168,55 @@ fn solve_continuous(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
         }
     }
     hi
+}
+
+/// Pixel indices by target, largest first (ties by index): the order in
+/// which pixels start taking extra paths as λ grows, and (since every
+/// pixel saturates at the same multiple of its start) stop.
+pub(crate) fn descending(targets: &[f64]) -> Vec<u32> {
+    let mut order: Vec<u32> = (0..targets.len() as u32).collect();
+    order.sort_unstable_by(|&a, &b| targets[b as usize].total_cmp(&targets[a as usize]).then(a.cmp(&b)));
+    order
+}
+
+/// λ with mean_p extra(λ, target_p) = `want` (continuous), exactly: the
+/// sum is piecewise linear in λ with breaks where a pixel starts (λ = K/t)
+/// and where it reaches the cap (λ = (K + cap)/t); walking the breaks in
+/// order finds the segment, O(pixels) given `order` (from [`descending`],
+/// valid for every β because the targets are an increasing affine map of
+/// the same scores). When the cap keeps the budget out of reach, the λ at
+/// which every pixel is capped.
+fn solve_continuous(targets: &[f64], order: &[u32], k: f64, cap: f64, want: f64) -> f64 {
+    let goal = want * targets.len() as f64;
+    let live: Vec<f64> = order.iter().map(|&i| targets[i as usize]).filter(|&t| t > 0.0).collect();
+    if live.is_empty() || goal <= 0.0 {
+        return 0.0;
+    }
+    // f(λ) = λ·slope − K·active + cap·saturated
+    let (mut slope, mut active, mut saturated) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut ia, mut ib) = (0usize, 0usize);
+    let f = |l: f64, slope: f64, active: f64, saturated: f64| l * slope - k * active + cap * saturated;
+    let start = |i: usize| k / live[i];
+    let stop = |i: usize| (k + cap) / live[i];
+    while ib < live.len() {
+        // starts come first on a tie: a pixel saturates only after it started
+        let (at, is_start) =
+            if ia < live.len() && start(ia) <= stop(ib) { (start(ia), true) } else { (stop(ib), false) };
+        if slope > 0.0 && f(at, slope, active, saturated) >= goal {
+            return (goal + k * active - cap * saturated) / slope;
+        }
+        if is_start {
+            slope += live[ia];
+            active += 1.0;
+            ia += 1;
+        } else {
+            slope -= live[ib];
+            active -= 1.0;
+            saturated += 1.0;
+            ib += 1;
+        }
+    }
+    stop(live.len() - 1)
 }
 
 /// The per-pixel rounding number u(seed, p), keyed by the pixel only.
@@ -239,14 +288,15 @@ fn choose_beta(stats: &[PixelStats], pool: &Pooling, req: &Request, k: f64, cap:
     };
     let (s_a, t_a) = half(0);
     let (s_b, t_b) = half(1);
+    let (order_a, order_b) = (descending(&s_a), descending(&s_b));
     let want = req.spp as f64 - k;
     // per-pixel predicted relMSE of both folds at β
     let loss = |beta: f64| -> Vec<f64> {
         let mut per_pixel = vec![0.0; w * h];
-        for (s, t) in [(&s_a, &t_b), (&s_b, &t_a)] {
+        for (s, t, order) in [(&s_a, &t_b, &order_a), (&s_b, &t_a, &order_b)] {
             let mean_s = s.iter().sum::<f64>() / s.len() as f64;
             let targets: Vec<f64> = s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect();
-            let l = if mean_s > 0.0 { solve_continuous(&targets, k, cap, want) } else { 0.0 };
+            let l = if mean_s > 0.0 { solve_continuous(&targets, order, k, cap, want) } else { 0.0 };
             for (p, acc) in per_pixel.iter_mut().enumerate() {
                 let e = if mean_s > 0.0 { extra(l, targets[p], k, cap) } else { want };
                 *acc += t[p] / (k + e);
@@ -312,7 +362,7 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     };
     let goal = (want * pixels).round() as u64;
     let total = |l: f64| -> u64 { (0..w * h).map(|p| count(l, p) as u64).sum() };
-    let l0 = solve_continuous(&targets, k, cap, want);
+    let l0 = solve_continuous(&targets, &descending(&targets), k, cap, want);
     let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
     let mut guard = 0;
     while total(hi) < goal && guard < 64 {
