@@ -12,6 +12,7 @@ use worker::refine::TreeParams;
 use worker::{Budget, JobSettings, SamplerKind};
 
 use crate::config::{EnvironmentSpec, Outputs, RenderConfig, ServeConfig, TlsFiles};
+pub use crate::tool_args::{CompareArgs, MontageArgs, SweepArgs};
 use worker::scene::camera::{parse_vec3, LookAt};
 use worker::scene::CameraChoice;
 
@@ -40,76 +41,6 @@ pub enum Command {
     Sweep(Box<SweepArgs>),
     /// Put same-size PNGs side by side in one PNG.
     Montage(MontageArgs),
-}
-
-#[derive(Args, Debug, Clone)]
-pub struct SweepArgs {
-    /// The scene to sweep (or --suite DIR for every scene of a suite).
-    #[arg(required_unless_present = "suite", conflicts_with = "suite")]
-    pub scene: Option<PathBuf>,
-    /// Reference EXR of the same size (ours at high spp, or Mitsuba's).
-    #[arg(long, required_unless_present = "suite")]
-    pub reference: Option<PathBuf>,
-    /// Sweep every scene listed in DIR/suite.txt (one `scene.gltf [render
-    /// flags]` per line), each against DIR's reference: the samplers'
-    /// ratios to uniform at equal spp and at equal time, over --seeds.
-    #[arg(long, value_name = "DIR")]
-    pub suite: Option<PathBuf>,
-    /// With --suite: where the references are (<scene>.exr); a missing one
-    /// is rendered with uniform at --reference-spp and kept there.
-    #[arg(long, value_name = "DIR")]
-    pub references: Option<PathBuf>,
-    /// With --suite: spp of the references it renders.
-    #[arg(long, default_value_t = 2048)]
-    pub reference_spp: u32,
-    /// Comma-separated samplers [default: every sampler; with --suite:
-    /// uniform,adaptive].
-    #[arg(long)]
-    pub samplers: Option<String>,
-    /// Comma-separated budgets [default: 4,8,16,32,60,128,256; with
-    /// --suite: 64,256].
-    #[arg(long)]
-    pub spp: Option<String>,
-    /// Also sweep the tree samplers with --unbiased and with --node-samples 16.
-    #[arg(long)]
-    pub variants: bool,
-    #[arg(long, default_value_t = 256)]
-    pub width: u32,
-    #[arg(long, default_value_t = 256)]
-    pub height: u32,
-    #[arg(long, default_value_t = 8, allow_negative_numbers = true)]
-    pub max_depth: i32,
-    /// Comma-separated seeds; each render is repeated per seed [default: 0;
-    /// with --suite: 1,2,3,4].
-    #[arg(long)]
-    pub seeds: Option<String>,
-    /// Path dimensions from qmc or random numbers (as `render --sequence`).
-    #[arg(long, default_value = "qmc")]
-    pub sequence: String,
-    #[arg(long, default_value_t = 0)]
-    pub threads: usize,
-    /// The CSV to write (with --suite also a Markdown summary beside it, .md).
-    #[arg(short, long)]
-    pub output: PathBuf,
-    /// Also plot relMSE against time and spp (SVG).
-    #[arg(long)]
-    pub plot: Option<PathBuf>,
-    /// Write each render's PNG preview and heat map into this folder.
-    #[arg(long)]
-    pub images: Option<PathBuf>,
-    #[arg(long, short)]
-    pub quiet: bool,
-}
-
-#[derive(Args, Debug, Clone)]
-pub struct MontageArgs {
-    /// Output PNG.
-    #[arg(short, long)]
-    pub output: PathBuf,
-    /// Images per row.
-    #[arg(long, default_value_t = 4)]
-    pub per_row: usize,
-    pub inputs: Vec<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -254,17 +185,6 @@ pub struct RenderArgs {
     /// (no remote workers, no journal; for measuring the layer's overhead).
     #[arg(long, conflicts_with_all = ["listen", "local_workers", "token", "token_file", "tls_cert", "status"])]
     pub direct: bool,
-}
-
-#[derive(Args, Debug, Clone)]
-pub struct CompareArgs {
-    /// Image under test.
-    pub a: PathBuf,
-    /// Reference image (same size).
-    pub b: PathBuf,
-    /// Exit with status 1 if relMSE exceeds this.
-    #[arg(long)]
-    pub max_relmse: Option<f64>,
 }
 
 /// Parses "R,G,B" into three finite non-negative numbers.
