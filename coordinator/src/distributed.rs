@@ -347,8 +347,15 @@ fn finish_serving(
 ) {
     rt.block_on(async {
         let grace = tokio::time::Instant::now() + Duration::from_millis(proto::MAX_HEARTBEAT_MS + 1000);
-        while !state.all_workers_told() && tokio::time::Instant::now() < grace {
-            tokio::time::sleep(Duration::from_millis(20)).await;
+        loop {
+            // registered before the check, so a worker told in between still wakes us
+            let told = state.told.notified();
+            if state.all_workers_told() {
+                break;
+            }
+            if tokio::time::timeout_at(grace, told).await.is_err() {
+                break;
+            }
         }
         for s in sessions {
             match tokio::time::timeout(Duration::from_secs(5), s).await {

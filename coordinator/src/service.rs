@@ -56,6 +56,8 @@ pub struct JobState {
     pub table: Mutex<LeaseTable>,
     /// Signalled on every accepted result and on a failure.
     pub phase_done: Condvar,
+    /// Notified whenever a worker has been told the job is done.
+    pub told: tokio::sync::Notify,
     pub status: Mutex<JobStatus>,
     /// 1-based index of the current phase (journal key).
     pub phase_index: AtomicU64,
@@ -96,6 +98,7 @@ impl JobState {
             digest,
             table: Mutex::new(table),
             phase_done: Condvar::new(),
+            told: tokio::sync::Notify::new(),
             status: Mutex::new(JobStatus::Between),
             phase_index: AtomicU64::new(0),
             workers: Mutex::new(BTreeMap::new()),
@@ -131,6 +134,12 @@ impl JobState {
         if let Ok(mut st) = self.status.lock() {
             *st = s;
         }
+    }
+
+    /// Records that `worker` heard the job is done.
+    fn tell_done(&self, worker: WorkerId) {
+        self.worker_event(worker, |w| w.told_done = true);
+        self.told.notify_waiters();
     }
 
     /// True once every worker that joined has been told the job is done.
@@ -233,7 +242,7 @@ impl Render for RenderService {
         self.known(r.worker_id)?;
         let reply = match self.state.status() {
             JobStatus::Done => {
-                self.state.worker_event(r.worker_id, |w| w.told_done = true);
+                self.state.tell_done(r.worker_id);
                 pb::lease_reply::Reply::Done(true)
             }
             JobStatus::Between => pb::lease_reply::Reply::RetryAfterMs(20),
@@ -268,7 +277,7 @@ impl Render for RenderService {
         self.known(r.worker_id)?;
         let done = self.state.status() == JobStatus::Done;
         if done {
-            self.state.worker_event(r.worker_id, |w| w.told_done = true);
+            self.state.tell_done(r.worker_id);
         }
         let cancelled = self.state.table.lock().map_err(internal)?.heartbeat(r.worker_id, &r.attempts, Instant::now());
         Ok(Response::new(pb::HeartbeatReply { cancelled, job_done: done }))
