@@ -214,9 +214,12 @@ fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, Engin
 }
 
 /// The pass items of an allocation: each tile carries its pixels' counts.
+/// They go out largest first (longest-processing-time order), so that the
+/// phase does not end waiting on one expensive tile taken last; the image
+/// does not depend on the order.
 fn allocated_items(job: &JobSettings, tiles: &[Rect], a: &Allocation) -> Vec<WorkItem> {
     let w = job.width as usize;
-    tiles
+    let mut items: Vec<(u64, WorkItem)> = tiles
         .iter()
         .enumerate()
         .map(|(i, &rect)| {
@@ -224,10 +227,13 @@ fn allocated_items(job: &JobSettings, tiles: &[Rect], a: &Allocation) -> Vec<Wor
                 .flat_map(|y| (rect.x0..rect.x0 + rect.width).map(move |x| (x, y)))
                 .map(|(x, y)| a.extra[y as usize * w + x as usize])
                 .collect();
+            let paths = extra.iter().map(|&e| e as u64).sum::<u64>() + rect.pixels() as u64;
             let pass = PassParams::Allocated { lambda: a.lambda, beta: a.beta, extra: std::sync::Arc::new(extra) };
-            WorkItem { tile: i as u32, rect, work: Work::Pass(pass) }
+            (paths, WorkItem { tile: i as u32, rect, work: Work::Pass(pass) })
         })
-        .collect()
+        .collect();
+    items.sort_by_key(|(paths, item)| (std::cmp::Reverse(*paths), item.tile));
+    items.into_iter().map(|(_, item)| item).collect()
 }
 
 /// The tree and variance samplers' exact spp(δ) (or spp(τ)) of the pilot.

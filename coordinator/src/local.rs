@@ -3,7 +3,6 @@
 
 use std::sync::Arc;
 
-use rayon::prelude::*;
 use worker::{Renderer, WorkItem, WorkOutput};
 
 use crate::engine::{EngineError, Executor, Sink};
@@ -37,18 +36,25 @@ impl Executor for LocalExecutor {
         let (tx, rx) = std::sync::mpsc::sync_channel::<WorkOutput>(2 * pool.current_num_threads().max(1));
         let sunk = std::thread::scope(|scope| {
             scope.spawn(move || {
-                pool.install(|| {
+                // each render thread takes the next item in the order given
+                // (the engine puts expensive items first), so the phase's
+                // end is not one big tile on one core
+                let next = std::sync::atomic::AtomicUsize::new(0);
+                pool.broadcast(|_| loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(item) = items.get(k) else { break };
+                    let o = renderer.run(item);
+                    progress.tile_done(match &o {
+                        WorkOutput::Tile(t) => t.traced,
+                        WorkOutput::Pilot(p) => p.traced,
+                    });
                     // a send fails only once the sink has stopped taking
                     // results (an error): the remaining items are skipped
-                    let _ = items.par_iter().try_for_each(|item| {
-                        let o = renderer.run(item);
-                        progress.tile_done(match &o {
-                            WorkOutput::Tile(t) => t.traced,
-                            WorkOutput::Pilot(p) => p.traced,
-                        });
-                        tx.send(o)
-                    });
-                })
+                    if tx.send(o).is_err() {
+                        next.store(items.len(), std::sync::atomic::Ordering::Relaxed);
+                        break;
+                    }
+                });
             });
             let sunk = rx.iter().try_for_each(sink);
             // unblocks a render thread waiting to send after an error
