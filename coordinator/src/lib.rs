@@ -13,6 +13,7 @@ pub mod config;
 pub mod distributed;
 pub mod engine;
 pub mod environment_file;
+pub mod job_state;
 pub mod journal;
 pub mod lease;
 pub mod local;

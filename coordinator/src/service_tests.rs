@@ -13,6 +13,7 @@ use worker::{Budget, JobSettings, Rect, Work, WorkItem};
 use super::*;
 use crate::journal::{journal_path, Journal};
 use crate::lease::LeaseTable;
+use crate::progress::Progress;
 
 #[test]
 fn a_result_is_journaled_under_the_phase_it_was_accepted_in() {

@@ -2,6 +2,7 @@
 //! conversions to and from `proto` (validating what arrives), and the
 //! shared-token resolution both binaries use.
 
+mod connect;
 mod scene_fetch;
 pub mod session;
 pub mod token;

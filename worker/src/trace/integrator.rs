@@ -14,11 +14,10 @@ use glam::Vec3A;
 use crate::dimensions::PathDims;
 use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
-use crate::scene::light::{LightSample, Lights};
+use crate::scene::light::LightSample;
 use crate::scene::material::{reflect, BsdfKind, Material};
-use crate::scene::Scene;
 use crate::trace::bsdf::Bsdf;
-use crate::trace::bvh::{Bvh, Hit};
+use crate::trace::bvh::Hit;
 use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
 use crate::trace::surface::{passes_through, shade, Surface, MAX_PASS_THROUGH};
 
@@ -27,46 +26,7 @@ pub const HARD_MAX_DEPTH: u32 = 1024;
 /// Roulette starts once a path has this many vertices (Mitsuba's rr_depth).
 pub const RR_DEPTH: u32 = 5;
 
-/// The read-only world a path is traced in.
-pub struct World {
-    pub scene: Scene,
-    pub bvh: Bvh,
-    pub lights: Lights,
-    /// Unit front-face normal per triangle.
-    pub normals: Vec<Vec3A>,
-    /// Lower clamp on the first-hit distance in g = |cos θ| / d² (DESIGN §3.2).
-    pub min_distance: f32,
-    /// Offset for spawned rays, relative to the scene's size.
-    pub ray_epsilon: f32,
-    /// Some material lets rays through: intersections test each hit.
-    pub pass_through: bool,
-    /// Some triangle has vertex attributes or a textured material: hits
-    /// may need interpolation (false: every hit takes the flat fast path).
-    pub has_attributes: bool,
-}
-
-impl World {
-    pub fn new(scene: Scene) -> Self {
-        let bvh = Bvh::build(&scene.triangles);
-        let lights = Lights::new(&scene);
-        let normals = scene.triangles.iter().map(|t| t.cross().normalize()).collect();
-        let diag = scene.diagonal().max(f32::MIN_POSITIVE);
-        let extent = scene.bounds_min.abs().max(scene.bounds_max.abs()).max_element().max(diag);
-        let pass_through = scene.has_pass_through();
-        let has_attributes =
-            scene.shading.iter().any(|s| s.flags != 0) || scene.materials.iter().any(|m| m.is_textured());
-        Self {
-            min_distance: 1e-6 * diag,
-            ray_epsilon: 1e-5 * extent,
-            scene,
-            bvh,
-            lights,
-            normals,
-            pass_through,
-            has_attributes,
-        }
-    }
-}
+pub use super::world::World;
 
 #[derive(Clone, Copy, Debug)]
 pub struct TraceSettings {

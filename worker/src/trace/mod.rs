@@ -7,5 +7,6 @@ pub mod integrator;
 pub mod microfacet;
 pub mod sampling;
 pub mod surface;
+pub mod world;
 
 pub use integrator::{trace_path, PathSample, PathStats, TraceSettings, World};
