@@ -168,30 +168,9 @@ impl GltfBuilder {
             accessors.push(',');
             accessors.push_str(a);
         }
-        let mut cameras = String::new();
         let mut node_count = self.meshes.len();
-        if let Some((eye, rot, yfov)) = self.camera {
-            let sep = if node_count == 0 { "" } else { "," };
-            let _ = write!(
-                nodes,
-                "{sep}{{\"name\":\"cam\",\"camera\":0,\"translation\":[{},{},{}],\"rotation\":[{},{},{},{}]}}",
-                eye[0], eye[1], eye[2], rot[0], rot[1], rot[2], rot[3]
-            );
-            cameras = format!(
-                "\"cameras\":[{{\"type\":\"perspective\",\"perspective\":{{\"yfov\":{yfov},\"znear\":0.001}}}}],"
-            );
-            node_count += 1;
-        }
-        let mats: Vec<String> = self
-            .materials
-            .iter()
-            .map(|m| {
-                format!(
-                    "{{\"pbrMetallicRoughness\":{{\"baseColorFactor\":[{},{},{},1],\"metallicFactor\":{},\"roughnessFactor\":{}}},\"emissiveFactor\":[{},{},{}],\"extensions\":{{\"KHR_materials_emissive_strength\":{{\"emissiveStrength\":{}}},\"KHR_materials_specular\":{{\"specularFactor\":{}}}}}}}",
-                    m.base[0], m.base[1], m.base[2], m.metallic, m.roughness, m.emission[0], m.emission[1], m.emission[2], m.strength, m.specular
-                )
-            })
-            .collect();
+        let cameras = self.camera_json(&mut nodes, &mut node_count);
+        let mats = self.materials_json();
         let scene_nodes: Vec<String> = (0..node_count).map(|i| i.to_string()).collect();
         format!(
             "{{\"asset\":{{\"version\":\"2.0\"}},\"extensionsUsed\":[\"KHR_materials_emissive_strength\",\"KHR_materials_specular\"],\"scene\":0,\"scenes\":[{{\"nodes\":[{}]}}],\"nodes\":[{nodes}],{cameras}\"meshes\":[{meshes}],\"materials\":[{}],\"accessors\":[{accessors}],\"bufferViews\":[{views}],\"buffers\":[{{\"byteLength\":{},\"uri\":\"data:application/octet-stream;base64,{}\"}}]}}",
@@ -200,6 +179,36 @@ impl GltfBuilder {
             blob.len(),
             base64(&blob)
         )
+    }
+    /// The camera's node (appended to `nodes`) and the `cameras` member.
+    fn camera_json(&self, nodes: &mut String, node_count: &mut usize) -> String {
+        let mut cameras = String::new();
+        if let Some((eye, rot, yfov)) = self.camera {
+            let sep = if *node_count == 0 { "" } else { "," };
+            let _ = write!(
+                nodes,
+                "{sep}{{\"name\":\"cam\",\"camera\":0,\"translation\":[{},{},{}],\"rotation\":[{},{},{},{}]}}",
+                eye[0], eye[1], eye[2], rot[0], rot[1], rot[2], rot[3]
+            );
+            cameras = format!(
+                "\"cameras\":[{{\"type\":\"perspective\",\"perspective\":{{\"yfov\":{yfov},\"znear\":0.001}}}}],"
+            );
+            *node_count += 1;
+        }
+        cameras
+    }
+
+    fn materials_json(&self) -> Vec<String> {
+        self
+            .materials
+            .iter()
+            .map(|m| {
+                format!(
+                    "{{\"pbrMetallicRoughness\":{{\"baseColorFactor\":[{},{},{},1],\"metallicFactor\":{},\"roughnessFactor\":{}}},\"emissiveFactor\":[{},{},{}],\"extensions\":{{\"KHR_materials_emissive_strength\":{{\"emissiveStrength\":{}}},\"KHR_materials_specular\":{{\"specularFactor\":{}}}}}}}",
+                    m.base[0], m.base[1], m.base[2], m.metallic, m.roughness, m.emission[0], m.emission[1], m.emission[2], m.strength, m.specular
+                )
+            })
+            .collect()
     }
 }
 
