@@ -91,23 +91,26 @@ pub fn noise(mean: [f64; 3], var: [f64; 3], entropy: [f32; 3], score: Score) -> 
 /// added, so a huge x_p cannot leak into its own sum through rounding.
 fn gaussian_sum_excluding_centre(x: &[f64], w: usize, h: usize) -> Vec<f64> {
     let g: Vec<f64> = (0..=RADIUS).map(|d| (-((d * d) as f64) / (2.0 * SIGMA * SIGMA)).exp()).collect();
+    use rayon::prelude::*;
+    // rows in parallel: every output is the same sum in the same order
+    // whichever thread computes it, so the bits do not depend on threads
     // per row: the sum without the centre, and with it (g(0) = 1)
     let mut without = vec![0.0; w * h];
-    for y in 0..h {
-        for xp in 0..w {
+    without.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, row)| {
+        for (xp, out) in row.iter_mut().enumerate() {
             let (lo, hi) = (xp.saturating_sub(RADIUS), (xp + RADIUS).min(w - 1));
-            without[y * w + xp] = (lo..=hi).filter(|&q| q != xp).map(|q| g[q.abs_diff(xp)] * x[y * w + q]).sum();
+            *out = (lo..=hi).filter(|&q| q != xp).map(|q| g[q.abs_diff(xp)] * x[y * w + q]).sum();
         }
-    }
+    });
     let mut out = vec![0.0; w * h];
-    for y in 0..h {
+    out.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, row)| {
         let (lo, hi) = (y.saturating_sub(RADIUS), (y + RADIUS).min(h - 1));
-        for xp in 0..w {
+        for (xp, o) in row.iter_mut().enumerate() {
             let others: f64 =
                 (lo..=hi).filter(|&q| q != y).map(|q| g[q.abs_diff(y)] * (without[q * w + xp] + x[q * w + xp])).sum();
-            out[y * w + xp] = without[y * w + xp] + others;
+            *o = without[y * w + xp] + others;
         }
-    }
+    });
     out
 }
 
@@ -361,7 +364,11 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
         base as u32 + (u[p] < e - base) as u32
     };
     let goal = (want * pixels).round() as u64;
-    let total = |l: f64| -> u64 { (0..w * h).map(|p| count(l, p) as u64).sum() };
+    // integer sums: the same total in any order, so in parallel
+    let total = |l: f64| -> u64 {
+        use rayon::prelude::*;
+        (0..w * h).into_par_iter().map(|p| count(l, p) as u64).sum()
+    };
     let l0 = solve_continuous(&targets, &descending(&targets), k, cap, want);
     let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
     let mut guard = 0;
