@@ -44,70 +44,71 @@ def rock(cx, cy, cz, r, rng, bands=16):
     return tris
 
 
-def build(grid, rocks, size=20.0):
-    positions = bytearray()
-    indices = bytearray()
-    lo = [math.inf] * 3
-    hi = [-math.inf] * 3
+class Positions:
+    """float32 VEC3 data and its exact bounds (glTF's accessor min/max)."""
 
-    def vertex(p):
-        nonlocal positions
+    def __init__(self):
+        self.data = bytearray()
+        self.count = 0
+        self.lo = [math.inf] * 3
+        self.hi = [-math.inf] * 3
+
+    def add(self, p):
+        packed = struct.pack("<3f", *p)
+        q = struct.unpack("<3f", packed)
         for k in range(3):
-            lo[k] = min(lo[k], p[k])
-            hi[k] = max(hi[k], p[k])
-        positions += struct.pack("<3f", *p)
+            self.lo[k] = min(self.lo[k], q[k])
+            self.hi[k] = max(self.hi[k], q[k])
+        self.data += packed
+        self.count += 1
 
+    def accessor(self, view):
+        return {"bufferView": view, "componentType": 5126, "count": self.count, "type": "VEC3", "min": self.lo, "max": self.hi}
+
+
+def build(grid, rocks, size=20.0):
+    terrain = Positions()
+    indices = bytearray()
     # terrain: (grid + 1)^2 shared vertices, 2 grid^2 triangles
     step = size / grid
     for i in range(grid + 1):
         z = -size / 2 + i * step
         for j in range(grid + 1):
             x = -size / 2 + j * step
-            vertex((x, terrain_height(x, z), z))
+            terrain.add((x, terrain_height(x, z), z))
     w = grid + 1
     for i in range(grid):
         for j in range(grid):
             a, b, c, d = i * w + j, i * w + j + 1, (i + 1) * w + j, (i + 1) * w + j + 1
             indices += struct.pack("<6I", a, c, b, b, c, d)
-    terrain_vertices = w * w
-    terrain_indices = 6 * grid * grid
     # rocks: unshared vertices, one primitive
     rng = random.Random(7)
-    rock_vertices = 0
-    rock_pos = bytearray()
+    rocks_pos = Positions()
     for _ in range(rocks):
         x, z = rng.uniform(-size / 2.5, size / 2.5), rng.uniform(-size / 2.5, size / 2.5)
         r = rng.uniform(0.1, 0.45)
         for t in rock(x, terrain_height(x, z) + 0.3 * r, z, r, rng):
             for p in t:
-                for k in range(3):
-                    lo[k] = min(lo[k], p[k])
-                    hi[k] = max(hi[k], p[k])
-                rock_pos += struct.pack("<3f", *p)
-                rock_vertices += 1
+                rocks_pos.add(p)
     light = [(-3.0, 12.0, -3.0), (3.0, 12.0, -3.0), (3.0, 12.0, 3.0), (-3.0, 12.0, 3.0)]
-    light_pos = b"".join(struct.pack("<3f", *p) for p in (light[0], light[1], light[2], light[0], light[2], light[3]))
-    blob = bytes(positions) + bytes(indices) + bytes(rock_pos) + light_pos
-    o_idx = len(positions)
+    light_pos = Positions()
+    for p in (light[0], light[1], light[2], light[0], light[2], light[3]):
+        light_pos.add(p)
+    blob = bytes(terrain.data) + bytes(indices) + bytes(rocks_pos.data) + bytes(light_pos.data)
+    o_idx = len(terrain.data)
     o_rock = o_idx + len(indices)
-    o_light = o_rock + len(rock_pos)
+    o_light = o_rock + len(rocks_pos.data)
     views = [
-        {"buffer": 0, "byteOffset": 0, "byteLength": len(positions), "target": 34962},
+        {"buffer": 0, "byteOffset": 0, "byteLength": len(terrain.data), "target": 34962},
         {"buffer": 0, "byteOffset": o_idx, "byteLength": len(indices), "target": 34963},
-        {"buffer": 0, "byteOffset": o_rock, "byteLength": len(rock_pos), "target": 34962},
-        {"buffer": 0, "byteOffset": o_light, "byteLength": len(light_pos), "target": 34962},
+        {"buffer": 0, "byteOffset": o_rock, "byteLength": len(rocks_pos.data), "target": 34962},
+        {"buffer": 0, "byteOffset": o_light, "byteLength": len(light_pos.data), "target": 34962},
     ]
-
-    def bounds(data):
-        pts = [struct.unpack_from("<3f", data, k) for k in range(0, len(data), 12)]
-        return [min(p[i] for p in pts) for i in range(3)], [max(p[i] for p in pts) for i in range(3)]
-
-    llo, lhi = bounds(light_pos)
     accessors = [
-        {"bufferView": 0, "componentType": 5126, "count": terrain_vertices, "type": "VEC3", "min": lo, "max": hi},
-        {"bufferView": 1, "componentType": 5125, "count": terrain_indices, "type": "SCALAR"},
-        {"bufferView": 2, "componentType": 5126, "count": rock_vertices, "type": "VEC3", "min": lo, "max": hi},
-        {"bufferView": 3, "componentType": 5126, "count": 6, "type": "VEC3", "min": llo, "max": lhi},
+        terrain.accessor(0),
+        {"bufferView": 1, "componentType": 5125, "count": 6 * grid * grid, "type": "SCALAR"},
+        rocks_pos.accessor(2),
+        light_pos.accessor(3),
     ]
     lambert = {"KHR_materials_specular": {"specularFactor": 0.0}}
     materials = [
@@ -146,7 +147,7 @@ def build(grid, rocks, size=20.0):
         "bufferViews": views,
         "buffers": [{"byteLength": len(blob)}],
     }
-    triangles = 2 * grid * grid + rock_vertices // 3 + 2
+    triangles = 2 * grid * grid + rocks_pos.count // 3 + 2
     return doc, blob, triangles
 
 

@@ -170,15 +170,11 @@ impl Render for RenderService {
             (true, Some(Ok(o))) => Some(o.clone()),
             _ => None,
         };
-        let outcome = {
-            let mut table = st.table.lock().map_err(internal)?;
-            // `submit` decodes only attempts of the current phase, and those
-            // have an item, so `decoded` is there whenever it is asked for
-            let outcome = table.submit(r.worker_id, r.attempt, r.tile, |_| {
-                decoded.unwrap_or_else(|| Err(format!("attempt {} is not of the current phase", r.attempt)))
-            });
-            outcome
-        };
+        // `submit` decodes only attempts of the current phase, and those
+        // have an item, so `decoded` is there whenever it is asked for
+        let outcome = st.table.lock().map_err(internal)?.submit(r.worker_id, r.attempt, r.tile, |_| {
+            decoded.unwrap_or_else(|| Err(format!("attempt {} is not of the current phase", r.attempt)))
+        });
         // the engine folds each accepted result as it comes
         let wake = matches!(outcome, SubmitOutcome::Accepted { .. });
         let reply = match outcome {

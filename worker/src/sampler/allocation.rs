@@ -176,7 +176,7 @@ fn solve_continuous_bisection(targets: &[f64], k: f64, cap: f64, want: f64) -> f
 /// Pixel indices by target, largest first (ties by index): the order in
 /// which pixels start taking extra paths as λ grows, and (since every
 /// pixel saturates at the same multiple of its start) stop.
-pub(crate) fn descending(targets: &[f64]) -> Vec<u32> {
+fn descending(targets: &[f64]) -> Vec<u32> {
     let mut order: Vec<u32> = (0..targets.len() as u32).collect();
     order.sort_unstable_by(|&a, &b| targets[b as usize].total_cmp(&targets[a as usize]).then(a.cmp(&b)));
     order
