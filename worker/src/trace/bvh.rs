@@ -12,11 +12,12 @@ use glam::{Vec3A, Vec4};
 use obvhs::{
     aabb::Aabb,
     cwbvh::{builder::build_cwbvh, CwBvh},
-    ray::{Ray as BvhRay, RayHit},
+    ray::Ray as BvhRay,
     triangle::Triangle as BvhTriangle,
     Boundable, BvhBuildParams,
 };
 
+use super::traversal;
 use crate::scene::Triangle;
 
 /// A closest hit: distance along the ray and the scene's triangle index.
@@ -156,10 +157,9 @@ impl Bvh {
     #[inline]
     pub fn intersect_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
-        let mut hit = RayHit::none();
         let groups = &self.groups;
         let mut best = NONE;
-        let found = self.cwbvh.ray_traverse(ray, &mut hit, |r, id| {
+        traversal::closest(&self.cwbvh, ray, |r, id| {
             let _site = SITE;
             let g = &groups[id];
             let t = g.intersect(r.origin, r.direction, r.tmin, r.tmax);
@@ -170,8 +170,9 @@ impl Bvh {
                 best = g.ids[lane];
             }
             m
-        });
-        (found && best != NONE).then_some(Hit { t: hit.t, triangle: best })
+        })
+        .filter(|_| best != NONE)
+        .map(|(t, _)| Hit { t, triangle: best })
     }
 
     /// True if anything lies on the ray with t in [tmin, tmax] (stops at the first).
@@ -185,7 +186,7 @@ impl Bvh {
     pub fn occluded_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
-        !self.cwbvh.ray_traverse_miss(ray, |r, id| {
+        traversal::any(&self.cwbvh, ray, |r, id| {
             let _site = SITE;
             groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element()
         })

@@ -7,6 +7,7 @@ pub mod integrator;
 pub mod microfacet;
 pub mod sampling;
 pub mod surface;
+mod traversal;
 pub mod world;
 
 pub use integrator::{trace_path, PathSample, PathStats, TraceSettings, World};

@@ -1,0 +1,271 @@
+//! The walk over obvhs's compressed wide BVH, with our own traversal state
+//! and node test in place of `CwBvh::ray_traverse`'s.
+//!
+//! The order of the walk is obvhs's own `traverse!` macro, so hits, ties
+//! and images are bit-for-bit what obvhs's traversal gives. What differs is
+//! cost (the profile of the Cornell box put 3 % of instructions in zeroing
+//! obvhs's 256-byte stack for every ray and most of its node test in
+//! converting child bounds one byte at a time):
+//!
+//! - the stack is left uninitialised until pushed (a ray that never
+//!   descends past the root, every ray in a small scene, never touches it);
+//! - a node's quantised child bounds are widened to floats eight at a
+//!   time with SSE2 unpacks (u8 → f32 is exact, so the same floats come
+//!   out as obvhs's per-byte conversion gives).
+
+use std::mem::MaybeUninit;
+
+use glam::{UVec2, Vec3A};
+use obvhs::cwbvh::{node::CwBvhNode, CwBvh};
+use obvhs::faststack::FastStack;
+use obvhs::ray::Ray;
+
+/// obvhs's traversal stack depth (its builder keeps trees shallower).
+const STACK_SIZE: usize = 32;
+
+/// Storage for a traversal stack. Its own local, not a field beside the
+/// walk's zeroed fields: LLVM merged the two into one 268-byte memset.
+type Slots = [MaybeUninit<UVec2>; STACK_SIZE];
+
+/// A traversal stack whose slots are written before they are read.
+struct Stack<'a> {
+    data: &'a mut Slots,
+    len: usize,
+}
+
+impl<'a> Stack<'a> {
+    #[inline(always)]
+    fn new(data: &'a mut Slots) -> Self {
+        Self { data, len: 0 }
+    }
+}
+
+impl FastStack<UVec2> for Stack<'_> {
+    /// Full, it overwrites its top slot, as obvhs's stack does.
+    #[inline(always)]
+    fn push(&mut self, v: UVec2) {
+        self.data[self.len] = MaybeUninit::new(v);
+        self.len = (self.len + 1).min(STACK_SIZE - 1);
+    }
+    #[inline(always)]
+    fn pop_fast(&mut self) -> UVec2 {
+        self.pop().unwrap_or(UVec2::ZERO)
+    }
+    #[inline(always)]
+    fn pop(&mut self) -> Option<UVec2> {
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        // SAFETY: every slot below `len` was written by `push`
+        Some(unsafe { self.data[self.len].assume_init() })
+    }
+    #[inline(always)]
+    fn len(&self) -> usize {
+        self.len
+    }
+    #[inline(always)]
+    fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    #[inline(always)]
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+}
+
+/// The state `obvhs::traverse!` walks with (field names are the macro's).
+struct Walk<'a> {
+    stack: Stack<'a>,
+    current_group: UVec2,
+    primitive_group: UVec2,
+    oct_inv4: u32,
+    primitive_id: u32,
+    hitmask: u32,
+}
+
+impl<'a> Walk<'a> {
+    #[inline(always)]
+    fn new(bvh: &CwBvh, dir: Vec3A, slots: &'a mut Slots) -> Self {
+        let oct_inv4 = if dir.x < 0.0 { 0 } else { 0x0404_0404 }
+            | if dir.y < 0.0 { 0 } else { 0x0202_0202 }
+            | if dir.z < 0.0 { 0 } else { 0x0101_0101 };
+        let current_group = if bvh.nodes.is_empty() { UVec2::ZERO } else { UVec2::new(0, 0x8000_0000) };
+        Self {
+            stack: Stack::new(slots),
+            current_group,
+            primitive_group: UVec2::ZERO,
+            oct_inv4,
+            primitive_id: 0,
+            hitmask: 0,
+        }
+    }
+}
+
+/// The closest primitive: `test(ray, primitive)` returns the distance of
+/// its hit (≥ `ray.tmax` for none); the ray's `tmax` shrinks as hits are
+/// found. Returns the distance and the primitive's position in the BVH's
+/// primitive order, or None.
+#[inline(always)]
+pub(super) fn closest(bvh: &CwBvh, mut ray: Ray, mut test: impl FnMut(&Ray, usize) -> f32) -> Option<(f32, u32)> {
+    let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
+    let mut walk = Walk::new(bvh, ray.direction, &mut slots);
+    let mut best = None;
+    let mut node: &CwBvhNode;
+    obvhs::traverse!(bvh, node, walk, intersect_node(node, &ray, walk.oct_inv4), {
+        let t = test(&ray, walk.primitive_id as usize);
+        if t < ray.tmax {
+            best = Some((t, walk.primitive_id));
+            ray.tmax = t;
+        }
+    });
+    best
+}
+
+/// True if `test` finds any hit closer than `ray.tmax` (stops at the first).
+#[inline(always)]
+pub(super) fn any(bvh: &CwBvh, ray: Ray, mut test: impl FnMut(&Ray, usize) -> f32) -> bool {
+    let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
+    let mut walk = Walk::new(bvh, ray.direction, &mut slots);
+    let mut hit = false;
+    let mut node: &CwBvhNode;
+    'walk: {
+        obvhs::traverse!(bvh, node, walk, intersect_node(node, &ray, walk.oct_inv4), {
+            if test(&ray, walk.primitive_id as usize) < ray.tmax {
+                hit = true;
+                break 'walk;
+            }
+        });
+    }
+    hit
+}
+
+/// obvhs's nearest-entry clamp of a child's slab interval.
+const NODE_EPSILON: f32 = 0.0001;
+
+/// The children of `node` the ray enters: `CwBvhNode::intersect_ray_simd`'s
+/// arithmetic in its order (the same bits), with the bytes widened in bulk.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    use std::arch::x86_64::*;
+    let adj_dir_inv = node.compute_extent() * ray.inv_direction;
+    let adj_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    // SAFETY: SSE2 is part of x86-64; every load reads eight bytes of an
+    // eight-byte array
+    unsafe {
+        let zero = _mm_setzero_si128();
+        // eight u8 → two vectors of four f32
+        let widen = |v: &[u8; 8]| {
+            let b = _mm_unpacklo_epi8(_mm_loadl_epi64(v.as_ptr() as *const __m128i), zero);
+            (_mm_cvtepi32_ps(_mm_unpacklo_epi16(b, zero)), _mm_cvtepi32_ps(_mm_unpackhi_epi16(b, zero)))
+        };
+        let slabs = |lo: &[u8; 8], hi: &[u8; 8], negative: bool, scale: f32, offset: f32| {
+            let (lo, hi) = (widen(lo), widen(hi));
+            let (near, far) = if negative { (hi, lo) } else { (lo, hi) };
+            let (s, o) = (_mm_set1_ps(scale), _mm_set1_ps(offset));
+            let f = |q: __m128| _mm_add_ps(_mm_mul_ps(q, s), o);
+            ((f(near.0), f(near.1)), (f(far.0), f(far.1)))
+        };
+        let (x_near, x_far) =
+            slabs(&node.child_min_x, &node.child_max_x, ray.direction.x < 0.0, adj_dir_inv.x, adj_origin.x);
+        let (y_near, y_far) =
+            slabs(&node.child_min_y, &node.child_max_y, ray.direction.y < 0.0, adj_dir_inv.y, adj_origin.y);
+        let (z_near, z_far) =
+            slabs(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0, adj_dir_inv.z, adj_origin.z);
+        let (eps, tmax) = (_mm_set1_ps(NODE_EPSILON), _mm_set1_ps(ray.tmax));
+        let entered = |xn: __m128, xf: __m128, yn: __m128, yf: __m128, zn: __m128, zf: __m128| {
+            let t0 = _mm_max_ps(_mm_max_ps(xn, _mm_max_ps(yn, zn)), eps);
+            let t1 = _mm_min_ps(_mm_min_ps(xf, _mm_min_ps(yf, zf)), tmax);
+            _mm_movemask_ps(_mm_cmple_ps(t0, t1)) as u32
+        };
+        let mask = entered(x_near.0, x_far.0, y_near.0, y_far.0, z_near.0, z_far.0)
+            | entered(x_near.1, x_far.1, y_near.1, y_far.1, z_near.1, z_far.1) << 4;
+        let mut hit_mask = 0u32;
+        for child in 0..8 {
+            if mask & (1 << child) != 0 {
+                let bits = ((child_bits8 >> (child * 8)) as u32) & 0xff;
+                let index = ((bit_index8 >> (child * 8)) as u32) & 0xff;
+                hit_mask |= bits << index;
+            }
+        }
+        hit_mask
+    }
+}
+
+/// Elsewhere obvhs's own node test.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    node.intersect_ray(ray, oct_inv4)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::SampleRng;
+    use obvhs::{cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle, BvhBuildParams};
+
+    /// Random triangles in a box, and random rays through it.
+    fn scene(n: usize, seed: u64) -> (Vec<Triangle>, SampleRng) {
+        let mut r = SampleRng::from_hash(seed);
+        let p = |r: &mut SampleRng| {
+            Vec3A::new(r.next_f32() * 8.0 - 4.0, r.next_f32() * 8.0 - 4.0, r.next_f32() * 8.0 - 4.0)
+        };
+        let tris = (0..n)
+            .map(|_| {
+                let c = p(&mut r);
+                let q = |r: &mut SampleRng| c + p(r) * 0.1;
+                Triangle { v0: q(&mut r), v1: q(&mut r), v2: q(&mut r) }
+            })
+            .collect();
+        (tris, r)
+    }
+
+    /// Every node test of a deep tree gives obvhs's mask, and so every walk
+    /// finds obvhs's hits in obvhs's order.
+    #[test]
+    fn node_tests_and_walks_match_obvhs() {
+        let (tris, mut r) = scene(3000, 11);
+        let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Default::default());
+        assert!(bvh.nodes.len() > 50, "a tree with depth: {} nodes", bvh.nodes.len());
+        let (mut hits, mut nodes_tested) = (0, 0);
+        for i in 0..4000 {
+            let o = Vec3A::new(r.next_f32() - 0.5, r.next_f32() - 0.5, r.next_f32() - 0.5) * 12.0;
+            let mut d = Vec3A::new(r.next_f32() - 0.5, r.next_f32() - 0.5, r.next_f32() - 0.5).normalize_or_zero();
+            if i % 7 == 0 {
+                d = Vec3A::new(0.0, 0.0, if i % 2 == 0 { 1.0 } else { -1.0 }); // axis-aligned: inverse clamps
+            }
+            let tmax = if i % 3 == 0 { 3.0 } else { f32::INFINITY };
+            let ray = Ray::new(o, d, 0.0, tmax);
+            for node in &bvh.nodes {
+                let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
+                let walk = Walk::new(&bvh, d, &mut slots);
+                assert_eq!(intersect_node(node, &ray, walk.oct_inv4), node.intersect_ray(&ray, walk.oct_inv4));
+                nodes_tested += 1;
+            }
+            let test = |ray: &Ray, id: usize| tris[bvh.primitive_indices[id] as usize].intersect(ray);
+            let mut theirs = obvhs::ray::RayHit::none();
+            let found = bvh.ray_traverse(ray, &mut theirs, test);
+            let ours = closest(&bvh, ray, test);
+            assert_eq!(ours.map(|h| (h.0.to_bits(), h.1)), found.then_some((theirs.t.to_bits(), theirs.primitive_id)));
+            assert_eq!(any(&bvh, ray, test), !bvh.ray_traverse_miss(ray, test));
+            hits += found as usize;
+        }
+        assert!(hits > 500 && nodes_tested > 100_000, "{hits} hits");
+    }
+
+    #[test]
+    fn a_full_stack_overwrites_its_top_and_an_empty_one_pops_nothing() {
+        let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
+        let mut s = Stack::new(&mut slots);
+        assert_eq!(s.pop(), None);
+        for i in 0..40 {
+            s.push(UVec2::splat(i));
+        }
+        assert_eq!(s.len(), STACK_SIZE - 1);
+        assert_eq!(s.pop(), Some(UVec2::splat(30)));
+        assert_eq!(s.pop(), Some(UVec2::splat(29)));
+    }
+}
