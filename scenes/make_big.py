@@ -6,9 +6,12 @@ The default is 2 x 1024^2 + 600 x 512 = 2.4 M triangles (about 50 MB), so it
 is generated, not shipped. The rocks are written out, not instanced, so that
 every renderer that reads plain glTF (the Mitsuba oracle's loader included)
 sees the same triangles; materials are Lambertian (KHR_materials_specular
-0). Standard library only:
+0). With --instanced the rocks are one mesh placed ROCKS times through
+EXT_mesh_gpu_instancing instead (a tiny file; the renderer flattens the
+instances, so this measures what instancing costs it in memory). Standard
+library only:
 
-    python3 scenes/make_big.py /tmp/big.glb [--grid 1024] [--rocks 600]
+    python3 scenes/make_big.py /tmp/big.glb [--grid 1024] [--rocks 600] [--instanced]
 """
 import argparse
 import json
@@ -66,7 +69,7 @@ class Positions:
         return {"bufferView": view, "componentType": 5126, "count": self.count, "type": "VEC3", "min": self.lo, "max": self.hi}
 
 
-def build(grid, rocks, size=20.0):
+def build(grid, rocks, instanced=False, size=20.0):
     terrain = Positions()
     indices = bytearray()
     # terrain: (grid + 1)^2 shared vertices, 2 grid^2 triangles
@@ -84,10 +87,21 @@ def build(grid, rocks, size=20.0):
     # rocks: unshared vertices, one primitive
     rng = random.Random(7)
     rocks_pos = Positions()
+    translation, scale = Positions(), Positions()
     for _ in range(rocks):
         x, z = rng.uniform(-size / 2.5, size / 2.5), rng.uniform(-size / 2.5, size / 2.5)
         r = rng.uniform(0.1, 0.45)
-        for t in rock(x, terrain_height(x, z) + 0.3 * r, z, r, rng):
+        y = terrain_height(x, z) + 0.3 * r
+        if instanced:
+            translation.add((x, y, z))
+            scale.add((r, r, r))
+        else:
+            for t in rock(x, y, z, r, rng):
+                for p in t:
+                    rocks_pos.add(p)
+    if instanced:
+        # one unit rock; each instance translates and scales it
+        for t in rock(0.0, 0.0, 0.0, 1.0, rng):
             for p in t:
                 rocks_pos.add(p)
     light = [(-3.0, 12.0, -3.0), (3.0, 12.0, -3.0), (3.0, 12.0, 3.0), (-3.0, 12.0, 3.0)]
@@ -95,6 +109,9 @@ def build(grid, rocks, size=20.0):
     for p in (light[0], light[1], light[2], light[0], light[2], light[3]):
         light_pos.add(p)
     blob = bytes(terrain.data) + bytes(indices) + bytes(rocks_pos.data) + bytes(light_pos.data)
+    o_inst = len(blob)
+    if instanced:
+        blob += bytes(translation.data) + bytes(scale.data)
     o_idx = len(terrain.data)
     o_rock = o_idx + len(indices)
     o_light = o_rock + len(rocks_pos.data)
@@ -110,6 +127,14 @@ def build(grid, rocks, size=20.0):
         rocks_pos.accessor(2),
         light_pos.accessor(3),
     ]
+    rock_node = {"name": "rocks", "mesh": 1}
+    if instanced:
+        views += [
+            {"buffer": 0, "byteOffset": o_inst, "byteLength": len(translation.data)},
+            {"buffer": 0, "byteOffset": o_inst + len(translation.data), "byteLength": len(scale.data)},
+        ]
+        accessors += [translation.accessor(4), scale.accessor(5)]
+        rock_node["extensions"] = {"EXT_mesh_gpu_instancing": {"attributes": {"TRANSLATION": 4, "SCALE": 5}}}
     lambert = {"KHR_materials_specular": {"specularFactor": 0.0}}
     materials = [
         {"name": "ground", "pbrMetallicRoughness": {"baseColorFactor": [0.45, 0.4, 0.3, 1], "metallicFactor": 0, "roughnessFactor": 1}, "extensions": lambert},
@@ -130,13 +155,13 @@ def build(grid, rocks, size=20.0):
     pitch = -math.atan2(6.0, 14.0)
     nodes = [
         {"name": "terrain", "mesh": 0},
-        {"name": "rocks", "mesh": 1},
+        rock_node,
         {"name": "light", "mesh": 2},
         {"name": "camera", "camera": 0, "translation": [0.0, 6.0, 14.0], "rotation": [math.sin(pitch / 2), 0.0, 0.0, math.cos(pitch / 2)]},
     ]
     doc = {
         "asset": {"version": "2.0", "generator": "scenes/make_big.py"},
-        "extensionsUsed": ["KHR_materials_emissive_strength", "KHR_materials_specular"],
+        "extensionsUsed": ["KHR_materials_emissive_strength", "KHR_materials_specular"] + (["EXT_mesh_gpu_instancing"] if instanced else []),
         "scene": 0,
         "scenes": [{"name": "big", "nodes": [0, 1, 2, 3]}],
         "nodes": nodes,
@@ -147,7 +172,7 @@ def build(grid, rocks, size=20.0):
         "bufferViews": views,
         "buffers": [{"byteLength": len(blob)}],
     }
-    triangles = 2 * grid * grid + rocks_pos.count // 3 + 2
+    triangles = 2 * grid * grid + rocks_pos.count // 3 * (rocks if instanced else 1) + 2
     return doc, blob, triangles
 
 
@@ -167,7 +192,8 @@ if __name__ == "__main__":
     ap.add_argument("out")
     ap.add_argument("--grid", type=int, default=1024)
     ap.add_argument("--rocks", type=int, default=600)
+    ap.add_argument("--instanced", action="store_true", help="one rock mesh, placed by EXT_mesh_gpu_instancing")
     a = ap.parse_args()
-    doc, blob, n = build(a.grid, a.rocks)
+    doc, blob, n = build(a.grid, a.rocks, a.instanced)
     write_glb(a.out, doc, blob)
     print(f"wrote {a.out}: {n} triangles, {len(blob) / 1e6:.1f} MB of buffers")

@@ -73,7 +73,7 @@ pub fn run_local(cfg: &RenderConfig) -> anyhow::Result<Report> {
     let t0 = std::time::Instant::now();
     let loaded = load_scene(cfg)?;
     let t1 = std::time::Instant::now();
-    let triangles = loaded.scene.triangles.len() as u64;
+    let triangles = loaded.scene.faces.len() as u64;
     // the file's bytes are not needed once parsed (a big scene's are tens of MB)
     let LoadedScene { scene, digest, bytes } = loaded;
     drop(bytes);

@@ -225,8 +225,8 @@ mod tests {
         assert_eq!(&glb[0..4], b"glTF");
         let a = load_bytes(&shipped, None, Path::new("a"), &CameraChoice::First).unwrap();
         let b = load_bytes(&glb, None, Path::new("b"), &CameraChoice::First).unwrap();
-        assert_eq!(a.triangles.len(), b.triangles.len());
-        assert_eq!(a.triangles[5].v1, b.triangles[5].v1);
+        assert_eq!(a.faces, b.faces);
+        assert_eq!(a.positions, b.positions);
         // a path escaping the folder is refused
         doc["buffers"][0]["uri"] = json!("../../etc/passwd");
         assert!(package(&path, serde_json::to_vec(&doc).unwrap(), None).unwrap_err().contains("outside"));

@@ -233,6 +233,62 @@ fn alpha_mask_lets_camera_and_shadow_rays_through() {
     assert!((m[0] - 0.5 * 0.8 * 0.8).abs() < 0.02, "{m:?}");
 }
 
+/// Attribute records exist for every face once any face has attributes
+/// (the first face included), and not at all in a flat scene.
+#[test]
+fn attribute_records_cover_exactly_the_faces_that_have_attributes() {
+    let flat = load(&doc(&floor(1.0)), CameraChoice::First).unwrap();
+    assert!(flat.shading.is_empty() && flat.shading_of(0).flags == 0);
+    let mut v = doc(&floor(1.0));
+    add_uv(&mut v, 0, [0.25, 0.5]);
+    let uv = load(&v, CameraChoice::First).unwrap();
+    assert_eq!(uv.shading.len(), uv.faces.len());
+    assert!((0..uv.faces.len()).all(|i| uv.shading_of(i).flags == worker::scene::mesh::flags::UV0));
+    // a shipped scene: every face of a textured material can read its UVs
+    let t = shipped("textured.gltf");
+    for (i, f) in t.faces.iter().enumerate() {
+        if t.materials[f.material as usize].is_textured() {
+            assert_ne!(t.shading_of(i).flags & worker::scene::mesh::flags::UV0, 0, "face {i}");
+        }
+    }
+}
+
+/// A sparse accessor: here POSITION without a base view (zeros), every
+/// element replaced by a sparse value, loads the same triangles as the
+/// plain accessor; an inconsistent one is refused by name.
+#[test]
+fn sparse_accessors_load_and_bad_ones_are_named() {
+    let plain = doc(&floor(1.0));
+    let pos = plain["meshes"][0]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize;
+    let acc = plain["accessors"][pos].clone();
+    let count = acc["count"].as_u64().unwrap() as usize;
+    let mut v = plain.clone();
+    let indices: Vec<u8> = (0..count as u16).flat_map(|i| i.to_le_bytes()).collect();
+    use base64::Engine;
+    let uri =
+        format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&indices));
+    let buffers = v["buffers"].as_array_mut().unwrap();
+    buffers.push(json!({"byteLength": indices.len(), "uri": uri}));
+    let buffer = buffers.len() - 1;
+    let views = v["bufferViews"].as_array_mut().unwrap();
+    views.push(json!({"buffer": buffer, "byteLength": indices.len()}));
+    let index_view = views.len() - 1;
+    let a = &mut v["accessors"][pos];
+    a["sparse"] = json!({
+        "count": count,
+        "indices": {"bufferView": index_view, "componentType": 5123},
+        "values": {"bufferView": acc["bufferView"], "byteOffset": acc.get("byteOffset").cloned().unwrap_or(json!(0))}
+    });
+    a.as_object_mut().unwrap().remove("bufferView");
+    a.as_object_mut().unwrap().remove("byteOffset");
+    let (want, got) = (load(&plain, CameraChoice::First).unwrap(), load(&v, CameraChoice::First).unwrap());
+    assert_eq!(got.faces, want.faces);
+    assert_eq!(got.positions, want.positions);
+    v["accessors"][pos]["sparse"]["count"] = json!(count + 1);
+    let err = load(&v, CameraChoice::First).unwrap_err().to_string();
+    assert!(err.contains("sparse") && err.contains(&format!("{} values for its {count} elements", count + 1)), "{err}");
+}
+
 fn shipped(name: &str) -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(name);
     let bytes = std::fs::read(&path).unwrap();
@@ -272,6 +328,6 @@ fn shipped_feature_scenes_load_what_they_use() {
     assert!(t.warnings.is_empty(), "{:?}", t.warnings);
     let f = shipped("features.gltf");
     // 9 instances of a 12-triangle cube, the floor, colours, leaf and pane
-    assert_eq!(f.triangles.len(), 9 * 12 + 4 * 2);
+    assert_eq!(f.faces.len(), 9 * 12 + 4 * 2);
     assert!(f.has_pass_through());
 }

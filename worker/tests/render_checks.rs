@@ -131,7 +131,7 @@ fn camera_inside_geometry_and_degenerate_triangles_are_sound() {
     // the camera sits on a wall, looking along it
     b.camera([0.0, -1.0, 0.0], LOOK_DOWN_MINUS_Z, 1.0);
     let w = world(&b);
-    assert_eq!(w.scene.triangles.len(), 12, "degenerate triangles are dropped");
+    assert_eq!(w.scene.faces.len(), 12, "degenerate triangles are dropped");
     for sampler in [SamplerKind::Uniform, SamplerKind::Tree(worker::refine::Criterion::Entropy)] {
         let budget = if sampler.is_adaptive() { Budget::Threshold(0.0) } else { Budget::Spp(16) };
         let job = JobSettings { width: 6, height: 6, max_depth: 6, sampler, budget, ..Default::default() };

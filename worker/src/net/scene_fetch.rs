@@ -89,7 +89,7 @@ pub(super) async fn world(
     summary.world_builds += 1;
     tracing::info!(
         scene = digest,
-        triangles = w.scene.triangles.len(),
+        triangles = w.scene.faces.len(),
         seconds = t0.elapsed().as_secs_f64(),
         "parsed the scene and built its BVH"
     );

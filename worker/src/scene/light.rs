@@ -61,6 +61,8 @@ struct Emitter {
     area: f32,
     radiance: Vec3A,
     texture: Option<TexRef>,
+    /// Selection probability / area.
+    pdf_area: f32,
 }
 
 /// A point sampled on a light, seen from a shading point.
@@ -86,8 +88,6 @@ pub struct Lights {
     /// Cumulative selection probabilities over emitters, punctual lights
     /// and the environment, in that order (last = 1).
     cdf: Vec<f32>,
-    /// Scene triangle → selection probability / area (0 for non-emitters).
-    pdf_area_of_triangle: Vec<f32>,
     /// Probability of choosing the environment.
     env_prob: f32,
 }
@@ -98,7 +98,7 @@ impl Lights {
         let mut weights: Vec<f64> = Vec::new();
         // each emissive texture's mean, once (not once per triangle)
         let mut texture_mean: Vec<Option<f64>> = vec![None; scene.textures.len()];
-        for (i, t) in scene.triangles.iter().enumerate() {
+        for (i, t) in scene.triangles().enumerate() {
             let m = &scene.materials[t.material as usize];
             if m.is_emissive() {
                 let cross = t.cross();
@@ -111,6 +111,7 @@ impl Lights {
                     area: 0.5 * cross.length(),
                     radiance: m.emission,
                     texture: m.emissive_texture,
+                    pdf_area: 0.0,
                 };
                 let mut w = e.area as f64 * (e.radiance.x + e.radiance.y + e.radiance.z) as f64;
                 if let Some(r) = e.texture.filter(|r| (r.texture as usize) < scene.textures.len()) {
@@ -144,12 +145,11 @@ impl Lights {
         let total: f64 = weights.iter().sum();
         let mut cdf = Vec::with_capacity(weights.len());
         let mut acc = 0.0f64;
-        let mut pdf_area_of_triangle = vec![0.0f32; scene.triangles.len()];
         for (k, w) in weights.iter().enumerate() {
             acc += w;
             cdf.push((acc / total) as f32);
-            if let Some(e) = emitters.get(k) {
-                pdf_area_of_triangle[e.triangle as usize] = ((w / total) / e.area as f64) as f32;
+            if let Some(e) = emitters.get_mut(k) {
+                e.pdf_area = ((w / total) / e.area as f64) as f32;
             }
         }
         if let Some(last) = cdf.last_mut() {
@@ -160,7 +160,7 @@ impl Lights {
             // no light with power: nothing to sample
             cdf.clear();
         }
-        Self { emitters, punctual: scene.punctual.clone(), cdf, pdf_area_of_triangle, env_prob }
+        Self { emitters, punctual: scene.punctual.clone(), cdf, env_prob }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -210,7 +210,7 @@ impl Lights {
         if cos_light <= 0.0 {
             return None;
         }
-        let pdf = self.pdf_area_of_triangle[e.triangle as usize] * dist2 / cos_light;
+        let pdf = e.pdf_area * dist2 / cos_light;
         if !(pdf.is_finite() && pdf > 0.0) {
             return None;
         }
@@ -252,7 +252,11 @@ impl Lights {
     /// distance `t` on `triangle`, where the ray meets it with |cos| = `cos_light`.
     #[inline]
     pub fn pdf(&self, triangle: u32, t: f32, cos_light: f32) -> f32 {
-        let pa = self.pdf_area_of_triangle[triangle as usize];
+        // emitters are in triangle order; a non-emitter has probability 0
+        let pa = match self.emitters.binary_search_by_key(&triangle, |e| e.triangle) {
+            Ok(k) => self.emitters[k].pdf_area,
+            Err(_) => 0.0,
+        };
         if pa == 0.0 || cos_light <= 0.0 {
             return 0.0;
         }

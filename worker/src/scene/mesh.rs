@@ -1,11 +1,12 @@
-//! glTF primitives → world-space triangles and per-vertex shading data
-//! (normals, two UV sets, vertex colours, tangents). A scene that has none
-//! of these pays nothing at render time: its triangles carry no attribute
-//! flags and the integrator never interpolates.
+//! glTF primitives → world-space vertex positions, faces that index them,
+//! and per-vertex shading data (normals, two UV sets, vertex colours,
+//! tangents). A scene that has none of these pays nothing at render time,
+//! neither memory (no per-face attribute records) nor time (the integrator
+//! never interpolates).
 
-use glam::{DMat3, DMat4, DVec3, Vec2, Vec3A, Vec4};
+use glam::{DMat3, DMat4, DVec3, Vec2, Vec3, Vec3A, Vec4};
 
-use super::{Loader, SceneError, Triangle};
+use super::{Face, Loader, SceneError, Triangle};
 
 /// Which per-vertex attributes a triangle has.
 pub mod flags {
@@ -247,14 +248,16 @@ impl<'a> Loader<'a> {
         if f != 0 {
             self.push_vertices(d, world)?;
         }
-        let v32 = |p: DVec3| Vec3A::new(p.x as f32, p.y as f32, p.z as f32);
-        let to_world = |i: u32| -> Vec3A {
-            let p = d.positions[i as usize];
-            v32(world.transform_point3(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)))
-        };
+        let first = self.positions.len() as u32;
+        self.positions.extend(d.positions.iter().map(|p| {
+            let w = world.transform_point3(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64));
+            Vec3::new(w.x as f32, w.y as f32, w.z as f32)
+        }));
         for &[a, b, c] in &d.triangles {
             let (a, b) = if flip { (b, a) } else { (a, b) };
-            let t = Triangle { v0: to_world(a), v1: to_world(b), v2: to_world(c), material };
+            let face = Face { v: [first + a, first + b, first + c], material };
+            let corner = |k: usize| Vec3A::from(self.positions[face.v[k] as usize]);
+            let t = Triangle { v0: corner(0), v1: corner(1), v2: corner(2), material };
             let within = |v: Vec3A| v.is_finite() && v.abs().max_element() <= MAX_COORDINATE;
             if !(within(t.v0) && within(t.v1) && within(t.v2)) {
                 return Err(self.invalid(
@@ -265,8 +268,13 @@ impl<'a> Loader<'a> {
             // Degenerate triangles have no area: they can never be hit or
             // sampled, so dropping them keeps NaN out of normals and pdfs.
             if t.area() > 0.0 && t.cross().normalize_or_zero() != Vec3A::ZERO {
-                self.triangles.push(t);
-                self.shading.push(TriangleShading { v: [base + a, base + b, base + c], flags: f });
+                // attribute records exist from the first face that has any
+                // (the faces before it get flat ones)
+                if f != 0 || !self.shading.is_empty() {
+                    self.shading.resize(self.faces.len(), TriangleShading::default());
+                    self.shading.push(TriangleShading { v: [base + a, base + b, base + c], flags: f });
+                }
+                self.faces.push(face);
             }
         }
         Ok(())

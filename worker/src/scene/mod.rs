@@ -15,7 +15,7 @@
 
 use std::path::{Path, PathBuf};
 
-use glam::{DMat4, Vec3A};
+use glam::{DMat4, Vec3, Vec3A};
 
 pub mod camera;
 mod camera_choice;
@@ -39,7 +39,17 @@ pub use mesh::{TriangleShading, VertexData};
 use texture::Texture;
 use warnings::Warnings;
 
-/// A world-space triangle with its front-face (counter-clockwise) normal.
+/// A triangle as the scene stores it: its corners in [`Scene::positions`]
+/// (counter-clockwise = front) and its material. 16 bytes, against 64 for
+/// three aligned corners: at millions of triangles memory is geometry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Face {
+    pub v: [u32; 3],
+    pub material: u32,
+}
+
+/// A world-space triangle with its front-face (counter-clockwise) normal,
+/// as computed from a [`Face`] ([`Scene::triangle`]).
 #[derive(Clone, Copy, Debug)]
 pub struct Triangle {
     pub v0: Vec3A,
@@ -62,8 +72,11 @@ impl Triangle {
 /// Everything the renderer needs from a scene file.
 #[derive(Clone, Debug)]
 pub struct Scene {
-    pub triangles: Vec<Triangle>,
-    /// Per triangle: its vertices' attributes (flags 0 = flat, nothing to interpolate).
+    /// World-space vertex positions, shared by the faces of a primitive.
+    pub positions: Vec<Vec3>,
+    pub faces: Vec<Face>,
+    /// Per face: its vertices' attributes (flags 0 = flat, nothing to
+    /// interpolate); empty while no face has any ([`Scene::shading_of`]).
     pub shading: Vec<TriangleShading>,
     pub vertices: VertexData,
     pub materials: Vec<Material>,
@@ -79,6 +92,25 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// Face `i`'s corners.
+    #[inline]
+    pub fn triangle(&self, i: usize) -> Triangle {
+        let f = self.faces[i];
+        let corner = |k: usize| Vec3A::from(self.positions[f.v[k] as usize]);
+        Triangle { v0: corner(0), v1: corner(1), v2: corner(2), material: f.material }
+    }
+
+    /// Every face's corners, in face order.
+    pub fn triangles(&self) -> impl ExactSizeIterator<Item = Triangle> + '_ {
+        (0..self.faces.len()).map(|i| self.triangle(i))
+    }
+
+    /// Face `i`'s attribute record (flat if the scene has none).
+    #[inline]
+    pub fn shading_of(&self, i: usize) -> TriangleShading {
+        self.shading.get(i).copied().unwrap_or_default()
+    }
+
     pub fn diagonal(&self) -> f32 {
         (self.bounds_max - self.bounds_min).length()
     }
@@ -129,7 +161,8 @@ pub(crate) struct Loader<'a> {
     doc: &'a gltf::Document,
     buffers: &'a [gltf::buffer::Data],
     warn: Warnings,
-    triangles: Vec<Triangle>,
+    positions: Vec<Vec3>,
+    faces: Vec<Face>,
     shading: Vec<TriangleShading>,
     vertices: VertexData,
     /// glTF material index → our material index (the default material last).
@@ -252,30 +285,54 @@ impl<'a> Loader<'a> {
         }
     }
 
-    /// Checks that an accessor's bytes lie inside its buffer view and buffer,
-    /// so that reading it can neither panic nor read garbage.
+    /// Checks that an accessor's bytes lie inside its buffer views and
+    /// buffers, so that reading it can neither panic nor read garbage. A
+    /// sparse accessor's base is its bufferView, or zeros without one; its
+    /// indices and values are checked the same way.
     fn check_accessor(&self, acc: &gltf::Accessor<'_>, element: &str, what: &str) -> Result<(), SceneError> {
-        if acc.sparse().is_some() {
-            return Err(
-                self.invalid(element, format!("{what} accessor {} is sparse, which is not supported", acc.index()))
-            );
+        let elem = acc.size();
+        let count = acc.count();
+        if let Some(sparse) = acc.sparse() {
+            let n = sparse.count();
+            if n == 0 || n > count {
+                return Err(self.invalid(
+                    element,
+                    format!("{what} accessor {} is sparse with {n} values for its {count} elements", acc.index()),
+                ));
+            }
+            let (indices, values) = (sparse.indices(), sparse.values());
+            let index_size = indices.index_type().size();
+            let label = format!("{what} accessor {}'s sparse indices", acc.index());
+            self.check_view(&indices.view(), indices.offset(), index_size, n, element, &label)?;
+            let label = format!("{what} accessor {}'s sparse values", acc.index());
+            self.check_view(&values.view(), values.offset(), elem, n, element, &label)?;
+            if acc.view().is_none() {
+                return Ok(());
+            }
         }
         let view = acc
             .view()
             .ok_or_else(|| self.invalid(element, format!("{what} accessor {} has no bufferView", acc.index())))?;
-        let elem = acc.size();
+        self.check_view(&view, acc.offset(), elem, count, element, &format!("{what} accessor {}", acc.index()))
+    }
+
+    /// `count` elements of `elem` bytes from `offset` (at the view's stride)
+    /// lie inside `view`, and the view inside its buffer.
+    fn check_view(
+        &self,
+        view: &gltf::buffer::View<'_>,
+        offset: usize,
+        elem: usize,
+        count: usize,
+        element: &str,
+        what: &str,
+    ) -> Result<(), SceneError> {
         let stride = view.stride().unwrap_or(elem);
-        let count = acc.count();
-        let need = if count == 0 { 0 } else { acc.offset() + stride * (count - 1) + elem };
+        let need = if count == 0 { 0 } else { offset + stride * (count - 1) + elem };
         if need > view.length() {
             return Err(self.invalid(
                 element,
-                format!(
-                    "{what} accessor {} needs {need} bytes but bufferView {} has {}",
-                    acc.index(),
-                    view.index(),
-                    view.length()
-                ),
+                format!("{what} needs {need} bytes but bufferView {} has {}", view.index(), view.length()),
             ));
         }
         let buf = view.buffer().index();
@@ -317,7 +374,8 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         doc: document,
         buffers: &parsed.buffers,
         warn,
-        triangles: Vec::new(),
+        positions: Vec::new(),
+        faces: Vec::new(),
         shading: Vec::new(),
         vertices: VertexData::default(),
         material_of: Vec::new(),
@@ -337,12 +395,14 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
     for node in scene.nodes() {
         l.walk(node, DMat4::IDENTITY, 0)?;
     }
-    if l.triangles.is_empty() {
+    if l.faces.is_empty() {
         return Err(SceneError::NoGeometry { path: path.to_path_buf() });
     }
+    // the bounds of the vertices faces use (a primitive may list others)
     let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-    for t in &l.triangles {
-        for v in [t.v0, t.v1, t.v2] {
+    for f in &l.faces {
+        for v in f.v {
+            let v = Vec3A::from(l.positions[v as usize]);
             lo = lo.min(v);
             hi = hi.max(v);
         }
@@ -358,7 +418,8 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         );
     }
     Ok(Scene {
-        triangles: l.triangles,
+        positions: l.positions,
+        faces: l.faces,
         shading: l.shading,
         vertices: l.vertices,
         materials: l.materials,

@@ -13,8 +13,7 @@ use obvhs::{
     aabb::Aabb,
     cwbvh::{builder::build_cwbvh, CwBvh},
     ray::Ray as BvhRay,
-    triangle::Triangle as BvhTriangle,
-    Boundable, BvhBuildParams,
+    BvhBuildParams,
 };
 
 use super::traversal;
@@ -41,23 +40,15 @@ struct Group4 {
     e2: [Vec4; 3],
     n: [Vec4; 3],
     ids: [u32; LANES],
-    aabb: Aabb,
-}
-
-impl Boundable for Group4 {
-    fn aabb(&self) -> Aabb {
-        self.aabb
-    }
 }
 
 impl Group4 {
-    fn new(tris: &[(u32, &Triangle)]) -> Self {
+    fn new(tris: &[(u32, Triangle)]) -> Self {
         let mut v0 = [[0f32; LANES]; 3];
         let mut neg_e1 = [[0f32; LANES]; 3];
         let mut e2 = [[0f32; LANES]; 3];
         let mut n = [[0f32; LANES]; 3];
         let mut ids = [NONE; LANES];
-        let mut aabb = Aabb::empty();
         for (lane, (id, t)) in tris.iter().enumerate() {
             let (a, b, c) = (t.v0, t.v0 - t.v1, t.v2 - t.v0);
             let nn = b.cross(c);
@@ -68,13 +59,10 @@ impl Group4 {
                 n[k][lane] = nn[k];
             }
             ids[lane] = *id;
-            aabb.extend(t.v0);
-            aabb.extend(t.v1);
-            aabb.extend(t.v2);
         }
         // empty lanes keep a zero normal: t = 0/0 = NaN, never a hit
         let v = |a: [[f32; LANES]; 3]| a.map(Vec4::from_array);
-        Self { v0: v(v0), neg_e1: v(neg_e1), e2: v(e2), n: v(n), ids, aabb }
+        Self { v0: v(v0), neg_e1: v(neg_e1), e2: v(e2), n: v(n), ids }
     }
 
     /// Möller–Trumbore on four triangles at once (both faces count), in the
@@ -110,6 +98,39 @@ impl Group4 {
     }
 }
 
+/// `items[k] = old items[order[k]]` for a permutation `order`, by
+/// following its cycles (a bit per item of extra memory).
+fn permute_in_place<T: Copy>(items: &mut [T], order: &[u32]) {
+    let mut placed = vec![false; items.len()];
+    for start in 0..items.len() {
+        if placed[start] {
+            continue;
+        }
+        let first = items[start];
+        let mut k = start;
+        loop {
+            placed[k] = true;
+            let from = order[k] as usize;
+            if from == start {
+                items[k] = first;
+                break;
+            }
+            items[k] = items[from];
+            k = from;
+        }
+    }
+}
+
+impl Triangle {
+    fn aabb(&self) -> Aabb {
+        let mut b = Aabb::empty();
+        b.extend(self.v0);
+        b.extend(self.v1);
+        b.extend(self.v2);
+        b
+    }
+}
+
 pub struct Bvh {
     cwbvh: CwBvh,
     /// Groups in BVH primitive order.
@@ -117,30 +138,48 @@ pub struct Bvh {
 }
 
 impl Bvh {
-    pub fn build(triangles: &[Triangle]) -> Self {
+    /// The BVH of `count` triangles, triangle `i` being `triangle(i)`.
+    pub fn build(count: usize, triangle: impl Fn(usize) -> Triangle) -> Self {
         // the leaves of a binary SAH BVH with at most four triangles per leaf
         // are the groups: spatially tight, so their boxes cull well
         let mut build_time = std::time::Duration::ZERO;
         // the binary BVH and its input are dropped before the wide BVH is
         // built: at millions of triangles they are the peak of memory
-        let groups = {
-            let input: Vec<BvhTriangle> =
-                triangles.iter().map(|t| BvhTriangle { v0: t.v0, v1: t.v1, v2: t.v2 }).collect();
+        let (mut groups, bounds) = {
+            // obvhs's builder reads only each primitive's box: boxes are
+            // two thirds the size of triangles and give the same tree
+            let input: Vec<Aabb> = (0..count).map(|i| triangle(i).aabb()).collect();
             let mut leaf_params = BvhBuildParams::medium_build();
             leaf_params.max_prims_per_leaf = LANES as u32;
-            let bvh2 = obvhs::bvh2::builder::build_bvh2_from_tris(&input, leaf_params, &mut build_time);
+            let bvh2 = obvhs::bvh2::builder::build_bvh2(&input, leaf_params, &mut build_time);
             drop(input);
             let mut groups: Vec<Group4> = Vec::new();
+            let mut bounds: Vec<Aabb> = Vec::new();
             for node in bvh2.nodes.iter().filter(|n| n.is_leaf()) {
                 let range = node.first_index as usize..(node.first_index + node.prim_count) as usize;
                 for c in bvh2.primitive_indices[range].chunks(LANES) {
-                    groups.push(Group4::new(&c.iter().map(|&i| (i, &triangles[i as usize])).collect::<Vec<_>>()));
+                    let tris: Vec<(u32, Triangle)> = c.iter().map(|&i| (i, triangle(i as usize))).collect();
+                    groups.push(Group4::new(&tris));
+                    // corner by corner, in lane order, as the groups' boxes always were
+                    // (min and max are order-sensitive only in the sign of zero)
+                    let mut b = Aabb::empty();
+                    for (_, t) in &tris {
+                        b.extend(t.v0);
+                        b.extend(t.v1);
+                        b.extend(t.v2);
+                    }
+                    bounds.push(b);
                 }
             }
-            groups
+            (groups, bounds)
         };
-        let cwbvh = build_cwbvh(&groups, BvhBuildParams::medium_build(), &mut build_time);
-        let groups = cwbvh.primitive_indices.iter().map(|&i| groups[i as usize]).collect();
+        let mut cwbvh = build_cwbvh(&bounds, BvhBuildParams::medium_build(), &mut build_time);
+        drop(bounds);
+        // groups in the wide BVH's primitive order, permuted in place (a
+        // second copy would be the peak of memory); traversal indexes them
+        // by that order directly, so the index list itself is not kept
+        permute_in_place(&mut groups, &cwbvh.primitive_indices);
+        cwbvh.primitive_indices = Vec::new();
         Self { cwbvh, groups }
     }
 
@@ -211,7 +250,7 @@ mod tests {
         let mut tris = quad(-2.0, 0);
         tris.extend(quad(-5.0, 1));
         tris.extend(quad(-7.0, 2));
-        let bvh = Bvh::build(&tris);
+        let bvh = Bvh::build(tris.len(), |i| tris[i]);
         let h = bvh.intersect(Vec3A::ZERO, Vec3A::NEG_Z, 0.0, f32::INFINITY).unwrap();
         assert!((h.t - 2.0).abs() < 1e-6);
         assert_eq!(tris[h.triangle as usize].material, 0);
@@ -229,7 +268,7 @@ mod tests {
         let mut r = SampleRng::from_hash(5);
         let mut p = || Vec3A::new(r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0);
         let tris: Vec<Triangle> = (0..37).map(|i| Triangle { v0: p(), v1: p(), v2: p(), material: i }).collect();
-        let bvh = Bvh::build(&tris);
+        let bvh = Bvh::build(tris.len(), |i| tris[i]);
         let rt: Vec<obvhs::rt_triangle::RtTriangle> =
             tris.iter().map(|t| obvhs::rt_triangle::RtTriangle::new(t.v0, t.v1, t.v2)).collect();
         let mut agree = 0;

@@ -337,7 +337,7 @@ pub fn trace_path(
             st.beta *=
                 Vec3A::new(libm::expf(-sigma.x * hit.t), libm::expf(-sigma.y * hit.t), libm::expf(-sigma.z * hit.t));
         }
-        let material = &world.scene.materials[world.scene.triangles[hit.triangle as usize].material as usize];
+        let material = &world.scene.materials[world.scene.faces[hit.triangle as usize].material as usize];
         let s = shade(world, &ray, &hit);
         if st.segments == 1 {
             let d = hit.t.max(world.min_distance);

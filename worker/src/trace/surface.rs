@@ -62,7 +62,7 @@ struct Attributes {
 }
 
 fn attributes(scene: &Scene, triangle: u32, b1: f32, b2: f32) -> Attributes {
-    let s = scene.shading[triangle as usize];
+    let s = scene.shading_of(triangle as usize);
     let b0 = 1.0 - b1 - b2;
     let vd = &scene.vertices;
     let [i, j, k] = s.v.map(|v| v as usize);
@@ -93,14 +93,14 @@ fn lookup(scene: &Scene, t: &crate::scene::texture::TexRef, uv: &[Vec2; 2], srgb
 pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
     let scene = &world.scene;
     let n = world.normals[hit.triangle as usize];
-    let tri = &scene.triangles[hit.triangle as usize];
-    let material = &scene.materials[tri.material as usize];
+    let material = &scene.materials[scene.faces[hit.triangle as usize].material as usize];
     let cos_front = -ray.dir.dot(n);
     let front = cos_front > 0.0;
     let ng = if front { n } else { -n };
     let p = ray.origin + ray.dir * hit.t;
     let emission = if front { material.emission } else { Vec3A::ZERO };
-    let plain = !world.has_attributes || (scene.shading[hit.triangle as usize].flags == 0 && !material.is_textured());
+    let plain =
+        !world.has_attributes || (scene.shading_of(hit.triangle as usize).flags == 0 && !material.is_textured());
     // the literal is written in each branch on purpose: building one Surface
     // before the branch costs 2.4 % more instructions per path (callgrind)
     if plain {
@@ -141,7 +141,7 @@ pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
 fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surface {
     let scene = &world.scene;
     let n = world.normals[hit.triangle as usize];
-    let tri = &scene.triangles[hit.triangle as usize];
+    let tri = &scene.triangle(hit.triangle as usize);
     let material = &scene.materials[tri.material as usize];
     let Surface { p, ng, front, cos_front, emission, .. } = flat;
     let (b1, b2) = barycentrics(tri, p);
@@ -186,9 +186,9 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
 /// The coverage (alpha) of a hit for pass-through: base alpha × texture
 /// alpha × vertex alpha.
 fn coverage(scene: &Scene, material: &Material, triangle: u32, p: Vec3A) -> f32 {
-    let tri = &scene.triangles[triangle as usize];
+    let tri = &scene.triangle(triangle as usize);
     let mut alpha = material.alpha;
-    let s = scene.shading[triangle as usize];
+    let s = scene.shading_of(triangle as usize);
     if material.base_texture.is_some() || s.flags & flags::COLOR != 0 {
         let (b1, b2) = barycentrics(tri, p);
         let a = attributes(scene, triangle, b1, b2);
@@ -219,7 +219,7 @@ pub fn passes_through(
     rng: &mut SampleRng,
 ) -> bool {
     let scene = &world.scene;
-    let material = &scene.materials[scene.triangles[hit.triangle as usize].material as usize];
+    let material = &scene.materials[scene.faces[hit.triangle as usize].material as usize];
     if material.kind == BsdfKind::Unlit {
         return !camera;
     }

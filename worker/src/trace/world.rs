@@ -27,9 +27,9 @@ pub struct World {
 
 impl World {
     pub fn new(scene: Scene) -> Self {
-        let bvh = Bvh::build(&scene.triangles);
+        let bvh = Bvh::build(scene.faces.len(), |i| scene.triangle(i));
         let lights = Lights::new(&scene);
-        let normals = scene.triangles.iter().map(|t| t.cross().normalize()).collect();
+        let normals = scene.triangles().map(|t| t.cross().normalize()).collect();
         let diag = scene.diagonal().max(f32::MIN_POSITIVE);
         let extent = scene.bounds_min.abs().max(scene.bounds_max.abs()).max_element().max(diag);
         let pass_through = scene.has_pass_through();
