@@ -93,22 +93,37 @@ fn gaussian_sum_excluding_centre(x: &[f64], w: usize, h: usize) -> Vec<f64> {
     let g: Vec<f64> = (0..=RADIUS).map(|d| (-((d * d) as f64) / (2.0 * SIGMA * SIGMA)).exp()).collect();
     use rayon::prelude::*;
     // rows in parallel: every output is the same sum in the same order
-    // whichever thread computes it, so the bits do not depend on threads
-    // per row: the sum without the centre, and with it (g(0) = 1)
-    let mut without = vec![0.0; w * h];
-    without.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, row)| {
-        for (xp, out) in row.iter_mut().enumerate() {
-            let (lo, hi) = (xp.saturating_sub(RADIUS), (xp + RADIUS).min(w - 1));
-            *out = (lo..=hi).filter(|&q| q != xp).map(|q| g[q.abs_diff(xp)] * x[y * w + q]).sum();
+    // whichever thread computes it, so the bits do not depend on threads.
+    // Both passes accumulate a pixel's terms in the order of q (its window
+    // from the left or top, the centre skipped), starting from −0.0 as
+    // `Sum for f64` does; looping over the window's offsets outside and
+    // the pixels inside keeps that order and lets the inner loops vectorise.
+    let mut without = vec![-0.0; w * h];
+    without.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, acc)| {
+        let line = &x[y * w..(y + 1) * w];
+        for d in (1..=RADIUS.min(w.saturating_sub(1))).rev() {
+            for (a, v) in acc[d..].iter_mut().zip(&line[..w - d]) {
+                *a += g[d] * v;
+            }
+        }
+        for d in 1..=RADIUS.min(w.saturating_sub(1)) {
+            for (a, v) in acc[..w - d].iter_mut().zip(&line[d..]) {
+                *a += g[d] * v;
+            }
         }
     });
-    let mut out = vec![0.0; w * h];
+    let mut out = vec![-0.0; w * h];
     out.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, row)| {
         let (lo, hi) = (y.saturating_sub(RADIUS), (y + RADIUS).min(h - 1));
-        for (xp, o) in row.iter_mut().enumerate() {
-            let others: f64 =
-                (lo..=hi).filter(|&q| q != y).map(|q| g[q.abs_diff(y)] * (without[q * w + xp] + x[q * w + xp])).sum();
-            *o = without[y * w + xp] + others;
+        for q in (lo..y).chain(y + 1..=hi) {
+            let gq = g[q.abs_diff(y)];
+            let (wq, xq) = (&without[q * w..(q + 1) * w], &x[q * w..(q + 1) * w]);
+            for ((o, a), b) in row.iter_mut().zip(wq).zip(xq) {
+                *o += gq * (a + b);
+            }
+        }
+        for (o, a) in row.iter_mut().zip(&without[y * w..(y + 1) * w]) {
+            *o += a; // IEEE addition commutes: the same bits as without + others
         }
     });
     out
@@ -177,9 +192,17 @@ fn solve_continuous_bisection(targets: &[f64], k: f64, cap: f64, want: f64) -> f
 /// which pixels start taking extra paths as λ grows, and (since every
 /// pixel saturates at the same multiple of its start) stop.
 fn descending(targets: &[f64]) -> Vec<u32> {
-    let mut order: Vec<u32> = (0..targets.len() as u32).collect();
-    order.sort_unstable_by(|&a, &b| targets[b as usize].total_cmp(&targets[a as usize]).then(a.cmp(&b)));
-    order
+    // (key, index) pairs sorted as integers: the key is `f64::total_cmp`'s
+    // order as an unsigned integer, inverted so that the largest comes
+    // first; 3-4x faster than comparing through the indices
+    let key = |t: f64| {
+        let b = t.to_bits() as i64;
+        let ordered = b ^ ((((b >> 63) as u64) >> 1) as i64);
+        !((ordered as u64) ^ (1 << 63))
+    };
+    let mut pairs: Vec<(u64, u32)> = targets.iter().enumerate().map(|(i, &t)| (key(t), i as u32)).collect();
+    pairs.sort_unstable();
+    pairs.into_iter().map(|(_, i)| i).collect()
 }
 
 /// λ with mean_p extra(λ, target_p) = `want` (continuous), exactly: the
@@ -360,8 +383,10 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     let u: Vec<f64> = (0..w * h).map(|p| rounding(req.seed, p, w)).collect();
     let count = |l: f64, p: usize| -> u32 {
         let e = extra(l, targets[p], k, cap);
-        let base = e.floor();
-        base as u32 + (u[p] < e - base) as u32
+        // e is in [0, cap]: truncation is its floor (x86-64's baseline has
+        // no floor instruction, and this runs ~60 times per pixel)
+        let base = e as u32;
+        base + (u[p] < e - base as f64) as u32
     };
     let goal = (want * pixels).round() as u64;
     // integer sums: the same total in any order, so in parallel
