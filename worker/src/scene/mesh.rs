@@ -6,7 +6,7 @@
 
 use glam::{DMat3, DMat4, DVec3, Vec2, Vec3, Vec3A, Vec4};
 
-use super::{Face, Loader, SceneError, Triangle};
+use super::{Face, Loader, SceneError};
 
 /// Which per-vertex attributes a triangle has.
 pub mod flags {
@@ -256,8 +256,7 @@ impl<'a> Loader<'a> {
         for &[a, b, c] in &d.triangles {
             let (a, b) = if flip { (b, a) } else { (a, b) };
             let face = Face { v: [first + a, first + b, first + c], material };
-            let corner = |k: usize| Vec3A::from(self.positions[face.v[k] as usize]);
-            let t = Triangle { v0: corner(0), v1: corner(1), v2: corner(2), material };
+            let t = face.triangle(&self.positions);
             let within = |v: Vec3A| v.is_finite() && v.abs().max_element() <= MAX_COORDINATE;
             if !(within(t.v0) && within(t.v1) && within(t.v2)) {
                 return Err(self.invalid(

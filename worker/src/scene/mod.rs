@@ -48,6 +48,15 @@ pub struct Face {
     pub material: u32,
 }
 
+impl Face {
+    /// The face's corners, read from `positions`.
+    #[inline]
+    pub fn triangle(&self, positions: &[Vec3]) -> Triangle {
+        let corner = |k: usize| Vec3A::from(positions[self.v[k] as usize]);
+        Triangle { v0: corner(0), v1: corner(1), v2: corner(2), material: self.material }
+    }
+}
+
 /// A world-space triangle with its front-face (counter-clockwise) normal,
 /// as computed from a [`Face`] ([`Scene::triangle`]).
 #[derive(Clone, Copy, Debug)]
@@ -95,9 +104,7 @@ impl Scene {
     /// Face `i`'s corners.
     #[inline]
     pub fn triangle(&self, i: usize) -> Triangle {
-        let f = self.faces[i];
-        let corner = |k: usize| Vec3A::from(self.positions[f.v[k] as usize]);
-        Triangle { v0: corner(0), v1: corner(1), v2: corner(2), material: f.material }
+        self.faces[i].triangle(&self.positions)
     }
 
     /// Every face's corners, in face order.

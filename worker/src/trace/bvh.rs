@@ -99,7 +99,7 @@ impl Group4 {
 }
 
 /// `items[k] = old items[order[k]]` for a permutation `order`, by
-/// following its cycles (a bit per item of extra memory).
+/// following its cycles (a byte per item of extra memory).
 fn permute_in_place<T: Copy>(items: &mut [T], order: &[u32]) {
     let mut placed = vec![false; items.len()];
     for start in 0..items.len() {
@@ -122,11 +122,17 @@ fn permute_in_place<T: Copy>(items: &mut [T], order: &[u32]) {
 }
 
 impl Triangle {
-    fn aabb(&self) -> Aabb {
-        let mut b = Aabb::empty();
+    /// Grows `b` corner by corner (min and max are order-sensitive only in
+    /// the sign of zero, so groups' boxes keep the order they always had).
+    fn extend_box(&self, b: &mut Aabb) {
         b.extend(self.v0);
         b.extend(self.v1);
         b.extend(self.v2);
+    }
+
+    fn aabb(&self) -> Aabb {
+        let mut b = Aabb::empty();
+        self.extend_box(&mut b);
         b
     }
 }
@@ -160,14 +166,8 @@ impl Bvh {
                 for c in bvh2.primitive_indices[range].chunks(LANES) {
                     let tris: Vec<(u32, Triangle)> = c.iter().map(|&i| (i, triangle(i as usize))).collect();
                     groups.push(Group4::new(&tris));
-                    // corner by corner, in lane order, as the groups' boxes always were
-                    // (min and max are order-sensitive only in the sign of zero)
                     let mut b = Aabb::empty();
-                    for (_, t) in &tris {
-                        b.extend(t.v0);
-                        b.extend(t.v1);
-                        b.extend(t.v2);
-                    }
+                    tris.iter().for_each(|(_, t)| t.extend_box(&mut b));
                     bounds.push(b);
                 }
             }

@@ -141,10 +141,10 @@ pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
 fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surface {
     let scene = &world.scene;
     let n = world.normals[hit.triangle as usize];
-    let tri = &scene.triangle(hit.triangle as usize);
+    let tri = scene.triangle(hit.triangle as usize);
     let material = &scene.materials[tri.material as usize];
     let Surface { p, ng, front, cos_front, emission, .. } = flat;
-    let (b1, b2) = barycentrics(tri, p);
+    let (b1, b2) = barycentrics(&tri, p);
     let a = attributes(scene, hit.triangle, b1, b2);
     let mut base = material.albedo * Vec3A::from(a.color.truncate());
     if let Some(t) = &material.base_texture {
@@ -186,11 +186,11 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
 /// The coverage (alpha) of a hit for pass-through: base alpha × texture
 /// alpha × vertex alpha.
 fn coverage(scene: &Scene, material: &Material, triangle: u32, p: Vec3A) -> f32 {
-    let tri = &scene.triangle(triangle as usize);
+    let tri = scene.triangle(triangle as usize);
     let mut alpha = material.alpha;
     let s = scene.shading_of(triangle as usize);
     if material.base_texture.is_some() || s.flags & flags::COLOR != 0 {
-        let (b1, b2) = barycentrics(tri, p);
+        let (b1, b2) = barycentrics(&tri, p);
         let a = attributes(scene, triangle, b1, b2);
         alpha *= a.color.w;
         if let Some(t) = &material.base_texture {
