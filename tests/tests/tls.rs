@@ -10,8 +10,20 @@ use std::time::Duration;
 
 use common::*;
 
-const ARGS: &[&str] =
-    &["--width", "40", "--height", "32", "--tile-size", "8", "--max-depth", "6", "--sampler", "uniform", "--spp", "64"];
+const ARGS: &[&str] = &[
+    "--width",
+    "40",
+    "--height",
+    "32",
+    "--tile-size",
+    "8",
+    "--max-depth",
+    "6",
+    "--sampler",
+    "uniform",
+    "--spp",
+    "256",
+];
 
 /// A CA and a certificate it signed for localhost and 127.0.0.1, as PEM files.
 fn certificates(dir: &Path, tag: &str) -> (std::path::PathBuf, std::path::PathBuf, std::path::PathBuf) {
@@ -46,6 +58,11 @@ fn tls_end_to_end_with_in_process_and_remote_workers() {
     args.extend(["--lease-timeout", "2", "--threads", "1", "--report", report.to_str().unwrap()]);
     let (mut c, url) = served_coordinator(&scene, &out, &args);
     assert!(url.starts_with("https://127.0.0.1:"), "{url}");
+    // the remote workers start at once: the in-process worker renders from
+    // the first moment, and a tiny image can be done before a worker that
+    // started later has joined (seen once in a full `cargo test` run)
+    let mut a = worker(&url, &["--tls-ca", ca_s, "--threads", "1"]);
+    let mut b = worker(&url, &["--tls-ca", ca_s, "--threads", "1"]);
     // a worker that trusts another CA is refused at once, saying why
     let mut wrong = worker(&url, &["--tls-ca", other_ca.to_str().unwrap()]);
     let st = wrong.wait(Duration::from_secs(30));
@@ -55,8 +72,6 @@ fn tls_end_to_end_with_in_process_and_remote_workers() {
         "{}",
         wrong.log()
     );
-    let mut a = worker(&url, &["--tls-ca", ca_s, "--threads", "1"]);
-    let mut b = worker(&url, &["--tls-ca", ca_s, "--threads", "1"]);
     assert!(c.wait(LIMIT).success(), "{}", c.log());
     assert!(a.wait(Duration::from_secs(30)).success(), "{}", a.log());
     assert!(b.wait(Duration::from_secs(30)).success(), "{}", b.log());
