@@ -11,6 +11,7 @@ use proto::render_server::RenderServer;
 use proto::MAX_MESSAGE_BYTES;
 use tokio::net::TcpListener;
 use tonic::service::interceptor::InterceptedService;
+use tonic::transport::server::TcpIncoming;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
 use crate::config::TlsFiles;
@@ -45,7 +46,11 @@ pub async fn run(
     builder
         .add_service(health)
         .add_service(render)
-        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
+        // TCP_NODELAY: a lease or result of a few KiB otherwise waits on
+        // Nagle's algorithm for the peer's delayed ACK (~40 ms per call on
+        // Linux); a pass lease carries its tile's counts, so every pass
+        // lease took 43 ms and the embedded worker rendered one tile at a time
+        .serve_with_incoming_shutdown(TcpIncoming::from(listener).with_nodelay(Some(true)), shutdown)
         .await
         .context("the gRPC server failed")
 }
