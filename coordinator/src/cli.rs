@@ -131,6 +131,13 @@ pub struct RenderArgs {
     /// independent numbers, the renderer's sequence before QMC).
     #[arg(long, default_value = "qmc")]
     pub sequence: String,
+    /// adaptive: what a path costs when the pass's paths are shared out:
+    /// equal (the least error for the paths, DESIGN §3's rule) or vertices
+    /// (the surfaces its neighbours' pilot paths shaded, plus a quarter for
+    /// its setup: aims at the least error for the time, but on the suite it
+    /// wins on four scenes and loses on four; BENCHMARKS.md §15).
+    #[arg(long, default_value = "equal")]
+    pub path_cost: String,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]
     pub tile_size: u32,
@@ -313,6 +320,7 @@ impl RenderArgs {
                     .map_err(anyhow::Error::msg)?
             },
             sequence: worker::job::Sequence::parse(&self.sequence).map_err(|e| anyhow::anyhow!("--sequence: {e}"))?,
+            path_cost: worker::sampler::allocation::PathCost::parse(&self.path_cost).map_err(anyhow::Error::msg)?,
         };
         job.validate().map_err(anyhow::Error::msg)?;
         Ok(job)

@@ -202,7 +202,8 @@ fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, Engin
     if let Some(i) = seen.iter().position(|s| !s) {
         return Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % w, i / w)));
     }
-    let req = Request { width: job.width, height: job.height, spp: job.spp(), score, seed: job.seed };
+    let req =
+        Request { width: job.width, height: job.height, spp: job.spp(), score, cost: job.path_cost, seed: job.seed };
     let a = allocate(&stats, &req);
     if !(a.lambda.is_finite() && a.beta.is_finite()) {
         return Err(EngineError::Executor(format!("the allocation is not finite (λ {}, β {})", a.lambda, a.beta)));
@@ -313,6 +314,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         });
     }
     let pilot = run_pilot(exec, tiles, &mut progress)?;
+    tracing::info!(seconds = start.elapsed().as_secs_f64(), "pilot done");
     let mut allocation = None;
     let (value, passes) = match (job.sampler, job.budget) {
         (SamplerKind::Adaptive, Budget::Spp(_)) => {
@@ -324,7 +326,9 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
                 seconds = t0.elapsed().as_secs_f64(),
                 "allocation planned"
             );
+            let t1 = Instant::now();
             let t = progress.pass_items(exec, tiles, "pass", allocated_items(job, tiles, &a))?;
+            tracing::info!(seconds = t1.elapsed().as_secs_f64(), "pass done");
             let lambda = a.lambda;
             allocation =
                 Some(AllocationRecord { beta: a.beta, lambda, mean_score: a.mean_score, shortfall: a.shortfall });

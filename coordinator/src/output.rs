@@ -154,6 +154,7 @@ pub fn exr_attributes(
         a.insert("meanScore".into(), Attr::F64(al.mean_score));
         a.insert("shortfall".into(), Attr::F64(al.shortfall));
         a.insert("score".into(), t(job.score.name()));
+        a.insert("pathCost".into(), t(job.path_cost.name()));
     } else if job.sampler == SamplerKind::EntropyPilot {
         a.insert("lambda".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
         a.insert("score".into(), t(job.score.name()));

@@ -33,6 +33,8 @@ pub struct Report {
     pub discarded_paths: u64,
     pub closest_rays: u64,
     pub shadow_rays: u64,
+    /// Closest-hit rays that found a surface (path vertices shaded).
+    pub surface_hits: u64,
     pub work_items: u64,
     pub passes: Vec<PassRecord>,
     /// Render time, from the first lease to the end.
@@ -89,6 +91,7 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
         discarded_paths: o.stats.discarded,
         closest_rays: o.stats.closest_rays,
         shadow_rays: o.stats.shadow_rays,
+        surface_hits: o.stats.hits,
         work_items: o.work_items,
         passes: o.passes.clone(),
         seconds: secs,

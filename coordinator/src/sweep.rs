@@ -88,6 +88,9 @@ pub fn configurations(samplers: &[String], variants: bool) -> Vec<Config> {
         if variants && s == "entropy-pilot" {
             out.push(Config { variant: "score-variance".into(), ..base.clone() });
         }
+        if variants && s == "adaptive" {
+            out.push(Config { variant: "path-cost-vertices".into(), ..base.clone() });
+        }
         if variants && matches!(s.as_str(), "entropy" | "binary-entropy" | "classic") {
             out.push(Config { variant: "unbiased".into(), unbiased: true, ..base.clone() });
             out.push(Config { variant: "ns16".into(), node_samples: 16, ..base });
@@ -211,6 +214,9 @@ pub fn sweep_scene(a: &SweepArgs, scene: &SweepScene, plan: &Plan, bar: &Progres
                 args.unbiased = *unbiased;
                 if variant == "score-variance" {
                     args.score = Some("variance".into());
+                }
+                if variant == "path-cost-vertices" {
+                    args.path_cost = "vertices".into();
                 }
                 let mut row = match args.config() {
                     Err(e) => Row {

@@ -33,7 +33,8 @@ pub struct SweepArgs {
     /// --suite: 64,256].
     #[arg(long)]
     pub spp: Option<String>,
-    /// Also sweep the tree samplers with --unbiased and with --node-samples 16.
+    /// Also sweep the tree samplers with --unbiased and with --node-samples 16,
+    /// entropy-pilot with --score variance and adaptive with --path-cost vertices.
     #[arg(long)]
     pub variants: bool,
     #[arg(long, default_value_t = 256)]

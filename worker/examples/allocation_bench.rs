@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use worker::rng::SampleRng;
-use worker::sampler::allocation::{allocate, PixelStats, Request, Score};
+use worker::sampler::allocation::{allocate, PathCost, PixelStats, Request, Score};
 
 fn main() {
     let args: Vec<u64> = std::env::args().skip(1).map(|a| a.parse().expect("numbers: SIZE SPP ROUNDS")).collect();
@@ -35,10 +35,10 @@ fn main() {
             let (ma, mb) = (half(), half());
             let mut var = |m: [f32; 3]| m.map(|c| c * c * 0.5 * hot * (0.5 + r.next_f32()));
             let (va, vb) = (var(ma), var(mb));
-            PixelStats { mean: [ma, mb], var: [va, vb], entropy: [[0.0; 3]; 3] }
+            PixelStats { mean: [ma, mb], var: [va, vb], entropy: [[0.0; 3]; 3], vertices: 1.0 }
         })
         .collect();
-    let req = Request { width: size, height: size, spp, score: Score::Variance, seed: 1 };
+    let req = Request { width: size, height: size, spp, score: Score::Variance, cost: PathCost::Equal, seed: 1 };
     let mut times = Vec::new();
     let mut digest = 0u64;
     for round in 0..rounds {

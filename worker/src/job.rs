@@ -36,6 +36,8 @@ pub struct JobSettings {
     pub score: ScoreKind,
     /// Where path dimensions come from (QMC or keyed random numbers).
     pub sequence: Sequence,
+    /// adaptive: what the allocation takes a path to cost.
+    pub path_cost: crate::sampler::allocation::PathCost,
 }
 
 impl Default for JobSettings {
@@ -52,6 +54,7 @@ impl Default for JobSettings {
             variance: VarianceParams::default(),
             score: ScoreKind::Entropy,
             sequence: Sequence::Qmc,
+            path_cost: crate::sampler::allocation::PathCost::Equal,
         }
     }
 }

@@ -34,13 +34,21 @@ fn stats_from_wire(
     let s = s.cloned().unwrap_or_default();
     let most_paths = (item.rect.pixels() as u64).saturating_mul(job.max_pixel_count()).saturating_mul(2);
     let most_rays = s.traced.saturating_mul(HARD_MAX_DEPTH as u64);
-    if s.traced > most_paths || s.closest_rays > most_rays || s.shadow_rays > most_rays || s.discarded > s.traced {
+    if s.traced > most_paths
+        || s.closest_rays > most_rays
+        || s.shadow_rays > most_rays
+        || s.discarded > s.traced
+        || s.hits > s.closest_rays
+    {
         return err(format!(
             "tile {}: path counters {s:?} exceed what the work allows ({most_paths} paths, {} rays per path)",
             item.tile, HARD_MAX_DEPTH
         ));
     }
-    Ok((s.traced, PathStats { closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, discarded: s.discarded }))
+    Ok((
+        s.traced,
+        PathStats { closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, hits: s.hits, discarded: s.discarded },
+    ))
 }
 
 /// Finite, non-negative and at most [`MAX_VALUE`].

@@ -40,6 +40,7 @@ pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb:
         variance_max_spp: job.variance.max_spp,
         score: job.score.name().to_string(),
         sequence: job.sequence.name().to_string(),
+        path_cost: job.path_cost.name().to_string(),
     }
 }
 
@@ -80,6 +81,12 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
         score: crate::sampler::adaptive::ScoreKind::parse(if spec.score.is_empty() { "entropy" } else { &spec.score })
             .map_err(WireError)?,
         sequence: crate::dimensions::Sequence::parse(&spec.sequence).map_err(WireError)?,
+        path_cost: crate::sampler::allocation::PathCost::parse(if spec.path_cost.is_empty() {
+            "equal"
+        } else {
+            &spec.path_cost
+        })
+        .map_err(WireError)?,
     };
     job.validate().map_err(WireError)?;
     Ok(job)
@@ -202,7 +209,13 @@ pub fn lease_from_wire(l: &pb::Lease, job: &JobSettings) -> Result<WorkItem, Wir
 }
 
 fn stats_to_wire(traced: u64, s: &PathStats) -> pb::PathStats {
-    pb::PathStats { traced, closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, discarded: s.discarded }
+    pb::PathStats {
+        traced,
+        closest_rays: s.closest_rays,
+        shadow_rays: s.shadow_rays,
+        discarded: s.discarded,
+        hits: s.hits,
+    }
 }
 
 pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {

@@ -10,8 +10,21 @@
 //! 3. Shrinkage β ∈ {0, 0.1, …, 1} by 2-fold cross-validation on the pilot's
 //!    halves: scores from one half predict the other half's relMSE; a score
 //!    that carries no information picks β = 0, i.e. uniform.
-//! 4. Water filling: e_p = clip(λ·((1 − β)·mean(s) + β·s_p) − K, 0, cap), λ
+//! 4. Water filling: e_p = clip(λ·((1 − β)·mean(w) + β·w_p) − K, 0, cap), λ
 //!    for the budget, then stochastic rounding keyed by the pixel alone.
+//!
+//! Beyond DESIGN §3, an option (`--path-cost vertices`; the default is
+//! `equal`, DESIGN's rule, because the suite measured no net gain at equal
+//! time: BENCHMARKS.md §15), for equal *time* rather than equal paths: w_p =
+//! s_p / √c_p, c_p the pooled cost of a path around p (same window, p
+//! excluded). Minimising Σ v_p / n_p for a fixed Σ c_p·n_p gives n_p ∝
+//! √(v_p / c_p), so a path goes where it buys the most error per unit of
+//! work, not per path; the cross-validation scores each β by its
+//! predicted relMSE × predicted work, so β = 0 (uniform) wins unless the
+//! score pays for its paths' cost. A path's cost is its shaded vertices
+//! (each one a closest-hit ray, a BSDF, a light sample and its shadow ray)
+//! plus [`PATH_SETUP_COST`]. `PathCost::Equal` is DESIGN's rule exactly
+//! (every path costs the same).
 
 use crate::rng::{hash_words, SampleRng};
 
@@ -46,6 +59,39 @@ pub enum Score {
     Entropy,
 }
 
+/// A path's work apart from its shaded vertices (its camera ray, its
+/// numbers, its escape), in shaded vertices. Measured on this renderer
+/// (BENCHMARKS.md §15: a view of nothing but sky against the scene, per
+/// path): 0.13 (materials under sky.hdr), 0.15 (textured), 0.32 (the
+/// Cornell box) of a vertex.
+pub const PATH_SETUP_COST: f64 = 0.25;
+
+/// What the allocation takes a path's cost to be.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PathCost {
+    /// Its shaded vertices plus [`PATH_SETUP_COST`], as the pilot counted
+    /// them around the pixel: the best error for the time.
+    Vertices,
+    /// The same for every path: the best error for the paths (DESIGN §3).
+    Equal,
+}
+
+impl PathCost {
+    pub fn name(self) -> &'static str {
+        match self {
+            PathCost::Vertices => "vertices",
+            PathCost::Equal => "equal",
+        }
+    }
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "vertices" => Ok(PathCost::Vertices),
+            "equal" => Ok(PathCost::Equal),
+            o => Err(format!("unknown --path-cost {o:?}; choose vertices or equal")),
+        }
+    }
+}
+
 /// One pixel's pilot, by halves A (paths 0…K/2) and B (K/2…K).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PixelStats {
@@ -54,6 +100,8 @@ pub struct PixelStats {
     pub var: [[f32; 3]; 2],
     /// Entropy defects of halves A, B and of the whole pilot (entropy score only).
     pub entropy: [[f32; 3]; 3],
+    /// Shaded vertices (closest-hit rays that found a surface) per pilot path.
+    pub vertices: f32,
 }
 
 impl PixelStats {
@@ -146,9 +194,29 @@ impl Pooling {
     /// s_p: the Gaussian-weighted mean of v over p's neighbours (p
     /// excluded), square-rooted; 0 where a pixel has no neighbours (1×1).
     pub fn scores(&self, v: &[f64]) -> Vec<f64> {
-        let num = gaussian_sum_excluding_centre(v, self.w, self.h);
+        self.means(v, 0.0).into_iter().map(|m| m.max(0.0).sqrt()).collect()
+    }
+
+    /// The Gaussian-weighted mean of x over each pixel's neighbours (the
+    /// pixel excluded); `lonely` where a pixel has none (1×1).
+    pub fn means(&self, x: &[f64], lonely: f64) -> Vec<f64> {
+        let num = gaussian_sum_excluding_centre(x, self.w, self.h);
         let den = &self.den;
-        (0..self.w * self.h).map(|p| if den[p] > 1e-12 { (num[p] / den[p]).max(0.0).sqrt() } else { 0.0 }).collect()
+        (0..self.w * self.h).map(|p| if den[p] > 1e-12 { num[p] / den[p] } else { lonely }).collect()
+    }
+}
+
+/// c_p: a path's cost around each pixel, the mean shaded vertices per
+/// path of its neighbours (p excluded, so that its count still does not
+/// depend on its own samples) plus [`PATH_SETUP_COST`]; all 1 for
+/// `PathCost::Equal`.
+pub fn path_costs(stats: &[PixelStats], pool: &Pooling, cost: PathCost) -> Vec<f64> {
+    match cost {
+        PathCost::Equal => vec![1.0; stats.len()],
+        PathCost::Vertices => {
+            let vertices: Vec<f64> = stats.iter().map(|s| s.vertices as f64).collect();
+            pool.means(&vertices, 1.0).into_iter().map(|c| c.max(0.0) + PATH_SETUP_COST).collect()
+        }
     }
 }
 
@@ -259,7 +327,7 @@ pub struct Allocation {
     pub extra: Vec<u32>,
     pub lambda: f64,
     pub beta: f64,
-    /// mean(s) over the image.
+    /// mean(w) over the image (w = s / √c; s itself for `PathCost::Equal`).
     pub mean_score: f64,
     /// Paths per pixel the cap kept the image from spending (0 when met).
     pub shortfall: f64,
@@ -273,11 +341,13 @@ pub struct Request {
     /// The target average paths per pixel, N.
     pub spp: u32,
     pub score: Score,
+    pub cost: PathCost,
     pub seed: u64,
 }
 
-/// Cross-validated β: scores from half X predict the relMSE of half Y.
-fn choose_beta(stats: &[PixelStats], pool: &Pooling, req: &Request, k: f64, cap: f64) -> f64 {
+/// Cross-validated β: scores from half X predict the relMSE of half Y;
+/// with costs, each β is judged by predicted relMSE × predicted work.
+fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], req: &Request, k: f64, cap: f64) -> f64 {
     let (w, h) = (pool.w, pool.h);
     let n = k / 2.0;
     // μ_p: the 3×3 mean of the whole pilot's means (p included)
@@ -310,15 +380,19 @@ fn choose_beta(stats: &[PixelStats], pool: &Pooling, req: &Request, k: f64, cap:
             .zip(&mu)
             .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
             .collect();
-        (pool.scores(&v), t)
+        let w: Vec<f64> = pool.scores(&v).iter().zip(costs).map(|(s, c)| s / c.sqrt()).collect();
+        (w, t)
     };
     let (s_a, t_a) = half(0);
     let (s_b, t_b) = half(1);
     let (order_a, order_b) = (descending(&s_a), descending(&s_b));
     let want = req.spp as f64 - k;
-    // per-pixel predicted relMSE of both folds at β
-    let loss = |beta: f64| -> Vec<f64> {
+    let costed = req.cost == PathCost::Vertices;
+    // per-pixel predicted relMSE of both folds at β, and (with costs) the
+    // work both folds' counts would take
+    let loss = |beta: f64| -> (Vec<f64>, f64) {
         let mut per_pixel = vec![0.0; w * h];
+        let mut traced = 0.0;
         for (s, t, order) in [(&s_a, &t_b, &order_a), (&s_b, &t_a, &order_b)] {
             let mean_s = s.iter().sum::<f64>() / s.len() as f64;
             let targets: Vec<f64> = s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect();
@@ -326,27 +400,35 @@ fn choose_beta(stats: &[PixelStats], pool: &Pooling, req: &Request, k: f64, cap:
             for (p, acc) in per_pixel.iter_mut().enumerate() {
                 let e = if mean_s > 0.0 { extra(l, targets[p], k, cap) } else { want };
                 *acc += t[p] / (k + e);
+                if costed {
+                    traced += costs[p] * (k + e);
+                }
             }
         }
-        per_pixel
+        (per_pixel, traced)
     };
     use rayon::prelude::*;
-    let losses: Vec<Vec<f64>> = (0..=BETA_STEPS).into_par_iter().map(|i| loss(i as f64 / BETA_STEPS as f64)).collect();
-    let uniform = losses[0].clone();
+    let losses: Vec<(Vec<f64>, f64)> =
+        (0..=BETA_STEPS).into_par_iter().map(|i| loss(i as f64 / BETA_STEPS as f64)).collect();
+    // β's work relative to uniform's (1 without costs: the budget is paths)
+    let relative_cost = |i: usize| if costed && losses[0].1 > 0.0 { losses[i].1 / losses[0].1 } else { 1.0 };
+    let uniform = losses[0].0.clone();
     let mut best = (uniform.iter().sum::<f64>(), 0.0, 0usize);
-    for (i, l) in losses.iter().enumerate().skip(1) {
-        let total = l.iter().sum::<f64>();
+    for (i, (l, _)) in losses.iter().enumerate().skip(1) {
+        let total = l.iter().sum::<f64>() * relative_cost(i);
         // ties go to the larger β
         if total <= best.0 {
             best = (total, i as f64 / BETA_STEPS as f64, i);
         }
     }
-    let best = (best.0, best.1, losses[best.2].clone());
+    let r = relative_cost(best.2);
+    let best = (best.0, best.1, losses[best.2].0.clone());
     // The safety net: trust the score only if its gain over uniform is
     // larger than the noise of the estimate (two standard errors of the
-    // paired per-pixel difference); a flat loss curve means "no information".
+    // paired per-pixel difference, at equal work); a flat loss curve means
+    // "no information".
     let n = (w * h) as f64;
-    let d: Vec<f64> = best.2.iter().zip(&uniform).map(|(b, u)| b - u).collect();
+    let d: Vec<f64> = best.2.iter().zip(&uniform).map(|(b, u)| r * b - u).collect();
     let mean_d = d.iter().sum::<f64>() / n;
     let var_d = d.iter().map(|x| (x - mean_d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
     if mean_d < -2.0 * (var_d / n).sqrt() {
@@ -372,11 +454,12 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
         })
         .collect();
     let pool = Pooling::new(w, h);
-    let s = pool.scores(&v);
+    let costs = path_costs(stats, &pool, req.cost);
+    let s: Vec<f64> = pool.scores(&v).iter().zip(&costs).map(|(s, c)| s / c.sqrt()).collect();
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
     // no noise anywhere (a black image): spend the budget uniformly
-    let beta = if mean_s > 0.0 { choose_beta(stats, &pool, req, k, cap) } else { 0.0 };
+    let beta = if mean_s > 0.0 { choose_beta(stats, &pool, &costs, req, k, cap) } else { 0.0 };
     let targets: Vec<f64> =
         if mean_s > 0.0 { s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p

@@ -4,7 +4,7 @@ use super::*;
 
 /// A pilot whose halves both have mean `m` and variance `var` in every channel.
 fn px(m: f32, var: f32) -> PixelStats {
-    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3] }
+    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3], vertices: 1.0 }
 }
 
 /// A deterministic "random" number in [0, 1) per index.
@@ -13,7 +13,7 @@ fn noise_at(i: usize, salt: u64) -> f32 {
 }
 
 fn req(w: u32, h: u32, spp: u32) -> Request {
-    Request { width: w, height: h, spp, score: Score::Variance, seed: 7 }
+    Request { width: w, height: h, spp, score: Score::Variance, cost: PathCost::Equal, seed: 7 }
 }
 
 #[test]
@@ -159,4 +159,73 @@ fn the_exact_lambda_agrees_with_bisection() {
         }
     }
     assert_eq!(solve_continuous(&[0.0, 0.0], &[0, 1], 16.0, 10.0, 5.0), 0.0, "nothing to weight");
+}
+
+#[test]
+fn a_path_costs_its_neighbours_vertices_not_its_own() {
+    let pool = Pooling::new(3, 3);
+    let mut stats = vec![px(0.5, 0.1); 9];
+    stats[4].vertices = 1e6; // a wild centre: only its neighbours pay for it
+    let c = path_costs(&stats, &pool, PathCost::Vertices);
+    assert!((c[4] - (1.0 + PATH_SETUP_COST)).abs() < 1e-12, "{}", c[4]);
+    assert!(c[0] > 1e4, "the corner sees the centre: {}", c[0]);
+    assert_eq!(path_costs(&stats, &pool, PathCost::Equal), vec![1.0; 9]);
+    // a 1×1 image has no neighbours: one vertex a path, plus the setup
+    assert_eq!(path_costs(&[px(0.5, 0.1)], &Pooling::new(1, 1), PathCost::Vertices), vec![1.0 + PATH_SETUP_COST]);
+}
+
+#[test]
+fn expensive_paths_get_fewer_extra_paths_for_the_same_noise() {
+    // the same noise everywhere in structure (left noisy, right clean), but
+    // the top half's paths shade 8 vertices and the bottom's 1
+    let (w, h) = (48u32, 32u32);
+    let stats: Vec<PixelStats> = (0..(w * h) as usize)
+        .map(|i| {
+            let mut s = if (i % w as usize) < 24 { px(0.5, 2.0) } else { px(0.5, 0.001) };
+            s.vertices = if i / (w as usize) < 16 { 8.0 } else { 1.0 };
+            s
+        })
+        .collect();
+    let with = |cost| allocate(&stats, &Request { cost, ..req(w, h, 64) });
+    let (costed, equal) = (with(PathCost::Vertices), with(PathCost::Equal));
+    let (top, bottom) = (4 * w as usize + 2, 28 * w as usize + 2);
+    // equal costs: the two noisy quarters are alike
+    assert!(equal.extra[top].abs_diff(equal.extra[bottom]) <= 1, "{} vs {}", equal.extra[top], equal.extra[bottom]);
+    // costed: n ∝ 1/√c, so the cheap quarter's total is √(8.25/1.25) ≈ 2.6× the dear one's
+    let ratio = (32 + costed.extra[bottom]) as f64 / (32 + costed.extra[top]) as f64;
+    assert!(ratio > 2.0 && ratio < 3.0, "{ratio}");
+    assert!(costed.beta > 0.0);
+    for a in [&costed, &equal] {
+        assert_eq!(a.extra.iter().map(|&e| e as u64 + 32).sum::<u64>(), 64 * (w * h) as u64, "the budget is paths");
+    }
+}
+
+#[test]
+fn structure_free_noise_with_uneven_costs_moves_paths_to_the_cheap_side() {
+    // the noise says nothing, but the left half's paths shade 10 vertices
+    // and the right's none: at equal work the cheap side should take more
+    // (n ∝ 1/√c), and the cross-validation should see that
+    let (w, h) = (64u32, 64u32);
+    let stats: Vec<PixelStats> = (0..(w * h) as usize)
+        .map(|i| {
+            let a = 0.5 + 2.0 * noise_at(i, 1);
+            let mut s = px(0.5, a);
+            s.var[1] = [a * (0.5 + noise_at(i, 3)); 3];
+            s.vertices = if (i % 64) < 32 { 10.0 } else { 0.0 };
+            s
+        })
+        .collect();
+    let a = allocate(&stats, &Request { cost: PathCost::Vertices, ..req(w, h, 64) });
+    assert!(a.beta > 0.0, "β = {}", a.beta);
+    let side = |left: bool| {
+        let px: Vec<u64> = (0..(w * h) as usize)
+            .filter(|i| ((i % 64) < 32) == left && (i % 64).abs_diff(32) > 12)
+            .map(|i| a.extra[i] as u64)
+            .collect();
+        px.iter().sum::<u64>() as f64 / px.len() as f64
+    };
+    assert!(side(false) > 2.0 * side(true), "cheap {} vs dear {}", side(false), side(true));
+    // with equal costs the same noise stays uniform
+    let e = allocate(&stats, &req(w, h, 64));
+    assert_eq!(e.beta, 0.0);
 }

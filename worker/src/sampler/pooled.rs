@@ -12,9 +12,10 @@ use crate::sampler::adaptive::ScoreKind;
 use crate::trace::{PathStats, World};
 
 /// Floats per pixel in a pilot result: means and variances of both halves,
-/// then (entropy score only) the entropy defects of A, B and the whole.
-pub const STATS_VARIANCE: usize = 12;
-pub const STATS_ENTROPY: usize = 21;
+/// the shaded vertices per path, then (entropy score only) the entropy defects of A,
+/// B and the whole.
+pub const STATS_VARIANCE: usize = 13;
+pub const STATS_ENTROPY: usize = 22;
 
 /// The allocation's score for the job's `--score`.
 pub fn score_of(job: &JobSettings) -> Score {
@@ -50,12 +51,15 @@ fn defects(xs: &[[f32; 3]]) -> [f32; 3] {
 pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], Vec<f32>) {
     let k = pilot_samples(job.spp());
     let mut values = Vec::with_capacity(k as usize);
+    let before = stats.hits;
     for_each_progressive(world, job, (x, y), (0, k), stats, |c| values.push(c));
+    let vertices = stats.hits.saturating_sub(before);
     let mut sum = [0.0f64; 3];
     values.iter().for_each(|&c| add(&mut sum, c));
     let (a, b) = values.split_at(values.len() / 2);
     let ((ma, va), (mb, vb)) = (mean_var(a), mean_var(b));
     let mut packed: Vec<f32> = [ma, va, mb, vb].iter().flatten().copied().collect();
+    packed.push((vertices as f64 / k.max(1) as f64) as f32);
     if score_of(job) == Score::Entropy {
         packed.extend(defects(a));
         packed.extend(defects(b));
@@ -72,9 +76,9 @@ pub fn unpack(v: &[f32], score: Score) -> Option<PixelStats> {
         return None;
     }
     let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
-    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3] };
+    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3], vertices: v[12] };
     if score == Score::Entropy {
-        s.entropy = [t(12), t(15), t(18)];
+        s.entropy = [t(13), t(16), t(19)];
     }
     Some(s)
 }

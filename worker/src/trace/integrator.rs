@@ -52,6 +52,8 @@ pub struct PathSample {
 pub struct PathStats {
     pub closest_rays: u64,
     pub shadow_rays: u64,
+    /// Closest-hit rays that found a surface: the path vertices shaded.
+    pub hits: u64,
     /// Paths whose radiance came out non-finite or negative and was zeroed.
     pub discarded: u64,
 }
@@ -62,6 +64,7 @@ impl PathStats {
     pub fn add(&mut self, o: &PathStats) {
         self.closest_rays = self.closest_rays.saturating_add(o.closest_rays);
         self.shadow_rays = self.shadow_rays.saturating_add(o.shadow_rays);
+        self.hits = self.hits.saturating_add(o.hits);
         self.discarded = self.discarded.saturating_add(o.discarded);
     }
 }
@@ -332,6 +335,7 @@ pub fn trace_path(
             escape(world, settings, ray.dir, &mut st);
             break;
         };
+        stats.hits += 1;
         if let Some(sigma) = st.sigma {
             // Beer–Lambert through the volume the ray crossed
             st.beta *=
