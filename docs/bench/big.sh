@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The big-scene benchmark (issue 12, item 3): a generated scene of ~2.4 M
-# triangles (scenes/make_big.py), ours against Mitsuba 3 (llvm_ad_rgb, the
-# oracle, when its venv exists), alternating, ROUNDS rounds; the Cornell
+# triangles (scenes/make_big.py), ours against Mitsuba 3 (llvm_ad_rgb) and
+# Blender Cycles (the oracles, when their venvs exist), alternating, ROUNDS rounds; the Cornell
 # box's rays per second in the same run for the scaling bar.
 # Usage: docs/bench/big.sh [GRID] [ROCKS]   (ROUNDS=2 SPP=16 by default)
 set -euo pipefail
@@ -30,6 +30,12 @@ PY
       --variant llvm_ad_rgb >"$tmp/mi.log" 2>&1
     echo "round $round mitsuba: $(grep -E '^load' "$tmp/mi.log"); peak RSS $(( $(cat "$tmp/rss") / 1024 )) MiB"
   fi
+  cycles_venv=${ORACLE_CYCLES_VENV:-$HOME/.cache/oracle-cycles-venv}
+  if [ -x "$cycles_venv/bin/python" ] && [ -f ../shared/oracle/cycles_ref.py ]; then
+    /usr/bin/time -f "%M" -o "$tmp/rss" "$cycles_venv/bin/python" ../shared/oracle/cycles_ref.py "$tmp/big.glb" "$tmp/cy.exr" \
+      "${common[@]}" --spp "$spp" >"$tmp/cy.log" 2>&1
+    echo "round $round cycles: $(grep -E '^load' "$tmp/cy.log"); peak RSS $(( $(cat "$tmp/rss") / 1024 )) MiB"
+  fi
   ./target/release/coordinator render scenes/cornell-box.gltf -o "$tmp/box.exr" "${common[@]}" --spp "$spp" \
     --sampler uniform --direct -q --report "$tmp/box.json" >/dev/null
   python3 -c "
@@ -37,3 +43,4 @@ import json; r = json.load(open('$tmp/box.json')); rays = r['closest_rays'] + r[
 print(f'round $round box: {r[\"paths_per_second\"] / 1e6:.3f} M paths/s, {rays / r[\"traced_paths\"]:.2f} rays per path, {rays / r[\"seconds\"] / 1e6:.2f} M rays/s')"
 done
 [ -f "$tmp/mi.exr" ] && ./target/release/coordinator compare "$tmp/ours.exr" "$tmp/mi.exr" | sed 's/^/ours vs mitsuba: /'
+[ -f "$tmp/cy.exr" ] && ./target/release/coordinator compare "$tmp/ours.exr" "$tmp/cy.exr" | sed 's/^/ours vs cycles: /'
