@@ -281,36 +281,73 @@ fn descending(targets: &[f64]) -> Vec<u32> {
 /// the same scores). When the cap keeps the budget out of reach, the λ at
 /// which every pixel is capped.
 fn solve_continuous(targets: &[f64], order: &[u32], k: f64, cap: f64, want: f64) -> f64 {
-    let goal = want * targets.len() as f64;
-    let live: Vec<f64> = order.iter().map(|&i| targets[i as usize]).filter(|&t| t > 0.0).collect();
-    if live.is_empty() || goal <= 0.0 {
+    let sorted: Vec<f64> = order.iter().map(|&i| targets[i as usize]).collect();
+    solve_sorted(&sorted, Blend { mean: 0.0, beta: 1.0, identity: true }, k, cap, want)
+}
+
+/// The target of a pixel with score s: (1 − β)·mean(s) + β·s, or s itself.
+/// One expression wherever a target is needed, so that every caller gets
+/// the same bits without keeping a vector of targets per β.
+#[derive(Clone, Copy)]
+struct Blend {
+    mean: f64,
+    beta: f64,
+    identity: bool,
+}
+
+impl Blend {
+    fn of(mean: f64, beta: f64) -> Self {
+        Self { mean, beta, identity: false }
+    }
+    #[inline]
+    fn target(self, s: f64) -> f64 {
+        if self.identity {
+            s
+        } else {
+            (1.0 - self.beta) * self.mean + self.beta * s
+        }
+    }
+}
+
+/// [`solve_continuous`] over scores already in descending order, mapped to
+/// targets by `blend` (increasing in the score, so the order holds for the
+/// targets and the positive ones are a prefix).
+fn solve_sorted(sorted: &[f64], blend: Blend, k: f64, cap: f64, want: f64) -> f64 {
+    let goal = want * sorted.len() as f64;
+    let n_live = sorted.partition_point(|&s| blend.target(s) > 0.0);
+    let target = |i: usize| blend.target(sorted[i]);
+    if n_live == 0 || goal <= 0.0 {
         return 0.0;
     }
     // f(λ) = λ·slope − K·active + cap·saturated
     let (mut slope, mut active, mut saturated) = (0.0f64, 0.0f64, 0.0f64);
     let (mut ia, mut ib) = (0usize, 0usize);
     let f = |l: f64, slope: f64, active: f64, saturated: f64| l * slope - k * active + cap * saturated;
-    let start = |i: usize| k / live[i];
-    let stop = |i: usize| (k + cap) / live[i];
-    while ib < live.len() {
+    let start = |i: usize| k / target(i);
+    let stop = |i: usize| (k + cap) / target(i);
+    while ib < n_live {
         // starts come first on a tie: a pixel saturates only after it started
-        let (at, is_start) =
-            if ia < live.len() && start(ia) <= stop(ib) { (start(ia), true) } else { (stop(ib), false) };
+        let (at, is_start) = if ia < n_live && start(ia) <= stop(ib) { (start(ia), true) } else { (stop(ib), false) };
         if slope > 0.0 && f(at, slope, active, saturated) >= goal {
             return (goal + k * active - cap * saturated) / slope;
         }
         if is_start {
-            slope += live[ia];
+            slope += target(ia);
             active += 1.0;
             ia += 1;
         } else {
-            slope -= live[ib];
+            slope -= target(ib);
             active -= 1.0;
             saturated += 1.0;
             ib += 1;
         }
     }
-    stop(live.len() - 1)
+    stop(n_live - 1)
+}
+
+/// `values` in the order of `order`.
+fn gather(values: &[f64], order: &[u32]) -> Vec<f64> {
+    order.iter().map(|&i| values[i as usize]).collect()
 }
 
 /// The per-pixel rounding number u(seed, p), keyed by the pixel only.
@@ -385,50 +422,72 @@ fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], req: &Reques
     };
     let (s_a, t_a) = half(0);
     let (s_b, t_b) = half(1);
-    let (order_a, order_b) = (descending(&s_a), descending(&s_b));
+    // each fold's scores sorted once: every β's targets keep their order
+    let (sorted_a, sorted_b) = (gather(&s_a, &descending(&s_a)), gather(&s_b, &descending(&s_b)));
     let want = req.spp as f64 - k;
     let costed = req.cost == PathCost::Vertices;
-    // per-pixel predicted relMSE of both folds at β, and (with costs) the
-    // work both folds' counts would take
-    let loss = |beta: f64| -> (Vec<f64>, f64) {
-        let mut per_pixel = vec![0.0; w * h];
+    let pixels = w * h;
+    // each fold: its scores, the other half's relMSE terms, its scores sorted
+    let folds = [(&s_a, &t_b, &sorted_a), (&s_b, &t_a, &sorted_b)];
+    let fold_means = folds.map(|(s, _, _)| s.iter().sum::<f64>() / s.len() as f64);
+    // β's blend and λ in each fold
+    let solve = |beta: f64| -> [(Blend, f64); 2] {
+        [0, 1].map(|f| {
+            let blend = Blend::of(fold_means[f], beta);
+            (blend, if fold_means[f] > 0.0 { solve_sorted(folds[f].2, blend, k, cap, want) } else { 0.0 })
+        })
+    };
+    let extra_at = |f: usize, (blend, l): (Blend, f64), p: usize| {
+        if fold_means[f] > 0.0 {
+            extra(l, blend.target(folds[f].0[p]), k, cap)
+        } else {
+            want
+        }
+    };
+    // pixel p's predicted relMSE over both folds (A's term, then B's)
+    let pixel_loss = |fs: &[(Blend, f64); 2], p: usize| -> f64 {
+        let mut acc = 0.0;
+        for f in 0..2 {
+            acc += folds[f].1[p] / (k + extra_at(f, fs[f], p));
+        }
+        acc
+    };
+    // per β: the predicted relMSE and (with costs) the work both folds'
+    // counts would take; nothing per pixel is kept
+    let loss = |beta: f64| -> (f64, f64) {
+        let fs = solve(beta);
+        let total = (0..pixels).map(|p| pixel_loss(&fs, p)).sum::<f64>();
         let mut traced = 0.0;
-        for (s, t, order) in [(&s_a, &t_b, &order_a), (&s_b, &t_a, &order_b)] {
-            let mean_s = s.iter().sum::<f64>() / s.len() as f64;
-            let targets: Vec<f64> = s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect();
-            let l = if mean_s > 0.0 { solve_continuous(&targets, order, k, cap, want) } else { 0.0 };
-            for (p, acc) in per_pixel.iter_mut().enumerate() {
-                let e = if mean_s > 0.0 { extra(l, targets[p], k, cap) } else { want };
-                *acc += t[p] / (k + e);
-                if costed {
-                    traced += costs[p] * (k + e);
+        if costed {
+            for (f, &at) in fs.iter().enumerate() {
+                for (p, c) in costs.iter().enumerate() {
+                    traced += c * (k + extra_at(f, at, p));
                 }
             }
         }
-        (per_pixel, traced)
+        (total, traced)
     };
     use rayon::prelude::*;
-    let losses: Vec<(Vec<f64>, f64)> =
+    let losses: Vec<(f64, f64)> =
         (0..=BETA_STEPS).into_par_iter().map(|i| loss(i as f64 / BETA_STEPS as f64)).collect();
     // β's work relative to uniform's (1 without costs: the budget is paths)
     let relative_cost = |i: usize| if costed && losses[0].1 > 0.0 { losses[i].1 / losses[0].1 } else { 1.0 };
-    let uniform = losses[0].0.clone();
-    let mut best = (uniform.iter().sum::<f64>(), 0.0, 0usize);
-    for (i, (l, _)) in losses.iter().enumerate().skip(1) {
-        let total = l.iter().sum::<f64>() * relative_cost(i);
+    let mut best = (losses[0].0, 0.0, 0usize);
+    for (i, &(l, _)) in losses.iter().enumerate().skip(1) {
+        let total = l * relative_cost(i);
         // ties go to the larger β
         if total <= best.0 {
             best = (total, i as f64 / BETA_STEPS as f64, i);
         }
     }
     let r = relative_cost(best.2);
-    let best = (best.0, best.1, losses[best.2].0.clone());
     // The safety net: trust the score only if its gain over uniform is
     // larger than the noise of the estimate (two standard errors of the
     // paired per-pixel difference, at equal work); a flat loss curve means
     // "no information".
-    let n = (w * h) as f64;
-    let d: Vec<f64> = best.2.iter().zip(&uniform).map(|(b, u)| r * b - u).collect();
+    let (at_best, at_uniform) = (solve(best.1), solve(0.0));
+    let d: Vec<f64> = (0..pixels).map(|p| r * pixel_loss(&at_best, p) - pixel_loss(&at_uniform, p)).collect();
+    let n = pixels as f64;
     let mean_d = d.iter().sum::<f64>() / n;
     let var_d = d.iter().map(|x| (x - mean_d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
     if mean_d < -2.0 * (var_d / n).sqrt() {
