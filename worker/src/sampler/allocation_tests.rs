@@ -12,6 +12,20 @@ fn noise_at(i: usize, salt: u64) -> f32 {
     SampleRng::from_hash(hash_words(&[i as u64, salt])).next_f32()
 }
 
+/// Pilots whose noise is drawn independently per pixel: neighbours say
+/// nothing about a pixel.
+fn structure_free(pixels: u32) -> Vec<PixelStats> {
+    (0..pixels as usize)
+        .map(|i| {
+            let a = 0.5 + 2.0 * noise_at(i, 1);
+            let mut s = px(0.5, a);
+            // the halves disagree as independent halves do
+            s.var[1] = [a * (0.5 + noise_at(i, 3)); 3];
+            s
+        })
+        .collect()
+}
+
 fn req(w: u32, h: u32, spp: u32) -> Request {
     Request { width: w, height: h, spp, score: Score::Variance, cost: PathCost::Equal, seed: 7 }
 }
@@ -46,17 +60,8 @@ fn pooling_excludes_the_pixel_itself() {
 
 #[test]
 fn noise_without_spatial_structure_falls_back_to_uniform() {
-    // every pixel's noise drawn independently: neighbours say nothing
     let (w, h) = (64u32, 64u32);
-    let stats: Vec<PixelStats> = (0..(w * h) as usize)
-        .map(|i| {
-            let a = 0.5 + 2.0 * noise_at(i, 1);
-            let mut s = px(0.5, a);
-            // the halves disagree as independent halves do
-            s.var[1] = [a * (0.5 + noise_at(i, 3)); 3];
-            s
-        })
-        .collect();
+    let stats = structure_free(w * h);
     let a = allocate(&stats, &req(w, h, 64));
     assert_eq!(a.beta, 0.0, "an uninformative score must not be trusted");
     let (lo, hi) = (a.extra.iter().min().unwrap(), a.extra.iter().max().unwrap());
@@ -206,15 +211,10 @@ fn structure_free_noise_with_uneven_costs_moves_paths_to_the_cheap_side() {
     // and the right's none: at equal work the cheap side should take more
     // (n ∝ 1/√c), and the cross-validation should see that
     let (w, h) = (64u32, 64u32);
-    let stats: Vec<PixelStats> = (0..(w * h) as usize)
-        .map(|i| {
-            let a = 0.5 + 2.0 * noise_at(i, 1);
-            let mut s = px(0.5, a);
-            s.var[1] = [a * (0.5 + noise_at(i, 3)); 3];
-            s.vertices = if (i % 64) < 32 { 10.0 } else { 0.0 };
-            s
-        })
-        .collect();
+    let mut stats = structure_free(w * h);
+    for (i, s) in stats.iter_mut().enumerate() {
+        s.vertices = if (i % 64) < 32 { 10.0 } else { 0.0 };
+    }
     let a = allocate(&stats, &Request { cost: PathCost::Vertices, ..req(w, h, 64) });
     assert!(a.beta > 0.0, "β = {}", a.beta);
     let side = |left: bool| {
