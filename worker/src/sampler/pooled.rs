@@ -69,10 +69,13 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
 }
 
 /// Reads packed pilot statistics back; None if malformed (wrong length,
-/// non-finite, negative).
+/// non-finite, negative, more vertices per path than a path can have).
 pub fn unpack(v: &[f32], score: Score) -> Option<PixelStats> {
     let want = if score == Score::Entropy { STATS_ENTROPY } else { STATS_VARIANCE };
     if v.len() != want || !v.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        return None;
+    }
+    if v[12] > crate::trace::integrator::HARD_MAX_DEPTH as f32 {
         return None;
     }
     let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
@@ -110,4 +113,27 @@ pub fn pixel(
     cache.ep_traced += extra as u64;
     let total = k + extra;
     ([0, 1, 2].map(|c| (pilot_sum[c] + more[c]) / total as f64), total)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trace::integrator::HARD_MAX_DEPTH;
+
+    #[test]
+    fn packed_statistics_round_trip_and_bad_ones_are_refused() {
+        let mut v: Vec<f32> = (0..STATS_VARIANCE).map(|i| i as f32 * 0.5).collect();
+        v[12] = 2.5;
+        let s = unpack(&v, Score::Variance).expect("well formed");
+        assert_eq!((s.mean[1], s.var[1], s.vertices), ([3.0, 3.5, 4.0], [4.5, 5.0, 5.5], 2.5));
+        assert!(unpack(&v, Score::Entropy).is_none(), "wrong length for the entropy score");
+        for bad in [f32::NAN, -1.0, HARD_MAX_DEPTH as f32 + 1.0] {
+            let mut w = v.clone();
+            w[12] = bad;
+            assert!(unpack(&w, Score::Variance).is_none(), "{bad}");
+        }
+        let mut e: Vec<f32> = vec![0.25; STATS_ENTROPY];
+        e[19] = 0.75;
+        assert_eq!(unpack(&e, Score::Entropy).map(|s| s.entropy[2]), Some([0.75, 0.25, 0.25]));
+    }
 }
