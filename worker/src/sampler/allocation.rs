@@ -282,31 +282,33 @@ fn descending(targets: &[f64]) -> Vec<u32> {
 /// which every pixel is capped.
 fn solve_continuous(targets: &[f64], order: &[u32], k: f64, cap: f64, want: f64) -> f64 {
     let sorted: Vec<f64> = order.iter().map(|&i| targets[i as usize]).collect();
-    solve_sorted(&sorted, Blend { mean: 0.0, beta: 1.0, identity: true }, k, cap, want)
+    // β = 1 around a mean of 0 maps every finite target to itself exactly
+    solve_sorted(&sorted, Blend::of(0.0, 1.0), k, cap, want)
 }
 
-/// The target of a pixel with score s: (1 − β)·mean(s) + β·s, or s itself.
-/// One expression wherever a target is needed, so that every caller gets
-/// the same bits without keeping a vector of targets per β.
+/// The target of a pixel with score s: (1 − β)·mean(s) + β·s. One
+/// expression wherever a target is needed, so that every caller gets the
+/// same bits without keeping a vector of targets per β.
 #[derive(Clone, Copy)]
 struct Blend {
     mean: f64,
     beta: f64,
-    identity: bool,
 }
 
 impl Blend {
     fn of(mean: f64, beta: f64) -> Self {
-        Self { mean, beta, identity: false }
+        Self { mean, beta }
     }
     #[inline]
     fn target(self, s: f64) -> f64 {
-        if self.identity {
-            s
-        } else {
-            (1.0 - self.beta) * self.mean + self.beta * s
-        }
+        (1.0 - self.beta) * self.mean + self.beta * s
     }
+}
+
+/// w_p = s_p / √c_p: the pooled scores of `v`, each divided by the root of
+/// its path cost (all 1 for `PathCost::Equal`, leaving s unchanged).
+fn weights(pool: &Pooling, v: &[f64], costs: &[f64]) -> Vec<f64> {
+    pool.scores(v).iter().zip(costs).map(|(s, c)| s / c.sqrt()).collect()
 }
 
 /// [`solve_continuous`] over scores already in descending order, mapped to
@@ -417,8 +419,7 @@ fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], req: &Reques
             .zip(&mu)
             .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
             .collect();
-        let w: Vec<f64> = pool.scores(&v).iter().zip(costs).map(|(s, c)| s / c.sqrt()).collect();
-        (w, t)
+        (weights(pool, &v, costs), t)
     };
     let (s_a, t_a) = half(0);
     let (s_b, t_b) = half(1);
@@ -514,13 +515,13 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
         .collect();
     let pool = Pooling::new(w, h);
     let costs = path_costs(stats, &pool, req.cost);
-    let s: Vec<f64> = pool.scores(&v).iter().zip(&costs).map(|(s, c)| s / c.sqrt()).collect();
+    let s = weights(&pool, &v, &costs);
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
     // no noise anywhere (a black image): spend the budget uniformly
     let beta = if mean_s > 0.0 { choose_beta(stats, &pool, &costs, req, k, cap) } else { 0.0 };
     let targets: Vec<f64> =
-        if mean_s > 0.0 { s.iter().map(|sp| (1.0 - beta) * mean_s + beta * sp).collect() } else { vec![1.0; w * h] };
+        if mean_s > 0.0 { s.iter().map(|&sp| Blend::of(mean_s, beta).target(sp)).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p
     let u: Vec<f64> = (0..w * h).map(|p| rounding(req.seed, p, w)).collect();
     let count = |l: f64, p: usize| -> u32 {

@@ -16,6 +16,8 @@ use crate::trace::{PathStats, World};
 /// B and the whole.
 pub const STATS_VARIANCE: usize = 13;
 pub const STATS_ENTROPY: usize = 22;
+/// Where the vertices per path sit in a pilot result.
+const VERTICES_AT: usize = 12;
 
 /// The allocation's score for the job's `--score`.
 pub fn score_of(job: &JobSettings) -> Score {
@@ -59,6 +61,7 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
     let (a, b) = values.split_at(values.len() / 2);
     let ((ma, va), (mb, vb)) = (mean_var(a), mean_var(b));
     let mut packed: Vec<f32> = [ma, va, mb, vb].iter().flatten().copied().collect();
+    debug_assert_eq!(packed.len(), VERTICES_AT);
     packed.push((vertices as f64 / k.max(1) as f64) as f32);
     if score_of(job) == Score::Entropy {
         packed.extend(defects(a));
@@ -75,13 +78,13 @@ pub fn unpack(v: &[f32], score: Score) -> Option<PixelStats> {
     if v.len() != want || !v.iter().all(|x| x.is_finite() && *x >= 0.0) {
         return None;
     }
-    if v[12] > crate::trace::integrator::HARD_MAX_DEPTH as f32 {
+    if v[VERTICES_AT] > crate::trace::integrator::HARD_MAX_DEPTH as f32 {
         return None;
     }
     let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
-    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3], vertices: v[12] };
+    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3], vertices: v[VERTICES_AT] };
     if score == Score::Entropy {
-        s.entropy = [t(13), t(16), t(19)];
+        s.entropy = [t(VERTICES_AT + 1), t(VERTICES_AT + 4), t(VERTICES_AT + 7)];
     }
     Some(s)
 }
