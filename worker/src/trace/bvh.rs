@@ -10,35 +10,43 @@
 
 use glam::{Vec3A, Vec4};
 use obvhs::{
-    aabb::Aabb,
-    cwbvh::{builder::build_cwbvh, CwBvh},
+    bvh2::reinsertion::ReinsertionOptimizer,
+    cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, CwBvh},
     ray::Ray as BvhRay,
-    BvhBuildParams,
 };
 
+use super::bvh_build::{self, Bounds, Partition};
 use super::traversal;
 use crate::scene::Triangle;
 
-/// A closest hit: distance along the ray and the scene's triangle index.
+/// A closest hit: distance along the ray, the scene's triangle index and
+/// the triangle's unit front-face normal.
 #[derive(Clone, Copy, Debug)]
 pub struct Hit {
     pub t: f32,
     pub triangle: u32,
+    pub normal: Vec3A,
 }
 
 /// Triangles per BVH primitive (SIMD lanes).
-const LANES: usize = 4;
+const LANES: usize = bvh_build::LEAF;
+/// Share of the binary tree's nodes each reinsertion round reconsiders.
+const REINSERTION_BATCH: f32 = 0.05;
 /// Marks an empty lane.
 const NONE: u32 = u32::MAX;
 
 /// Four triangles, structure-of-arrays: vertex 0, the edges −e1 = v0 − v1
-/// and e2 = v2 − v0, and the normal n = (−e1) × e2.
+/// and e2 = v2 − v0, and the front-face normal n = (v1 − v0) × (v2 − v0),
+/// unnormalised ([`Triangle::cross`]: the hit's normal is read from here,
+/// so the world keeps no per-triangle normal table).
 #[derive(Clone, Copy, Debug)]
 struct Group4 {
     v0: [Vec4; 3],
     neg_e1: [Vec4; 3],
     e2: [Vec4; 3],
     n: [Vec4; 3],
+    /// |n|, so the hit's unit normal costs a division, not a square root
+    len: Vec4,
     ids: [u32; LANES],
 }
 
@@ -48,21 +56,32 @@ impl Group4 {
         let mut neg_e1 = [[0f32; LANES]; 3];
         let mut e2 = [[0f32; LANES]; 3];
         let mut n = [[0f32; LANES]; 3];
+        let mut len = [0f32; LANES];
         let mut ids = [NONE; LANES];
         for (lane, (id, t)) in tris.iter().enumerate() {
             let (a, b, c) = (t.v0, t.v0 - t.v1, t.v2 - t.v0);
-            let nn = b.cross(c);
+            let nn = t.cross();
             for k in 0..3 {
                 v0[k][lane] = a[k];
                 neg_e1[k][lane] = b[k];
                 e2[k][lane] = c[k];
                 n[k][lane] = nn[k];
             }
+            len[lane] = nn.length();
             ids[lane] = *id;
         }
         // empty lanes keep a zero normal: t = 0/0 = NaN, never a hit
         let v = |a: [[f32; LANES]; 3]| a.map(Vec4::from_array);
-        Self { v0: v(v0), neg_e1: v(neg_e1), e2: v(e2), n: v(n), ids }
+        Self { v0: v(v0), neg_e1: v(neg_e1), e2: v(e2), n: v(n), len: Vec4::from_array(len), ids }
+    }
+
+    /// Lane `lane`'s unit front-face normal: the bits of
+    /// `triangle.cross().normalize()` (glam divides by the length, which
+    /// is stored).
+    #[inline]
+    fn front_normal(&self, lane: usize) -> Vec3A {
+        let [x, y, z] = self.n.map(|c| c.to_array()[lane]);
+        Vec3A::new(x, y, z) / self.len.to_array()[lane]
     }
 
     /// Möller–Trumbore on four triangles at once (both faces count), in the
@@ -77,8 +96,13 @@ impl Group4 {
         let cx = self.v0[0] - Vec4::splat(o.x);
         let cy = self.v0[1] - Vec4::splat(o.y);
         let cz = self.v0[2] - Vec4::splat(o.z);
-        let inv_det = Vec4::ONE / (nx * dx + ny * dy + nz * dz);
-        let t = (nx * cx + ny * cy + nz * cz) * inv_det;
+        // n is (−e1) × e2 negated, exactly up to the sign of zeros, so
+        // with w = 1/(n·d) the distance (n·c)·w and the barycentrics'
+        // factor −w are the bits the (−e1) × e2 form gives (a zero t may
+        // differ in sign only)
+        let w = Vec4::ONE / (nx * dx + ny * dy + nz * dz);
+        let t = (nx * cx + ny * cy + nz * cz) * w;
+        let inv_det = -w;
         // NaN (det = 0, empty lanes) fails every comparison
         let in_range = t.cmpge(Vec4::splat(tmin)) & t.cmple(Vec4::splat(tmax));
         if !in_range.any() {
@@ -98,45 +122,6 @@ impl Group4 {
     }
 }
 
-/// `items[k] = old items[order[k]]` for a permutation `order`, by
-/// following its cycles (a byte per item of extra memory).
-fn permute_in_place<T: Copy>(items: &mut [T], order: &[u32]) {
-    let mut placed = vec![false; items.len()];
-    for start in 0..items.len() {
-        if placed[start] {
-            continue;
-        }
-        let first = items[start];
-        let mut k = start;
-        loop {
-            placed[k] = true;
-            let from = order[k] as usize;
-            if from == start {
-                items[k] = first;
-                break;
-            }
-            items[k] = items[from];
-            k = from;
-        }
-    }
-}
-
-impl Triangle {
-    /// Grows `b` corner by corner (min and max are order-sensitive only in
-    /// the sign of zero, so groups' boxes keep the order they always had).
-    fn extend_box(&self, b: &mut Aabb) {
-        b.extend(self.v0);
-        b.extend(self.v1);
-        b.extend(self.v2);
-    }
-
-    fn aabb(&self) -> Aabb {
-        let mut b = Aabb::empty();
-        self.extend_box(&mut b);
-        b
-    }
-}
-
 pub struct Bvh {
     cwbvh: CwBvh,
     /// Groups in BVH primitive order.
@@ -146,40 +131,43 @@ pub struct Bvh {
 impl Bvh {
     /// The BVH of `count` triangles, triangle `i` being `triangle(i)`.
     pub fn build(count: usize, triangle: impl Fn(usize) -> Triangle) -> Self {
-        // the leaves of a binary SAH BVH with at most four triangles per leaf
-        // are the groups: spatially tight, so their boxes cull well
-        let mut build_time = std::time::Duration::ZERO;
-        // the binary BVH and its input are dropped before the wide BVH is
-        // built: at millions of triangles they are the peak of memory
-        let (mut groups, bounds) = {
-            // obvhs's builder reads only each primitive's box: boxes are
-            // two thirds the size of triangles and give the same tree
-            let input: Vec<Aabb> = (0..count).map(|i| triangle(i).aabb()).collect();
-            let mut leaf_params = BvhBuildParams::medium_build();
-            leaf_params.max_prims_per_leaf = LANES as u32;
-            let bvh2 = obvhs::bvh2::builder::build_bvh2(&input, leaf_params, &mut build_time);
-            drop(input);
-            let mut groups: Vec<Group4> = Vec::new();
-            let mut bounds: Vec<Aabb> = Vec::new();
-            for node in bvh2.nodes.iter().filter(|n| n.is_leaf()) {
-                let range = node.first_index as usize..(node.first_index + node.prim_count) as usize;
-                for c in bvh2.primitive_indices[range].chunks(LANES) {
-                    let tris: Vec<(u32, Triangle)> = c.iter().map(|&i| (i, triangle(i as usize))).collect();
-                    groups.push(Group4::new(&tris));
-                    let mut b = Aabb::empty();
-                    tris.iter().for_each(|(_, t)| t.extend_box(&mut b));
-                    bounds.push(b);
-                }
-            }
-            (groups, bounds)
-        };
-        let mut cwbvh = build_cwbvh(&bounds, BvhBuildParams::medium_build(), &mut build_time);
-        drop(bounds);
-        // groups in the wide BVH's primitive order, permuted in place (a
-        // second copy would be the peak of memory); traversal indexes them
-        // by that order directly, so the index list itself is not kept
-        permute_in_place(&mut groups, &cwbvh.primitive_indices);
+        if count == 0 {
+            return Self { cwbvh: CwBvh::default(), groups: Vec::new() };
+        }
+        // the partition's leaves (≤ 4 triangles, SAH counting SIMD tests)
+        // are the groups, and its tree over them becomes the wide BVH
+        let part = {
+            let boxes: Vec<Bounds> = (0..count)
+                .map(|i| {
+                    let t = triangle(i);
+                    Bounds::of_points(&[t.v0.into(), t.v1.into(), t.v2.into()])
+                })
+                .collect();
+            bvh_build::partition(&boxes)
+        }
+        .into_partition();
+        let Partition { mut bvh2, leaves, order } = part;
+        bvh_build::release_free_memory();
+        // moving subtrees to where they cost least: on the Cornell box the
+        // top-down tree traces ~5 % fewer paths/s without it (obvhs's
+        // medium preset's batch)
+        ReinsertionOptimizer::default().run(&mut bvh2, REINSERTION_BATCH, None);
+        let mut cwbvh = bvh2_to_cwbvh(&bvh2, 3, true, false);
+        drop(bvh2);
+        // groups made in the wide BVH's primitive order: traversal indexes
+        // them by that order directly, so the index list itself is not kept
+        let groups = cwbvh
+            .primitive_indices
+            .iter()
+            .map(|&leaf| {
+                let (start, n) = leaves[leaf as usize];
+                let ids = &order[start as usize..(start + n) as usize];
+                let tris: Vec<(u32, Triangle)> = ids.iter().map(|&i| (i, triangle(i as usize))).collect();
+                Group4::new(&tris)
+            })
+            .collect();
         cwbvh.primitive_indices = Vec::new();
+        bvh_build::release_free_memory();
         Self { cwbvh, groups }
     }
 
@@ -197,7 +185,7 @@ impl Bvh {
     pub fn intersect_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
-        let mut best = NONE;
+        let mut best: Option<(usize, usize)> = None;
         traversal::closest(&self.cwbvh, ray, |r, id| {
             let _site = SITE;
             let g = &groups[id];
@@ -206,12 +194,15 @@ impl Bvh {
             if m < r.tmax {
                 // first lane at the minimum: a fixed choice on exact ties
                 let lane = t.to_array().iter().position(|&x| x == m).unwrap_or(0);
-                best = g.ids[lane];
+                best = Some((id, lane));
             }
             m
         })
-        .filter(|_| best != NONE)
-        .map(|(t, _)| Hit { t, triangle: best })
+        .and_then(|(t, _)| {
+            let (id, lane) = best?;
+            let g = &groups[id];
+            Some(Hit { t, triangle: g.ids[lane], normal: g.front_normal(lane) })
+        })
     }
 
     /// True if anything lies on the ray with t in [tmin, tmax] (stops at the first).
@@ -268,11 +259,35 @@ mod tests {
         let mut r = SampleRng::from_hash(5);
         let mut p = || Vec3A::new(r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0);
         let tris: Vec<Triangle> = (0..37).map(|i| Triangle { v0: p(), v1: p(), v2: p(), material: i }).collect();
+        brute_force_check(&tris, 2000, 100);
+    }
+
+    /// Enough small triangles that subtrees are built on other threads and
+    /// joined by links: the tree still finds every closest hit, with the
+    /// triangle's own normal.
+    #[test]
+    fn agrees_with_brute_force_across_subtrees_built_apart() {
+        let mut r = SampleRng::from_hash(9);
+        let mut u = || r.next_f32();
+        let n = 3 * super::bvh_build::PARALLEL_ABOVE;
+        let tris: Vec<Triangle> = (0..n as u32)
+            .map(|i| {
+                let c = Vec3A::new(u(), u(), u()) * 4.0 - 2.0;
+                let mut q = || c + Vec3A::new(u(), u(), u()) * 0.1;
+                Triangle { v0: q(), v1: q(), v2: q(), material: i }
+            })
+            .collect();
+        brute_force_check(&tris, 150, 40);
+    }
+
+    fn brute_force_check(tris: &[Triangle], rays: usize, min_hits: usize) {
+        let mut r = SampleRng::from_hash(tris.len() as u64);
+        let mut p = || Vec3A::new(r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0, r.next_f32() * 4.0 - 2.0);
         let bvh = Bvh::build(tris.len(), |i| tris[i]);
         let rt: Vec<obvhs::rt_triangle::RtTriangle> =
             tris.iter().map(|t| obvhs::rt_triangle::RtTriangle::new(t.v0, t.v1, t.v2)).collect();
         let mut agree = 0;
-        for _ in 0..2000 {
+        for _ in 0..rays {
             let (o, d) = (p(), p().normalize_or_zero());
             if d == Vec3A::ZERO {
                 continue;
@@ -289,12 +304,14 @@ mod tests {
             match ours {
                 Some(h) => {
                     assert!((h.t - brute.0).abs() <= 1e-4 * brute.0.max(1.0), "t {} vs {}", h.t, brute.0);
+                    let tri = tris[h.triangle as usize];
+                    assert_eq!(h.normal.to_array(), tri.cross().normalize().to_array(), "the normal's bits");
                     agree += 1;
                 }
                 None => assert!(brute.0.is_infinite() || brute.0 < 1e-6, "missed a hit at {}", brute.0),
             }
             assert_eq!(bvh.occluded(o, d, 0.0, f32::INFINITY), ours.is_some());
         }
-        assert!(agree > 100);
+        assert!(agree > min_hits, "{agree} hits");
     }
 }

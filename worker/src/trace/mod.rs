@@ -3,6 +3,7 @@
 
 pub mod bsdf;
 pub mod bvh;
+mod bvh_build;
 pub mod integrator;
 pub mod microfacet;
 pub mod sampling;

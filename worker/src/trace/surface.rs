@@ -92,7 +92,7 @@ fn lookup(scene: &Scene, t: &crate::scene::texture::TexRef, uv: &[Vec2; 2], srgb
 #[inline(always)]
 pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
     let scene = &world.scene;
-    let n = world.normals[hit.triangle as usize];
+    let n = hit.normal;
     let material = &scene.materials[scene.faces[hit.triangle as usize].material as usize];
     let cos_front = -ray.dir.dot(n);
     let front = cos_front > 0.0;
@@ -140,7 +140,7 @@ pub fn shade(world: &World, ray: &Ray, hit: &Hit) -> Surface {
 #[inline(never)]
 fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surface {
     let scene = &world.scene;
-    let n = world.normals[hit.triangle as usize];
+    let n = hit.normal;
     let tri = scene.triangle(hit.triangle as usize);
     let material = &scene.materials[tri.material as usize];
     let Surface { p, ng, front, cos_front, emission, .. } = flat;
