@@ -575,31 +575,43 @@ fn durable_output_a_failed_write_keeps_the_journal() {
 }
 
 /// Issue 12, item 3: a `--stay` worker parses the scene and builds its BVH
-/// once, and reuses them for the next job on the same scene.
+/// once, and reuses them for the next jobs on the same scene, with another
+/// image size and another camera too; those images are the ones a fresh
+/// render makes.
 #[test]
 fn a_staying_worker_keeps_the_scene_and_its_bvh_across_jobs() {
     let dir = temp_dir("stay");
     let scene = scene("cornell-box.gltf");
     let listen = format!("127.0.0.1:{}", free_port());
-    let job = |spp: &'static str, out: &str| {
-        let args: Vec<&str> = SMALL
-            .iter()
-            .copied()
-            .chain(["--sampler", "uniform", "--spp", spp, "--local-workers", "0", "--listen", &listen])
-            .collect();
-        served_coordinator(&scene, &dir.join(out), &args).0
+    let base = ["--tile-size", "8", "--max-depth", "6", "--sampler", "uniform"];
+    let jobs: [&[&str]; 3] = [
+        &["--width", "40", "--height", "32", "--spp", "4"],
+        &["--width", "24", "--height", "36", "--spp", "8"],
+        &["--width", "24", "--height", "36", "--spp", "4", "--look-from", "0.1,0.3,-0.6", "--look-at", "0.3,0.25,0.3"],
+    ];
+    let args = |job: &[&'static str]| -> Vec<&'static str> { base.iter().chain(job).copied().collect() };
+    let job = |k: usize| {
+        let mut a: Vec<&str> = args(jobs[k]);
+        a.extend(["--local-workers", "0", "--listen", listen.as_str()]);
+        served_coordinator(&scene, &dir.join(format!("{k}.exr")), &a).0
     };
-    let mut first = job("4", "a.exr");
+    let mut first = job(0);
     let mut w = Command::new(&bins().1);
     w.args(["--coordinator", &format!("http://{listen}"), "--stay", "--threads", "1"]);
     w.env("RUST_LOG", "info").env_remove("ENTROPY_TREE_TOKEN");
     let mut worker = Proc::spawn("worker", w);
     assert!(first.wait(LIMIT).success(), "first job failed:\n{}", first.log());
-    let mut second = job("8", "b.exr");
-    assert!(second.wait(LIMIT).success(), "second job failed:\n{}", second.log());
+    for k in 1..jobs.len() {
+        let mut next = job(k);
+        assert!(next.wait(LIMIT).success(), "job {k} failed:\n{}", next.log());
+    }
     let log = worker.log();
     assert_eq!(log.matches("parsed the scene and built its BVH").count(), 1, "{log}");
-    assert_eq!(log.matches("reused the scene's world and BVH").count(), 1, "{log}");
+    assert_eq!(log.matches("reused the scene's world and BVH").count(), 2, "{log}");
     assert!(worker.child.try_wait().unwrap().is_none(), "a --stay worker outlives its jobs");
+    for (k, &extra) in jobs.iter().enumerate().skip(1) {
+        let fresh = embedded_image(&dir, &format!("fresh-{k}"), &scene, &args(extra));
+        assert!(image(&dir.join(format!("{k}.exr"))) == fresh, "job {k} on the kept world differs from a fresh render");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

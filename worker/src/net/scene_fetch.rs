@@ -1,7 +1,7 @@
-//! The worker's copy of a job's scene: from memory, from the disk cache
-//! (files named by the scene's SHA-256, checked on read), or streamed from
-//! the coordinator (bounded by the announced size) — then parsed and its
-//! BVH built on a blocking thread.
+//! The worker's copy of a job's scene: the world kept from the last job on
+//! the same scene, or the file from the disk cache (named by the scene's
+//! SHA-256, checked on read) or streamed from the coordinator (bounded by
+//! the announced size) — then parsed and its BVH built on a blocking thread.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -16,72 +16,79 @@ use crate::scene::CameraChoice;
 use crate::trace::integrator::World;
 
 /// The last scene a worker rendered, kept across jobs (`--stay`): its
-/// bytes, and its parsed world with the BVH while the next job's scene
-/// digest, camera and image size are the same. Only the latest is kept, so
-/// a worker that serves many scenes holds one at a time.
+/// parsed world with the BVH, reused by every later job on the same scene
+/// digest, whatever its camera or image size (only the camera is picked
+/// again). The file's bytes are not kept: with the world at hand they are
+/// never needed, and a big scene's are ~20 B per triangle. Only the latest
+/// scene is kept, so a worker that serves many scenes holds one at a time.
 #[derive(Default)]
 pub struct SceneCache {
-    bytes: Option<(String, Arc<Vec<u8>>)>,
-    world: Option<(WorldKey, Arc<World>)>,
+    world: Option<(String, Arc<World>)>,
 }
 
-/// What a world is built from besides the bytes: the camera choice and the
-/// image's aspect (the default camera frames for it).
-type WorldKey = (String, String, u32, u32);
+fn camera_choice(camera: &str) -> Result<CameraChoice, SessionError> {
+    if camera.is_empty() {
+        Ok(CameraChoice::First)
+    } else {
+        camera.parse().map_err(|e| SessionError::Job(format!("the job's camera: {e}")))
+    }
+}
 
-/// The job's scene: from memory, the disk cache, or the coordinator
-/// (checked against its digest).
+/// The kept world when it was built from scene `digest`, seen through this
+/// job's camera; None when the scene is another (or none is kept).
+pub(super) fn kept_world(
+    camera: &str,
+    job: &JobSettings,
+    digest: &str,
+    cache: &SceneCache,
+) -> Result<Option<Arc<World>>, SessionError> {
+    let Some((d, w)) = &cache.world else { return Ok(None) };
+    if d != digest {
+        return Ok(None);
+    }
+    let name = format!("scene {digest}");
+    let cam = w
+        .scene
+        .camera_for(Path::new(&name), &camera_choice(camera)?, (job.width, job.height))
+        .map_err(|e| SessionError::Job(e.to_string()))?;
+    tracing::info!(scene = digest, "reused the scene's world and BVH from the previous job");
+    Ok(Some(if cam == w.camera { w.clone() } else { Arc::new(w.with_camera(cam)) }))
+}
+
+/// The job's scene bytes: from the disk cache or the coordinator (checked
+/// against its digest).
 pub(super) async fn scene_bytes(
     cfg: &SessionConfig,
     client: &mut Client,
     join: &pb::JoinReply,
     job_id: &str,
-    cache: &mut SceneCache,
     summary: &mut SessionSummary,
-) -> Result<Arc<Vec<u8>>, SessionError> {
-    if let Some((d, b)) = &cache.bytes {
-        if *d == join.scene_digest {
-            return Ok(b.clone());
-        }
+) -> Result<Vec<u8>, SessionError> {
+    if let Some(b) = cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest)) {
+        return Ok(b);
     }
-    let b = match cfg.cache_dir.as_ref().and_then(|d| read_cached(d, &join.scene_digest)) {
-        Some(b) => b,
-        None => {
-            let b = fetch_scene(client, join.worker_id, job_id, &join.scene_digest, join.scene_size)
-                .await
-                .map_err(|s| unreachable_from(cfg, &s))?;
-            summary.scene_downloads += 1;
-            if digest(&b) != join.scene_digest {
-                return Err(SessionError::Job("the scene's bytes do not match its digest".into()));
-            }
-            if let Some(d) = &cfg.cache_dir {
-                write_cached(d, &join.scene_digest, &b);
-            }
-            b
-        }
-    };
-    let b = Arc::new(b);
-    cache.bytes = Some((join.scene_digest.clone(), b.clone()));
+    let b = fetch_scene(client, join.worker_id, job_id, &join.scene_digest, join.scene_size)
+        .await
+        .map_err(|s| unreachable_from(cfg, &s))?;
+    summary.scene_downloads += 1;
+    if digest(&b) != join.scene_digest {
+        return Err(SessionError::Job("the scene's bytes do not match its digest".into()));
+    }
+    if let Some(d) = &cfg.cache_dir {
+        write_cached(d, &join.scene_digest, &b);
+    }
     Ok(b)
 }
 
-/// The job's world: the cached one when it was built from the same scene,
-/// camera and image size, else parsed and built anew (and cached).
+/// Parses `bytes` and builds the world (kept in `cache` for later jobs).
 pub(super) async fn world(
-    bytes: Arc<Vec<u8>>,
+    bytes: Vec<u8>,
     camera: &str,
     job: &JobSettings,
     digest: &str,
     cache: &mut SceneCache,
     summary: &mut SessionSummary,
 ) -> Result<Arc<World>, SessionError> {
-    let key = (digest.to_string(), camera.to_string(), job.width, job.height);
-    if let Some((k, w)) = &cache.world {
-        if *k == key {
-            tracing::info!(scene = digest, "reused the scene's world and BVH from the previous job");
-            return Ok(w.clone());
-        }
-    }
     // the old world goes before the new one is built: one at a time
     cache.world = None;
     let t0 = std::time::Instant::now();
@@ -93,24 +100,24 @@ pub(super) async fn world(
         seconds = t0.elapsed().as_secs_f64(),
         "parsed the scene and built its BVH"
     );
-    cache.world = Some((key, w.clone()));
+    cache.world = Some((digest.to_string(), w.clone()));
     Ok(w)
 }
 
 /// Parses the scene and builds its BVH on a blocking thread (CPU work must
-/// not hold the runtime's threads).
-async fn load_world(bytes: Arc<Vec<u8>>, camera: &str, job: &JobSettings, digest: &str) -> Result<World, SessionError> {
-    let choice: CameraChoice = if camera.is_empty() {
-        CameraChoice::First
-    } else {
-        camera.parse().map_err(|e| SessionError::Job(format!("the job's camera: {e}")))?
-    };
-    let opts = crate::scene::LoadOptions { camera: choice, aspect: (job.width, job.height) };
+/// not hold the runtime's threads); the bytes go once parsed, before the
+/// BVH's build.
+async fn load_world(bytes: Vec<u8>, camera: &str, job: &JobSettings, digest: &str) -> Result<World, SessionError> {
+    let opts = crate::scene::LoadOptions { camera: camera_choice(camera)?, aspect: (job.width, job.height) };
     let name = format!("scene {digest}");
-    tokio::task::spawn_blocking(move || crate::scene::load_with(&bytes, None, Path::new(&name), &opts).map(World::new))
-        .await
-        .map_err(|e| SessionError::Job(format!("loading the scene failed: {e}")))?
-        .map_err(|e| SessionError::Job(e.to_string()))
+    tokio::task::spawn_blocking(move || {
+        let scene = crate::scene::load_with(&bytes, None, Path::new(&name), &opts);
+        drop(bytes);
+        scene.map(World::new)
+    })
+    .await
+    .map_err(|e| SessionError::Job(format!("loading the scene failed: {e}")))?
+    .map_err(|e| SessionError::Job(e.to_string()))
 }
 
 async fn fetch_scene(

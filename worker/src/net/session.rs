@@ -209,8 +209,13 @@ async fn job_once(
     }
     let job = job_from_wire(&spec).map_err(|e| SessionError::Job(e.0))?;
     tracing::info!(worker_id = join.worker_id, job = %spec.job_id, "joined");
-    let bytes = super::scene_fetch::scene_bytes(cfg, &mut client, &join, &spec.job_id, scenes, summary).await?;
-    let world = super::scene_fetch::world(bytes, &spec.camera, &job, &join.scene_digest, scenes, summary).await?;
+    let world = match super::scene_fetch::kept_world(&spec.camera, &job, &join.scene_digest, scenes)? {
+        Some(w) => w,
+        None => {
+            let bytes = super::scene_fetch::scene_bytes(cfg, &mut client, &join, &spec.job_id, summary).await?;
+            super::scene_fetch::world(bytes, &spec.camera, &job, &join.scene_digest, scenes, summary).await?
+        }
+    };
     let renderer = Arc::new(Renderer::new(world, job.clone()));
     let mut joined = Joined {
         client,

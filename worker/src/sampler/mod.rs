@@ -161,7 +161,7 @@ pub(crate) fn trace_key(
     stats: &mut PathStats,
 ) -> PathSample {
     let mut dims = PathDims::new(key, job.sequence);
-    let ray = world.scene.camera.generate_ray(job.width, job.height, key.x as f64 + fx, key.y as f64 + fy);
+    let ray = world.camera.generate_ray(job.width, job.height, key.x as f64 + fx, key.y as f64 + fy);
     trace_path(world, &job.trace_settings(), ray, &mut dims, stats)
 }
 

@@ -30,7 +30,8 @@ pub mod warnings;
 
 use camera::Camera;
 pub use camera_choice::CameraChoice;
-use camera_choice::{pick_camera, CameraNode};
+pub use camera_choice::CameraNode;
+use camera_choice::{pick_camera, Projection};
 use environment::Environment;
 pub use environment::ENVIRONMENT_EXTRA;
 use light::{PunctualKind, PunctualLight};
@@ -93,7 +94,10 @@ pub struct Scene {
     pub textures: Vec<Texture>,
     pub punctual: Vec<PunctualLight>,
     pub environment: Option<Environment>,
+    /// The camera the load options chose.
     pub camera: Camera,
+    /// The file's cameras, for [`Scene::camera_for`].
+    pub cameras: Vec<CameraNode>,
     pub bounds_min: Vec3A,
     pub bounds_max: Vec3A,
     /// One line per unmodelled feature the file uses.
@@ -120,6 +124,13 @@ impl Scene {
 
     pub fn diagonal(&self) -> f32 {
         (self.bounds_max - self.bounds_min).length()
+    }
+
+    /// The camera `choice` picks for an image of `aspect` = (width,
+    /// height): what loading with those options would have chosen, without
+    /// the file (errors name `path`).
+    pub fn camera_for(&self, path: &Path, choice: &CameraChoice, aspect: (u32, u32)) -> Result<Camera, SceneError> {
+        pick_camera(&self.cameras, path, choice, (self.bounds_min, self.bounds_max), aspect).map(|(c, _)| c)
     }
 
     /// Some material lets rays through (alpha mask/blend, unlit).
@@ -175,7 +186,7 @@ pub(crate) struct Loader<'a> {
     /// glTF material index → our material index (the default material last).
     material_of: Vec<u32>,
     materials: Vec<Material>,
-    cameras: Vec<CameraNode<'a>>,
+    cameras: Vec<CameraNode>,
     punctual: Vec<PunctualLight>,
     /// Nodes on the current path of the walk (cycle detection).
     on_path: Vec<bool>,
@@ -235,7 +246,7 @@ impl<'a> Loader<'a> {
                 node_name: name.clone(),
                 camera_name: cam.name().map(str::to_string),
                 world,
-                camera: cam,
+                projection: Projection::of(&cam),
             });
         }
         if let Some(light) = node.light() {
@@ -414,7 +425,10 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
             hi = hi.max(v);
         }
     }
-    let camera = pick_camera(&mut l, &opts.camera, (lo, hi), opts.aspect)?;
+    let (camera, note) = pick_camera(&l.cameras, path, &opts.camera, (lo, hi), opts.aspect)?;
+    if let Some(note) = note {
+        l.warn.note(note);
+    }
     let environment = environment::from_document(document, &parsed.buffers, path)?;
     let has_emitters = l.materials.iter().any(|m| m.is_emissive());
     if !has_emitters && l.punctual.is_empty() && environment.is_none() {
@@ -434,6 +448,7 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         punctual: l.punctual,
         environment,
         camera,
+        cameras: l.cameras,
         bounds_min: lo,
         bounds_max: hi,
         warnings: l.warn.lines(),

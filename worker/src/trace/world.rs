@@ -1,15 +1,23 @@
 //! The read-only world paths are traced in: the scene, its BVH and light
-//! table, and the scale-derived offsets.
+//! table, the camera, and the scale-derived offsets.
 
+use std::sync::Arc;
+
+use crate::scene::camera::Camera;
 use crate::scene::light::Lights;
 use crate::scene::Scene;
 use crate::trace::bvh::Bvh;
 
-/// The read-only world a path is traced in.
+/// The read-only world a path is traced in. The scene, BVH and light table
+/// are shared, so that a world with another camera ([`World::with_camera`])
+/// costs nothing to make: a worker keeps them across jobs on one scene.
 pub struct World {
-    pub scene: Scene,
-    pub bvh: Bvh,
-    pub lights: Lights,
+    pub scene: Arc<Scene>,
+    pub bvh: Arc<Bvh>,
+    pub lights: Arc<Lights>,
+    /// The camera this job renders through (the scene's own choice unless
+    /// [`World::with_camera`] replaced it).
+    pub camera: Camera,
     /// Lower clamp on the first-hit distance in g = |cos θ| / d² (DESIGN §3.2).
     pub min_distance: f32,
     /// Offset for spawned rays, relative to the scene's size.
@@ -30,6 +38,29 @@ impl World {
         let pass_through = scene.has_pass_through();
         let has_attributes =
             scene.shading.iter().any(|s| s.flags != 0) || scene.materials.iter().any(|m| m.is_textured());
-        Self { min_distance: 1e-6 * diag, ray_epsilon: 1e-5 * extent, scene, bvh, lights, pass_through, has_attributes }
+        Self {
+            min_distance: 1e-6 * diag,
+            ray_epsilon: 1e-5 * extent,
+            camera: scene.camera,
+            scene: Arc::new(scene),
+            bvh: Arc::new(bvh),
+            lights: Arc::new(lights),
+            pass_through,
+            has_attributes,
+        }
+    }
+
+    /// This world seen through `camera`: the scene, BVH and lights shared.
+    pub fn with_camera(&self, camera: Camera) -> Self {
+        Self {
+            scene: self.scene.clone(),
+            bvh: self.bvh.clone(),
+            lights: self.lights.clone(),
+            camera,
+            min_distance: self.min_distance,
+            ray_epsilon: self.ray_epsilon,
+            pass_through: self.pass_through,
+            has_attributes: self.has_attributes,
+        }
     }
 }
