@@ -87,6 +87,7 @@ pub fn run_local(cfg: &RenderConfig) -> anyhow::Result<Report> {
         triangles,
         parse_seconds = preparation.parse_seconds,
         build_seconds = preparation.build_seconds,
+        path_loop = worker::trace::simd::name(),
         "scene ready"
     );
     let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));

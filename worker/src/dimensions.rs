@@ -72,7 +72,7 @@ impl PathDims {
     /// (seed, pixel, node) sequence and its index the key's stratum, so the
     /// first 2^m paths of a pixel (or of a tree node) are stratified in
     /// every slot.
-    #[inline]
+    #[inline(always)]
     pub fn new(key: &SampleKey, sequence: Sequence) -> Self {
         let qmc = match sequence {
             Sequence::Random => None,
@@ -85,7 +85,7 @@ impl PathDims {
     }
 
     /// Light and BSDF numbers of vertex `v` (the first vertex is 1).
-    #[inline]
+    #[inline(always)]
     pub fn vertex(&mut self, v: u32) -> VertexDims {
         match &self.qmc {
             Some(q) => {

@@ -208,7 +208,7 @@ async fn job_once(
         return Ok(JobEnd::AlreadyFinished);
     }
     let job = job_from_wire(&spec).map_err(|e| SessionError::Job(e.0))?;
-    tracing::info!(worker_id = join.worker_id, job = %spec.job_id, "joined");
+    tracing::info!(worker_id = join.worker_id, job = %spec.job_id, path_loop = crate::trace::simd::name(), "joined");
     let world = match super::scene_fetch::kept_world(&spec.camera, &job, &join.scene_digest, scenes)? {
         Some(w) => w,
         None => {

@@ -30,7 +30,7 @@ use crate::dimensions::PathDims;
 use crate::job::{JobSettings, Rect};
 use crate::refine::{Criterion, ImageMeans, SplitRule};
 use crate::rng::{SampleKey, SampleRng};
-use crate::trace::{trace_path, PathSample, PathStats, World};
+use crate::trace::{simd, trace_path, PathSample, PathStats, World};
 use crate::work::PilotPixel;
 
 /// Which sampler distributes the camera paths over the image.
@@ -150,9 +150,59 @@ pub struct TileResult {
     pub stats: PathStats,
 }
 
-/// Traces the path named by `key` through pixel point (x + fx, y + fy).
+/// Traces the path named by `key` through pixel point (x + fx, y + fy),
+/// with the copy of the path loop this CPU runs best ([`simd`]: the same
+/// bits either way).
 #[inline]
 pub(crate) fn trace_key(
+    world: &World,
+    job: &JobSettings,
+    key: &SampleKey,
+    fx: f64,
+    fy: f64,
+    stats: &mut PathStats,
+) -> PathSample {
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2() {
+        // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+        return unsafe { trace_key_avx2(world, job, key, fx, fy, stats) };
+    }
+    trace_key_portable(world, job, key, fx, fy, stats)
+}
+
+/// The path loop compiled for the x86-64 baseline (or the target's own).
+#[inline(never)]
+fn trace_key_portable(
+    world: &World,
+    job: &JobSettings,
+    key: &SampleKey,
+    fx: f64,
+    fy: f64,
+    stats: &mut PathStats,
+) -> PathSample {
+    trace_key_body(world, job, key, fx, fy, stats)
+}
+
+/// The path loop compiled with AVX2 (no FMA: the same bits as portable).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline(never)]
+unsafe fn trace_key_avx2(
+    world: &World,
+    job: &JobSettings,
+    key: &SampleKey,
+    fx: f64,
+    fy: f64,
+    stats: &mut PathStats,
+) -> PathSample {
+    trace_key_body(world, job, key, fx, fy, stats)
+}
+
+#[inline(always)]
+fn trace_key_body(
     world: &World,
     job: &JobSettings,
     key: &SampleKey,
@@ -283,4 +333,46 @@ pub fn pilot_tile(
         pixels.push(px);
     }
     pixels
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{load_with, CameraChoice, LoadOptions};
+    use std::path::Path;
+
+    /// The AVX2 copy of the path loop gives the portable copy's bits, path
+    /// by path, on the shipped scenes (every material, textures, glass,
+    /// punctual lights): the determinism rule holds on any x86-64 CPU. On a
+    /// CPU without AVX2 there is only one copy to run, and nothing to check.
+    #[test]
+    fn the_avx2_path_loop_gives_the_portable_bits() {
+        if !simd::detected() {
+            eprintln!("no AVX2 on this CPU: only the portable path loop exists here");
+            return;
+        }
+        for name in ["cornell-box", "cornell-mirror", "glass", "materials", "textured", "features"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenes/{name}.gltf"));
+            let bytes = std::fs::read(&path).unwrap();
+            let opts = LoadOptions { camera: CameraChoice::First, aspect: (16, 16) };
+            let world = World::new(load_with(&bytes, path.parent(), &path, &opts).unwrap());
+            for sequence in [crate::dimensions::Sequence::Qmc, crate::dimensions::Sequence::Random] {
+                let job = JobSettings { width: 16, height: 16, max_depth: -1, sequence, ..Default::default() };
+                let (mut a, mut b) = (PathStats::default(), PathStats::default());
+                for p in 0..256u32 {
+                    for stratum in 0..4 {
+                        let key = SampleKey { seed: 11, x: p % 16, y: p / 16, node: 0, stratum };
+                        let (fx, fy) = jitter(&key);
+                        let portable = trace_key_portable(&world, &job, &key, fx as f64, fy as f64, &mut a);
+                        // SAFETY: the CPU has AVX2 (checked above)
+                        let wide = unsafe { trace_key_avx2(&world, &job, &key, fx as f64, fy as f64, &mut b) };
+                        let bits = |s: &PathSample| (s.radiance.map(f32::to_bits), s.g.to_bits(), s.depth.to_bits());
+                        assert_eq!(bits(&portable), bits(&wide), "{name} {sequence:?} pixel {p} stratum {stratum}");
+                    }
+                }
+                assert_eq!(a, b, "{name}: the two copies traced different rays");
+                assert!(a.closest_rays > 1024, "{name}: {a:?}");
+            }
+        }
+    }
 }

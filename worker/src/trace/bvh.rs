@@ -172,7 +172,7 @@ impl Bvh {
     }
 
     /// Closest hit with t in [tmin, tmax].
-    #[inline]
+    #[inline(always)]
     pub fn intersect(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
         self.intersect_at::<0>(origin, dir, tmin, tmax)
     }
@@ -181,7 +181,7 @@ impl Bvh {
     /// obvhs's generic traversal only into a copy with a single caller, so
     /// the hot loop's call site (`SITE` 0) gets its own copy and the rare
     /// callers (pass-through, the glTF BSDF) use another.
-    #[inline]
+    #[inline(always)]
     pub fn intersect_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
@@ -206,13 +206,13 @@ impl Bvh {
     }
 
     /// True if anything lies on the ray with t in [tmin, tmax] (stops at the first).
-    #[inline]
+    #[inline(always)]
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
         self.occluded_at::<0>(origin, dir, tmin, tmax)
     }
 
     /// [`Bvh::occluded`], one copy per `SITE` (see [`Bvh::intersect_at`]).
-    #[inline]
+    #[inline(always)]
     pub fn occluded_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;

@@ -313,7 +313,9 @@ fn scatter_at(
 }
 
 /// Traces one camera path; `dims` gives each vertex's numbers (the caller
-/// has used the pixel position's).
+/// has used the pixel position's). Inlined into each of the path loop's
+/// compiled copies (`sampler::trace_key`, [`super::simd`]).
+#[inline(always)]
 pub fn trace_path(
     world: &World,
     settings: &TraceSettings,

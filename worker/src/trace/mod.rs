@@ -7,6 +7,7 @@ mod bvh_build;
 pub mod integrator;
 pub mod microfacet;
 pub mod sampling;
+pub mod simd;
 pub mod surface;
 mod traversal;
 pub mod world;

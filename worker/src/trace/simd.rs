@@ -1,0 +1,47 @@
+//! Which compiled copy of the path loop runs: the portable one (SSE2, the
+//! x86-64 baseline) or one compiled for AVX2 where the CPU has it.
+//!
+//! Both copies are the same Rust code, so they compute the same bits: Rust
+//! never fuses a multiply and an add on its own (FMA is not enabled), and
+//! every SSE instruction LLVM picks has an AVX form with the same IEEE
+//! result. What AVX2 (with the SSE4.1 it implies) buys is code: `roundps`
+//! instead of a libm call for floor, `blendvps` for a select,
+//! three-operand forms that drop register copies. The test
+//! `the_avx2_path_loop_gives_the_portable_bits` renders through both.
+//!
+//! `ENTROPY_TREE_SIMD=sse2` forces the portable copy (to measure the
+//! difference, or to rule it out).
+
+use std::sync::OnceLock;
+
+/// The environment variable that forces the portable copy.
+pub const SIMD_ENV: &str = "ENTROPY_TREE_SIMD";
+
+/// True when the AVX2 copy runs: the CPU has AVX2 and the environment does
+/// not ask for SSE2.
+#[inline]
+pub fn avx2() -> bool {
+    static CHOICE: OnceLock<bool> = OnceLock::new();
+    *CHOICE.get_or_init(|| detected() && std::env::var(SIMD_ENV).map_or(true, |v| v != "sse2"))
+}
+
+/// What the CPU has, whatever the environment says.
+pub fn detected() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The instruction set the path loop runs with, for logs and reports.
+pub fn name() -> &'static str {
+    if avx2() {
+        "avx2"
+    } else {
+        "sse2"
+    }
+}
