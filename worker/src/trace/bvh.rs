@@ -2,8 +2,9 @@
 //!
 //! obvhs types stay inside this module. The BVH's primitives are groups of
 //! four spatially close triangles stored as structure-of-arrays, tested
-//! together with 4-wide SIMD (glam's `Vec4`, SSE2 on x86-64: the baseline,
-//! so every x86-64 machine computes the same bits). In scenes like the
+//! together with 4-wide SIMD (glam's `Vec4`, SSE2 on x86-64: the baseline;
+//! the path loop's AVX2 copy runs the same operations, so every x86-64
+//! machine computes the same bits: [`super::simd`]). In scenes like the
 //! Cornell box, where big walls overlap every box, culling does little and
 //! the cost is triangle tests; four per call cuts the traversal work by
 //! about as much as the triangle tests cost.

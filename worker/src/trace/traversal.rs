@@ -111,8 +111,9 @@ pub(super) fn closest(bvh: &CwBvh, mut ray: Ray, mut test: impl FnMut(&Ray, usiz
     let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
     let mut walk = Walk::new(bvh, ray.direction, &mut slots);
     let mut best = None;
+    let wide = super::simd::avx2();
     let mut node: &CwBvhNode;
-    obvhs::traverse!(bvh, node, walk, intersect_node(node, &ray, walk.oct_inv4), {
+    obvhs::traverse!(bvh, node, walk, node_test(wide, node, &ray, walk.oct_inv4), {
         let t = test(&ray, walk.primitive_id as usize);
         if t < ray.tmax {
             best = Some((t, walk.primitive_id));
@@ -128,9 +129,10 @@ pub(super) fn any(bvh: &CwBvh, ray: Ray, mut test: impl FnMut(&Ray, usize) -> f3
     let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
     let mut walk = Walk::new(bvh, ray.direction, &mut slots);
     let mut hit = false;
+    let wide = super::simd::avx2();
     let mut node: &CwBvhNode;
     'walk: {
-        obvhs::traverse!(bvh, node, walk, intersect_node(node, &ray, walk.oct_inv4), {
+        obvhs::traverse!(bvh, node, walk, node_test(wide, node, &ray, walk.oct_inv4), {
             if test(&ray, walk.primitive_id as usize) < ray.tmax {
                 hit = true;
                 break 'walk;
@@ -138,6 +140,19 @@ pub(super) fn any(bvh: &CwBvh, ray: Ray, mut test: impl FnMut(&Ray, usize) -> f3
         });
     }
     hit
+}
+
+/// The node test this CPU runs best: `wide` is [`super::simd::avx2`],
+/// read once per ray (both tests give the same mask).
+#[inline(always)]
+fn node_test(wide: bool, node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if wide {
+        // SAFETY: `wide` is true only when the CPU has AVX2
+        return unsafe { intersect_node_avx2(node, ray, oct_inv4) };
+    }
+    let _ = wide;
+    intersect_node(node, ray, oct_inv4)
 }
 
 /// obvhs's nearest-entry clamp of a child's slab interval.
@@ -194,6 +209,50 @@ fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     }
 }
 
+/// [`intersect_node`] eight children at a time with AVX2: the same
+/// arithmetic per lane (multiply, then add; max and min in the same operand
+/// order; an ordered ≤), so the same mask. The walk takes it where
+/// [`crate::trace::simd::avx2`] says the CPU has AVX2.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn intersect_node_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+    use std::arch::x86_64::*;
+    let adj_dir_inv = node.compute_extent() * ray.inv_direction;
+    let adj_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
+    let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+    // eight u8 → eight f32 (exact)
+    #[inline(always)]
+    unsafe fn widen(v: &[u8; 8]) -> __m256 {
+        _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(v.as_ptr() as *const __m128i)))
+    }
+    #[inline(always)]
+    unsafe fn slabs(lo: &[u8; 8], hi: &[u8; 8], negative: bool, scale: f32, offset: f32) -> (__m256, __m256) {
+        let (lo, hi) = (widen(lo), widen(hi));
+        let (near, far) = if negative { (hi, lo) } else { (lo, hi) };
+        let (s, o) = (_mm256_set1_ps(scale), _mm256_set1_ps(offset));
+        (_mm256_add_ps(_mm256_mul_ps(near, s), o), _mm256_add_ps(_mm256_mul_ps(far, s), o))
+    }
+    let (xn, xf) = slabs(&node.child_min_x, &node.child_max_x, ray.direction.x < 0.0, adj_dir_inv.x, adj_origin.x);
+    let (yn, yf) = slabs(&node.child_min_y, &node.child_max_y, ray.direction.y < 0.0, adj_dir_inv.y, adj_origin.y);
+    let (zn, zf) = slabs(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0, adj_dir_inv.z, adj_origin.z);
+    let t0 = _mm256_max_ps(_mm256_max_ps(xn, _mm256_max_ps(yn, zn)), _mm256_set1_ps(NODE_EPSILON));
+    let t1 = _mm256_min_ps(_mm256_min_ps(xf, _mm256_min_ps(yf, zf)), _mm256_set1_ps(ray.tmax));
+    let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1)) as u32;
+    let mut hit_mask = 0u32;
+    for child in 0..8 {
+        if mask & (1 << child) != 0 {
+            let bits = ((child_bits8 >> (child * 8)) as u32) & 0xff;
+            let index = ((bit_index8 >> (child * 8)) as u32) & 0xff;
+            hit_mask |= bits << index;
+        }
+    }
+    hit_mask
+}
+
 /// Elsewhere obvhs's own node test.
 #[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
@@ -223,7 +282,8 @@ mod tests {
         (tris, r)
     }
 
-    /// Every node test of a deep tree gives obvhs's mask, and so every walk
+    /// Every node test of a deep tree (the SSE2 one and, where the CPU has
+    /// it, the AVX2 one) gives obvhs's mask, and so every walk
     /// finds obvhs's hits in obvhs's order.
     #[test]
     fn node_tests_and_walks_match_obvhs() {
@@ -242,7 +302,13 @@ mod tests {
             for node in &bvh.nodes {
                 let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
                 let walk = Walk::new(&bvh, d, &mut slots);
-                assert_eq!(intersect_node(node, &ray, walk.oct_inv4), node.intersect_ray(&ray, walk.oct_inv4));
+                let theirs = node.intersect_ray(&ray, walk.oct_inv4);
+                assert_eq!(intersect_node(node, &ray, walk.oct_inv4), theirs);
+                #[cfg(target_arch = "x86_64")]
+                if crate::trace::simd::detected() {
+                    // SAFETY: the CPU has AVX2
+                    assert_eq!(unsafe { intersect_node_avx2(node, &ray, walk.oct_inv4) }, theirs);
+                }
                 nodes_tested += 1;
             }
             let test = |ray: &Ray, id: usize| tris[bvh.primitive_indices[id] as usize].intersect(ray);
