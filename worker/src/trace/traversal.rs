@@ -214,11 +214,14 @@ fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
 /// order; an ordered ≤), so the same mask. The walk takes it where
 /// [`crate::trace::simd::avx2`] says the CPU has AVX2.
 ///
+/// Not itself `#[target_feature]`: such a function stayed a call per node;
+/// this one inlines into the path loop's AVX2 copy, and the intrinsics in
+/// turn.
+///
 /// # Safety
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
+#[inline(always)]
 unsafe fn intersect_node_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
     use std::arch::x86_64::*;
     let adj_dir_inv = node.compute_extent() * ray.inv_direction;
