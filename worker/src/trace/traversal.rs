@@ -197,15 +197,7 @@ fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
         };
         let mask = entered(x_near.0, x_far.0, y_near.0, y_far.0, z_near.0, z_far.0)
             | entered(x_near.1, x_far.1, y_near.1, y_far.1, z_near.1, z_far.1) << 4;
-        let mut hit_mask = 0u32;
-        for child in 0..8 {
-            if mask & (1 << child) != 0 {
-                let bits = ((child_bits8 >> (child * 8)) as u32) & 0xff;
-                let index = ((bit_index8 >> (child * 8)) as u32) & 0xff;
-                hit_mask |= bits << index;
-            }
-        }
-        hit_mask
+        child_hits(mask, child_bits8, bit_index8)
     }
 }
 
@@ -245,6 +237,15 @@ unsafe fn intersect_node_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32
     let t0 = _mm256_max_ps(_mm256_max_ps(xn, _mm256_max_ps(yn, zn)), _mm256_set1_ps(NODE_EPSILON));
     let t1 = _mm256_min_ps(_mm256_min_ps(xf, _mm256_min_ps(yf, zf)), _mm256_set1_ps(ray.tmax));
     let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1)) as u32;
+    child_hits(mask, child_bits8, bit_index8)
+}
+
+/// The walk's hit mask from the entered children (`mask`, bit per child):
+/// each entered child's bits (`get_child_and_index_bits`) shifted to its
+/// index, as obvhs's node test builds it.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn child_hits(mask: u32, child_bits8: u64, bit_index8: u64) -> u32 {
     let mut hit_mask = 0u32;
     for child in 0..8 {
         if mask & (1 << child) != 0 {

@@ -11,6 +11,8 @@ use crate::trace::bvh::Bvh;
 /// The read-only world a path is traced in. The scene, BVH and light table
 /// are shared, so that a world with another camera ([`World::with_camera`])
 /// costs nothing to make: a worker keeps them across jobs on one scene.
+/// Cloning one clones the `Arc`s, not the scene.
+#[derive(Clone)]
 pub struct World {
     pub scene: Arc<Scene>,
     pub bvh: Arc<Bvh>,
@@ -52,15 +54,6 @@ impl World {
 
     /// This world seen through `camera`: the scene, BVH and lights shared.
     pub fn with_camera(&self, camera: Camera) -> Self {
-        Self {
-            scene: self.scene.clone(),
-            bvh: self.bvh.clone(),
-            lights: self.lights.clone(),
-            camera,
-            min_distance: self.min_distance,
-            ray_epsilon: self.ray_epsilon,
-            pass_through: self.pass_through,
-            has_attributes: self.has_attributes,
-        }
+        Self { camera, ..self.clone() }
     }
 }
