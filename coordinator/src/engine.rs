@@ -148,7 +148,7 @@ struct Pilot {
 }
 
 fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -> Result<Pilot, EngineError> {
-    let mut pixels = Vec::new();
+    let mut by_tile: Vec<Vec<worker::PilotPixel>> = vec![Vec::new(); tiles.len()];
     let mut traced = 0u64;
     let (stats, start, first) = (&mut progress.stats, progress.start, &mut progress.first_result);
     exec.run("pilot", items(tiles, Work::Pilot), &mut |o| match o {
@@ -156,7 +156,8 @@ fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -
             first.get_or_insert_with(|| start.elapsed());
             traced = traced.saturating_add(p.traced);
             stats.add(&p.stats);
-            pixels.extend(p.pixels);
+            let slot = by_tile.get_mut(p.tile as usize).ok_or(EngineError::WrongOutput { phase: "pilot" })?;
+            *slot = p.pixels;
             Ok(())
         }
         WorkOutput::Tile(_) => Err(EngineError::WrongOutput { phase: "pilot" }),
@@ -165,11 +166,44 @@ fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -
     progress.traced = progress.traced.saturating_add(traced);
     // image order, not tile order: m and m_g are sums whose rounding must
     // not depend on how the image was cut
-    pixels.sort_by_key(|p| (p.y, p.x));
+    let pixels = image_order(tiles, by_tile);
     let values: Vec<PixelValue> =
         pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
     let means = image_means(&values);
     Ok(Pilot { pixels, values, means, traced })
+}
+
+/// The tiles' pilot pixels (each tile's row-major, as validated on arrival)
+/// in image order: row by row, through each band of tiles left to right.
+/// Linear in the pixels, where sorting them (128 bytes each, a whole
+/// image of them for `adaptive`) was a tenth of the step between phases.
+fn image_order(tiles: &[Rect], mut by_tile: Vec<Vec<worker::PilotPixel>>) -> Vec<worker::PilotPixel> {
+    let mut order: Vec<usize> = (0..tiles.len()).collect();
+    order.sort_by_key(|&i| (tiles[i].y0, tiles[i].x0));
+    let mut out = Vec::with_capacity(by_tile.iter().map(Vec::len).sum());
+    let mut rest = &order[..];
+    while let Some(&first) = rest.first() {
+        let band_len = rest.iter().take_while(|&&i| tiles[i].y0 == tiles[first].y0).count();
+        let (band, after) = rest.split_at(band_len);
+        let mut rows: Vec<std::iter::Peekable<std::vec::IntoIter<worker::PilotPixel>>> =
+            band.iter().map(|&i| std::mem::take(&mut by_tile[i]).into_iter().peekable()).collect();
+        let (y0, y1) = (tiles[first].y0, band.iter().map(|&i| tiles[i].y0 + tiles[i].height).max().unwrap_or(0));
+        for y in y0..y1 {
+            for row in &mut rows {
+                while let Some(p) = row.next_if(|p| p.y == y) {
+                    out.push(p);
+                }
+            }
+        }
+        // anything a band did not hand out (not row-major) still counts
+        out.extend(rows.into_iter().flatten());
+        rest = after;
+    }
+    // a grid of tiles is in order now; any other cut is sorted
+    if !out.windows(2).all(|w| (w[0].y, w[0].x) < (w[1].y, w[1].x)) {
+        out.sort_by_key(|p| (p.y, p.x));
+    }
+    out
 }
 
 /// entropy-pilot's plan: λ over every pixel's pooled score, for `spp`.
@@ -356,4 +390,33 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
         allocation,
         first_result: progress.first_result,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pilot_pixels_come_out_in_image_order_whatever_the_cut() {
+        for (w, h, size) in [(5u32, 3u32, 2u32), (64, 48, 16), (7, 9, 4), (1, 1, 8), (10, 4, 10)] {
+            let tiles = crate::tiling::tiles(w, h, size);
+            // every pixel of each tile, or a sparse row-major subset
+            for sparse in [false, true] {
+                let by_tile: Vec<Vec<worker::PilotPixel>> = tiles
+                    .iter()
+                    .map(|r| {
+                        (r.y0..r.y0 + r.height)
+                            .flat_map(|y| (r.x0..r.x0 + r.width).map(move |x| (x, y)))
+                            .filter(|&(x, y)| !sparse || (x * 7 + y * 3) % 4 == 0)
+                            .map(|(x, y)| worker::PilotPixel::empty(x, y))
+                            .collect()
+                    })
+                    .collect();
+                let mut want: Vec<(u32, u32)> = by_tile.iter().flatten().map(|p| (p.y, p.x)).collect();
+                want.sort();
+                let got: Vec<(u32, u32)> = image_order(&tiles, by_tile).iter().map(|p| (p.y, p.x)).collect();
+                assert_eq!(got, want, "{w}x{h} cut by {size}, sparse {sparse}");
+            }
+        }
+    }
 }

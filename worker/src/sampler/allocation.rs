@@ -8,10 +8,12 @@
 //!    of σ = 4 px over |dx|, |dy| ≤ 10, the pixel itself excluded: its count
 //!    never depends on its own samples, so the plain mean stays unbiased.
 //! 3. Shrinkage β ∈ {0, 0.1, …, 1} by 2-fold cross-validation on the pilot's
-//!    halves: scores from one half predict the other half's relMSE; a score
-//!    that carries no information picks β = 0, i.e. uniform.
-//! 4. Water filling: e_p = clip(λ·((1 − β)·mean(w) + β·w_p) − K, 0, cap), λ
-//!    for the budget, then stochastic rounding keyed by the pixel alone.
+//!    halves ([`super::shrinkage`]): scores from one half predict the other
+//!    half's relMSE; a score that carries no information picks β = 0, i.e.
+//!    uniform.
+//! 4. Water filling ([`super::water_filling`]): e_p = clip(λ·((1 − β)·mean(w)
+//!    + β·w_p) − K, 0, cap), λ for the budget, then stochastic rounding
+//!    keyed by the pixel alone.
 //!
 //! Beyond DESIGN §3, an option (`--path-cost vertices`; the default is
 //! `equal`, DESIGN's rule, because the suite measured no net gain at equal
@@ -26,6 +28,10 @@
 //! plus [`PATH_SETUP_COST`]. `PathCost::Equal` is DESIGN's rule exactly
 //! (every path costs the same).
 
+use rayon::prelude::*;
+
+use super::shrinkage::choose_beta;
+use super::water_filling::{count, descending, solve_continuous, solve_integer, Blend};
 use crate::rng::{hash_words, SampleRng};
 
 /// ε of the relative error (the relMSE ε).
@@ -106,7 +112,7 @@ pub struct PixelStats {
 
 impl PixelStats {
     /// Mean and variance of the whole pilot (halves of n = K/2 paths each).
-    fn whole(&self, n: f64) -> ([f64; 3], [f64; 3]) {
+    pub(super) fn whole(&self, n: f64) -> ([f64; 3], [f64; 3]) {
         let mut mean = [0.0; 3];
         let mut var = [0.0; 3];
         for c in 0..3 {
@@ -139,7 +145,6 @@ pub fn noise(mean: [f64; 3], var: [f64; 3], entropy: [f32; 3], score: Score) -> 
 /// added, so a huge x_p cannot leak into its own sum through rounding.
 fn gaussian_sum_excluding_centre(x: &[f64], w: usize, h: usize) -> Vec<f64> {
     let g: Vec<f64> = (0..=RADIUS).map(|d| (-((d * d) as f64) / (2.0 * SIGMA * SIGMA)).exp()).collect();
-    use rayon::prelude::*;
     // rows in parallel: every output is the same sum in the same order
     // whichever thread computes it, so the bits do not depend on threads.
     // Both passes accumulate a pixel's terms in the order of q (its window
@@ -191,6 +196,10 @@ impl Pooling {
         Self { w, h, den: gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h) }
     }
 
+    pub fn size(&self) -> (usize, usize) {
+        (self.w, self.h)
+    }
+
     /// s_p: the Gaussian-weighted mean of v over p's neighbours (p
     /// excluded), square-rooted; 0 where a pixel has no neighbours (1×1).
     pub fn scores(&self, v: &[f64]) -> Vec<f64> {
@@ -225,131 +234,10 @@ pub fn pooled(v: &[f64], w: usize, h: usize) -> Vec<f64> {
     Pooling::new(w, h).scores(v)
 }
 
-/// Extra paths for weight `target` = (1 − β)·mean(s) + β·s_p at λ.
-#[inline]
-fn extra(lambda: f64, target: f64, k: f64, cap: f64) -> f64 {
-    (lambda * target - k).clamp(0.0, cap)
-}
-
-/// λ with mean_p extra(λ, target_p) = `want` (continuous), by bisection:
-/// the reference the exact solver is tested against.
-#[cfg(test)]
-fn solve_continuous_bisection(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
-    let mean = |l: f64| targets.iter().map(|&t| extra(l, t, k, cap)).sum::<f64>() / targets.len().max(1) as f64;
-    let avg = targets.iter().sum::<f64>() / targets.len().max(1) as f64;
-    let guess = if avg > 0.0 { (k + want) / avg } else { 1.0 };
-    let (mut lo, mut hi) = (0.0f64, guess.max(f64::MIN_POSITIVE));
-    let mut guard = 0;
-    while mean(hi) < want && guard < 2000 {
-        lo = hi;
-        hi *= 2.0;
-        guard += 1;
-    }
-    for _ in 0..48 {
-        let mid = 0.5 * (lo + hi);
-        if mean(mid) < want {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    hi
-}
-
-/// Pixel indices by target, largest first (ties by index): the order in
-/// which pixels start taking extra paths as λ grows, and (since every
-/// pixel saturates at the same multiple of its start) stop.
-fn descending(targets: &[f64]) -> Vec<u32> {
-    // (key, index) pairs sorted as integers: the key is `f64::total_cmp`'s
-    // order as an unsigned integer, inverted so that the largest comes
-    // first; 3-4x faster than comparing through the indices
-    let key = |t: f64| {
-        let b = t.to_bits() as i64;
-        let ordered = b ^ ((((b >> 63) as u64) >> 1) as i64);
-        !((ordered as u64) ^ (1 << 63))
-    };
-    let mut pairs: Vec<(u64, u32)> = targets.iter().enumerate().map(|(i, &t)| (key(t), i as u32)).collect();
-    pairs.sort_unstable();
-    pairs.into_iter().map(|(_, i)| i).collect()
-}
-
-/// λ with mean_p extra(λ, target_p) = `want` (continuous), exactly: the
-/// sum is piecewise linear in λ with breaks where a pixel starts (λ = K/t)
-/// and where it reaches the cap (λ = (K + cap)/t); walking the breaks in
-/// order finds the segment, O(pixels) given `order` (from [`descending`],
-/// valid for every β because the targets are an increasing affine map of
-/// the same scores). When the cap keeps the budget out of reach, the λ at
-/// which every pixel is capped.
-fn solve_continuous(targets: &[f64], order: &[u32], k: f64, cap: f64, want: f64) -> f64 {
-    let sorted: Vec<f64> = order.iter().map(|&i| targets[i as usize]).collect();
-    // β = 1 around a mean of 0 maps every finite target to itself exactly
-    solve_sorted(&sorted, Blend::of(0.0, 1.0), k, cap, want)
-}
-
-/// The target of a pixel with score s: (1 − β)·mean(s) + β·s. One
-/// expression wherever a target is needed, so that every caller gets the
-/// same bits without keeping a vector of targets per β.
-#[derive(Clone, Copy)]
-struct Blend {
-    mean: f64,
-    beta: f64,
-}
-
-impl Blend {
-    fn of(mean: f64, beta: f64) -> Self {
-        Self { mean, beta }
-    }
-    #[inline]
-    fn target(self, s: f64) -> f64 {
-        (1.0 - self.beta) * self.mean + self.beta * s
-    }
-}
-
 /// w_p = s_p / √c_p: the pooled scores of `v`, each divided by the root of
 /// its path cost (all 1 for `PathCost::Equal`, leaving s unchanged).
-fn weights(pool: &Pooling, v: &[f64], costs: &[f64]) -> Vec<f64> {
+pub(super) fn weights(pool: &Pooling, v: &[f64], costs: &[f64]) -> Vec<f64> {
     pool.scores(v).iter().zip(costs).map(|(s, c)| s / c.sqrt()).collect()
-}
-
-/// [`solve_continuous`] over scores already in descending order, mapped to
-/// targets by `blend` (increasing in the score, so the order holds for the
-/// targets and the positive ones are a prefix).
-fn solve_sorted(sorted: &[f64], blend: Blend, k: f64, cap: f64, want: f64) -> f64 {
-    let goal = want * sorted.len() as f64;
-    let n_live = sorted.partition_point(|&s| blend.target(s) > 0.0);
-    let target = |i: usize| blend.target(sorted[i]);
-    if n_live == 0 || goal <= 0.0 {
-        return 0.0;
-    }
-    // f(λ) = λ·slope − K·active + cap·saturated
-    let (mut slope, mut active, mut saturated) = (0.0f64, 0.0f64, 0.0f64);
-    let (mut ia, mut ib) = (0usize, 0usize);
-    let f = |l: f64, slope: f64, active: f64, saturated: f64| l * slope - k * active + cap * saturated;
-    let start = |i: usize| k / target(i);
-    let stop = |i: usize| (k + cap) / target(i);
-    while ib < n_live {
-        // starts come first on a tie: a pixel saturates only after it started
-        let (at, is_start) = if ia < n_live && start(ia) <= stop(ib) { (start(ia), true) } else { (stop(ib), false) };
-        if slope > 0.0 && f(at, slope, active, saturated) >= goal {
-            return (goal + k * active - cap * saturated) / slope;
-        }
-        if is_start {
-            slope += target(ia);
-            active += 1.0;
-            ia += 1;
-        } else {
-            slope -= target(ib);
-            active -= 1.0;
-            saturated += 1.0;
-            ib += 1;
-        }
-    }
-    stop(n_live - 1)
-}
-
-/// `values` in the order of `order`.
-fn gather(values: &[f64], order: &[u32]) -> Vec<f64> {
-    order.iter().map(|&i| values[i as usize]).collect()
 }
 
 /// The per-pixel rounding number u(seed, p), keyed by the pixel only.
@@ -384,120 +272,6 @@ pub struct Request {
     pub seed: u64,
 }
 
-/// Cross-validated β: scores from half X predict the relMSE of half Y;
-/// with costs, each β is judged by predicted relMSE × predicted work.
-fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], req: &Request, k: f64, cap: f64) -> f64 {
-    let (w, h) = (pool.w, pool.h);
-    let n = k / 2.0;
-    // μ_p: the 3×3 mean of the whole pilot's means (p included)
-    let means: Vec<[f64; 3]> = stats.iter().map(|s| s.whole(n).0).collect();
-    let mut mu = vec![[0.0f64; 3]; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let (mut acc, mut cnt) = ([0.0; 3], 0.0);
-            for qy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
-                for qx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
-                    for c in 0..3 {
-                        acc[c] += means[qy * w + qx][c];
-                    }
-                    cnt += 1.0;
-                }
-            }
-            mu[y * w + x] = acc.map(|a| a / cnt);
-        }
-    }
-    let half = |i: usize| -> (Vec<f64>, Vec<f64>) {
-        let v: Vec<f64> = stats
-            .iter()
-            .map(|s| {
-                let m = s.mean[i].map(|x| x as f64);
-                noise(m, s.var[i].map(|x| x as f64), s.entropy[i], req.score)
-            })
-            .collect();
-        let t: Vec<f64> = stats
-            .iter()
-            .zip(&mu)
-            .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
-            .collect();
-        (weights(pool, &v, costs), t)
-    };
-    let (s_a, t_a) = half(0);
-    let (s_b, t_b) = half(1);
-    // each fold's scores sorted once: every β's targets keep their order
-    let (sorted_a, sorted_b) = (gather(&s_a, &descending(&s_a)), gather(&s_b, &descending(&s_b)));
-    let want = req.spp as f64 - k;
-    let costed = req.cost == PathCost::Vertices;
-    let pixels = w * h;
-    // each fold: its scores, the other half's relMSE terms, its scores sorted
-    let folds = [(&s_a, &t_b, &sorted_a), (&s_b, &t_a, &sorted_b)];
-    let fold_means = folds.map(|(s, _, _)| s.iter().sum::<f64>() / s.len() as f64);
-    // β's blend and λ in each fold
-    let solve = |beta: f64| -> [(Blend, f64); 2] {
-        [0, 1].map(|f| {
-            let blend = Blend::of(fold_means[f], beta);
-            (blend, if fold_means[f] > 0.0 { solve_sorted(folds[f].2, blend, k, cap, want) } else { 0.0 })
-        })
-    };
-    let extra_at = |f: usize, (blend, l): (Blend, f64), p: usize| {
-        if fold_means[f] > 0.0 {
-            extra(l, blend.target(folds[f].0[p]), k, cap)
-        } else {
-            want
-        }
-    };
-    // pixel p's predicted relMSE over both folds (A's term, then B's)
-    let pixel_loss = |fs: &[(Blend, f64); 2], p: usize| -> f64 {
-        let mut acc = 0.0;
-        for f in 0..2 {
-            acc += folds[f].1[p] / (k + extra_at(f, fs[f], p));
-        }
-        acc
-    };
-    // per β: the predicted relMSE and (with costs) the work both folds'
-    // counts would take; nothing per pixel is kept
-    let loss = |beta: f64| -> (f64, f64) {
-        let fs = solve(beta);
-        let total = (0..pixels).map(|p| pixel_loss(&fs, p)).sum::<f64>();
-        let mut traced = 0.0;
-        if costed {
-            for (f, &at) in fs.iter().enumerate() {
-                for (p, c) in costs.iter().enumerate() {
-                    traced += c * (k + extra_at(f, at, p));
-                }
-            }
-        }
-        (total, traced)
-    };
-    use rayon::prelude::*;
-    let losses: Vec<(f64, f64)> =
-        (0..=BETA_STEPS).into_par_iter().map(|i| loss(i as f64 / BETA_STEPS as f64)).collect();
-    // β's work relative to uniform's (1 without costs: the budget is paths)
-    let relative_cost = |i: usize| if costed && losses[0].1 > 0.0 { losses[i].1 / losses[0].1 } else { 1.0 };
-    let mut best = (losses[0].0, 0.0, 0usize);
-    for (i, &(l, _)) in losses.iter().enumerate().skip(1) {
-        let total = l * relative_cost(i);
-        // ties go to the larger β
-        if total <= best.0 {
-            best = (total, i as f64 / BETA_STEPS as f64, i);
-        }
-    }
-    let r = relative_cost(best.2);
-    // The safety net: trust the score only if its gain over uniform is
-    // larger than the noise of the estimate (two standard errors of the
-    // paired per-pixel difference, at equal work); a flat loss curve means
-    // "no information".
-    let (at_best, at_uniform) = (solve(best.1), solve(0.0));
-    let d: Vec<f64> = (0..pixels).map(|p| r * pixel_loss(&at_best, p) - pixel_loss(&at_uniform, p)).collect();
-    let n = pixels as f64;
-    let mean_d = d.iter().sum::<f64>() / n;
-    let var_d = d.iter().map(|x| (x - mean_d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    if mean_d < -2.0 * (var_d / n).sqrt() {
-        best.1
-    } else {
-        0.0
-    }
-}
-
 /// Allocates the image's extra paths from its pixels' pilot statistics
 /// (row-major, `width × height` of them).
 pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
@@ -507,7 +281,7 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     let cap = cap(req.spp) as f64;
     let pixels = (w * h).max(1) as f64;
     let v: Vec<f64> = stats
-        .iter()
+        .par_iter()
         .map(|s| {
             let (m, var) = s.whole(k / 2.0);
             noise(m, var, s.entropy[2], req.score)
@@ -523,43 +297,14 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     let targets: Vec<f64> =
         if mean_s > 0.0 { s.iter().map(|&sp| Blend::of(mean_s, beta).target(sp)).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p
-    let u: Vec<f64> = (0..w * h).map(|p| rounding(req.seed, p, w)).collect();
-    let count = |l: f64, p: usize| -> u32 {
-        let e = extra(l, targets[p], k, cap);
-        // e is in [0, cap]: truncation is its floor (x86-64's baseline has
-        // no floor instruction, and this runs ~60 times per pixel)
-        let base = e as u32;
-        base + (u[p] < e - base as f64) as u32
-    };
+    let (order, u) = rayon::join(
+        || descending(&targets),
+        || (0..w * h).into_par_iter().map(|p| rounding(req.seed, p, w)).collect::<Vec<f64>>(),
+    );
+    let l0 = solve_continuous(&targets, &order, k, cap, want);
     let goal = (want * pixels).round() as u64;
-    // integer sums: the same total in any order, so in parallel
-    let total = |l: f64| -> u64 {
-        use rayon::prelude::*;
-        (0..w * h).into_par_iter().map(|p| count(l, p) as u64).sum()
-    };
-    let l0 = solve_continuous(&targets, &descending(&targets), k, cap, want);
-    let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
-    let mut guard = 0;
-    while total(hi) < goal && guard < 64 {
-        hi *= 2.0;
-        guard += 1;
-    }
-    while total(lo) > goal && lo > 0.0 {
-        lo *= 0.5;
-        if lo < 1e-300 {
-            lo = 0.0;
-        }
-    }
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if total(mid) < goal {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let lambda = if total(hi).abs_diff(goal) <= total(lo).abs_diff(goal) { hi } else { lo };
-    let extra: Vec<u32> = (0..w * h).map(|p| count(lambda, p)).collect();
+    let lambda = solve_integer(&targets, &u, k, cap, goal, l0);
+    let extra: Vec<u32> = (0..w * h).into_par_iter().map(|p| count(lambda, targets[p], u[p], k, cap)).collect();
     let spent: u64 = extra.iter().map(|&e| e as u64).sum();
     let shortfall = goal.saturating_sub(spent) as f64 / pixels;
     Allocation { extra, lambda, beta, mean_score: mean_s, shortfall }

@@ -146,27 +146,6 @@ fn extremes_stay_sound() {
 }
 
 #[test]
-fn the_exact_lambda_agrees_with_bisection() {
-    // spread targets, zeros and a cap that binds for some pixels
-    for (salt, want, cap) in [(1u64, 20.0, 100.0), (2, 90.0, 100.0), (3, 5.0, 10.0), (4, 300.0, 200.0)] {
-        let targets: Vec<f64> =
-            (0..5000).map(|i| if i % 7 == 0 { 0.0 } else { (noise_at(i, salt) as f64).powi(3) * 10.0 }).collect();
-        let exact = solve_continuous(&targets, &descending(&targets), 32.0, cap, want);
-        let reference = solve_continuous_bisection(&targets, 32.0, cap, want);
-        let mean = |l: f64| targets.iter().map(|&t| extra(l, t, 32.0, cap)).sum::<f64>() / targets.len() as f64;
-        let live = targets.iter().filter(|&&t| t > 0.0).count() as f64 / targets.len() as f64;
-        if cap * live >= want {
-            assert!((exact - reference).abs() <= 1e-9 * reference, "{salt}: {exact} vs {reference}");
-            assert!((mean(exact) - want).abs() <= 1e-9 * want, "{salt}: mean {} for {want}", mean(exact));
-        } else {
-            // out of reach: every pixel that can take paths is capped
-            assert!((mean(exact) - cap * live).abs() <= 1e-9 * cap, "{salt}: {}", mean(exact));
-        }
-    }
-    assert_eq!(solve_continuous(&[0.0, 0.0], &[0, 1], 16.0, 10.0, 5.0), 0.0, "nothing to weight");
-}
-
-#[test]
 fn a_path_costs_its_neighbours_vertices_not_its_own() {
     let pool = Pooling::new(3, 3);
     let mut stats = vec![px(0.5, 0.1); 9];

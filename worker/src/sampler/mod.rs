@@ -20,9 +20,11 @@ pub mod allocation;
 pub mod cache;
 pub mod pilot;
 pub mod pooled;
+mod shrinkage;
 pub mod tree;
 pub mod uniform;
 pub mod variance;
+mod water_filling;
 
 pub use cache::TileCache;
 

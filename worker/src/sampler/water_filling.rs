@@ -1,0 +1,283 @@
+//! Water filling (DESIGN §3 "Adaptive allocation", step 5): the λ at which
+//! the pixels' extra paths e_p = clip(λ·target_p − K, 0, cap) meet the
+//! budget, first as a continuous sum, then on the exact integer total of
+//! the stochastically rounded counts. Pure functions on plain slices.
+
+/// Extra paths for weight `target` at λ.
+#[inline]
+pub(super) fn extra(lambda: f64, target: f64, k: f64, cap: f64) -> f64 {
+    (lambda * target - k).clamp(0.0, cap)
+}
+
+/// [`extra`] rounded with the pixel's own number `u` ∈ [0, 1): up with
+/// probability equal to the fraction, so the count is right on average.
+#[inline]
+pub(super) fn count(lambda: f64, target: f64, u: f64, k: f64, cap: f64) -> u32 {
+    let e = extra(lambda, target, k, cap);
+    // e is in [0, cap]: truncation is its floor (x86-64's baseline has
+    // no floor instruction, and this runs for every pixel at every step)
+    let base = e as u32;
+    base + (u < e - base as f64) as u32
+}
+
+/// The target of a pixel with score s: (1 − β)·mean(s) + β·s. One
+/// expression wherever a target is needed, so that every caller gets the
+/// same bits without keeping a vector of targets per β.
+#[derive(Clone, Copy)]
+pub(super) struct Blend {
+    mean: f64,
+    beta: f64,
+}
+
+impl Blend {
+    pub(super) fn of(mean: f64, beta: f64) -> Self {
+        Self { mean, beta }
+    }
+    #[inline]
+    pub(super) fn target(self, s: f64) -> f64 {
+        (1.0 - self.beta) * self.mean + self.beta * s
+    }
+}
+
+/// Pixel indices by target, largest first (ties by index): the order in
+/// which pixels start taking extra paths as λ grows, and (since every
+/// pixel saturates at the same multiple of its start) stop.
+pub(super) fn descending(targets: &[f64]) -> Vec<u32> {
+    use rayon::prelude::*;
+    // (key, index) pairs sorted as integers: the key is `f64::total_cmp`'s
+    // order as an unsigned integer, inverted so that the largest comes
+    // first; 3-4x faster than comparing through the indices. Every pair is
+    // distinct, so the parallel sort's result is the one sorted order.
+    let key = |t: f64| {
+        let b = t.to_bits() as i64;
+        let ordered = b ^ ((((b >> 63) as u64) >> 1) as i64);
+        !((ordered as u64) ^ (1 << 63))
+    };
+    let mut pairs: Vec<(u64, u32)> = targets.par_iter().enumerate().map(|(i, &t)| (key(t), i as u32)).collect();
+    pairs.par_sort_unstable();
+    pairs.into_par_iter().map(|(_, i)| i).collect()
+}
+
+/// `values` in the order of `order`.
+pub(super) fn gather(values: &[f64], order: &[u32]) -> Vec<f64> {
+    order.iter().map(|&i| values[i as usize]).collect()
+}
+
+/// λ with mean_p extra(λ, target_p) = `want` (continuous), exactly: the
+/// sum is piecewise linear in λ with breaks where a pixel starts (λ = K/t)
+/// and where it reaches the cap (λ = (K + cap)/t); walking the breaks in
+/// order finds the segment, O(pixels) given `order` (from [`descending`],
+/// valid for every β because the targets are an increasing affine map of
+/// the same scores). When the cap keeps the budget out of reach, the λ at
+/// which every pixel is capped.
+pub(super) fn solve_continuous(targets: &[f64], order: &[u32], k: f64, cap: f64, want: f64) -> f64 {
+    let sorted: Vec<f64> = order.iter().map(|&i| targets[i as usize]).collect();
+    // β = 1 around a mean of 0 maps every finite target to itself exactly
+    solve_sorted(&sorted, Blend::of(0.0, 1.0), k, cap, want)
+}
+
+/// [`solve_continuous`] over scores already in descending order, mapped to
+/// targets by `blend` (increasing in the score, so the order holds for the
+/// targets and the positive ones are a prefix).
+pub(super) fn solve_sorted(sorted: &[f64], blend: Blend, k: f64, cap: f64, want: f64) -> f64 {
+    let goal = want * sorted.len() as f64;
+    let n_live = sorted.partition_point(|&s| blend.target(s) > 0.0);
+    let target = |i: usize| blend.target(sorted[i]);
+    if n_live == 0 || goal <= 0.0 {
+        return 0.0;
+    }
+    // f(λ) = λ·slope − K·active + cap·saturated
+    let (mut slope, mut active, mut saturated) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut ia, mut ib) = (0usize, 0usize);
+    let f = |l: f64, slope: f64, active: f64, saturated: f64| l * slope - k * active + cap * saturated;
+    let start = |i: usize| k / target(i);
+    let stop = |i: usize| (k + cap) / target(i);
+    while ib < n_live {
+        // starts come first on a tie: a pixel saturates only after it started
+        let (at, is_start) = if ia < n_live && start(ia) <= stop(ib) { (start(ia), true) } else { (stop(ib), false) };
+        if slope > 0.0 && f(at, slope, active, saturated) >= goal {
+            return (goal + k * active - cap * saturated) / slope;
+        }
+        if is_start {
+            slope += target(ia);
+            active += 1.0;
+            ia += 1;
+        } else {
+            slope -= target(ib);
+            active -= 1.0;
+            saturated += 1.0;
+            ib += 1;
+        }
+    }
+    stop(n_live - 1)
+}
+
+/// The λ whose rounded counts ([`count`] with the pixels' numbers `u`) sum
+/// to `goal`, or come nearest: bisection on the integer total, starting
+/// around the continuous solution `l0`. A whole number of paths per pixel
+/// cannot hit every real total, so the budget is met on the integers.
+pub(super) fn solve_integer(targets: &[f64], u: &[f64], k: f64, cap: f64, goal: u64, l0: f64) -> f64 {
+    use rayon::prelude::*;
+    let at = |l: f64, p: usize| count(l, targets[p], u[p], k, cap);
+    // integer sums: the same total in any order, so in parallel
+    let total = |l: f64| -> u64 { (0..targets.len()).into_par_iter().map(|p| at(l, p) as u64).sum() };
+    let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
+    let mut guard = 0;
+    while total(hi) < goal && guard < 64 {
+        hi *= 2.0;
+        guard += 1;
+    }
+    while total(lo) > goal && lo > 0.0 {
+        lo *= 0.5;
+        if lo < 1e-300 {
+            lo = 0.0;
+        }
+    }
+    // Counts never fall as λ grows (λ·t is monotone for t ≥ 0, and so is
+    // floor(e) + [u < e − floor(e)] in e), so inside [lo, hi] only pixels
+    // whose counts differ at the two ends can move the total: each step
+    // re-counts those alone, and its total is exactly the whole image's.
+    let (mut t_lo, mut t_hi) = (total(lo), total(hi));
+    let mut live: Vec<(u32, u32, u32)> = (0..targets.len())
+        .into_par_iter()
+        .filter_map(|p| {
+            let (a, b) = (at(lo, p), at(hi, p));
+            (a != b).then_some((p as u32, a, b))
+        })
+        .collect();
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        let counts: Vec<u32> = live.iter().map(|&(p, _, _)| at(mid, p as usize)).collect();
+        let gained: u64 = live.iter().zip(&counts).map(|(&(_, a, _), &c)| c.saturating_sub(a) as u64).sum();
+        let t_mid = t_lo + gained;
+        if t_mid < goal {
+            (lo, t_lo) = (mid, t_mid);
+            live.iter_mut().zip(&counts).for_each(|(e, &c)| e.1 = c);
+        } else {
+            (hi, t_hi) = (mid, t_mid);
+            live.iter_mut().zip(&counts).for_each(|(e, &c)| e.2 = c);
+        }
+        live.retain(|e| e.1 != e.2);
+    }
+    if t_hi.abs_diff(goal) <= t_lo.abs_diff(goal) {
+        hi
+    } else {
+        lo
+    }
+}
+
+/// λ with mean_p extra(λ, target_p) = `want` (continuous), by bisection:
+/// the reference the exact solver is tested against.
+#[cfg(test)]
+pub(super) fn solve_continuous_bisection(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
+    let mean = |l: f64| targets.iter().map(|&t| extra(l, t, k, cap)).sum::<f64>() / targets.len().max(1) as f64;
+    let avg = targets.iter().sum::<f64>() / targets.len().max(1) as f64;
+    let guess = if avg > 0.0 { (k + want) / avg } else { 1.0 };
+    let (mut lo, mut hi) = (0.0f64, guess.max(f64::MIN_POSITIVE));
+    let mut guard = 0;
+    while mean(hi) < want && guard < 2000 {
+        lo = hi;
+        hi *= 2.0;
+        guard += 1;
+    }
+    for _ in 0..48 {
+        let mid = 0.5 * (lo + hi);
+        if mean(mid) < want {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{hash_words, SampleRng};
+
+    fn at(i: usize, salt: u64) -> f64 {
+        SampleRng::from_hash(hash_words(&[i as u64, salt])).next_f32() as f64
+    }
+
+    /// The reference: bisection that counts every pixel at every step.
+    fn solve_integer_by_recounting(targets: &[f64], u: &[f64], k: f64, cap: f64, goal: u64, l0: f64) -> f64 {
+        let total = |l: f64| -> u64 { targets.iter().zip(u).map(|(&t, &u)| count(l, t, u, k, cap) as u64).sum() };
+        let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
+        let mut guard = 0;
+        while total(hi) < goal && guard < 64 {
+            hi *= 2.0;
+            guard += 1;
+        }
+        while total(lo) > goal && lo > 0.0 {
+            lo *= 0.5;
+            if lo < 1e-300 {
+                lo = 0.0;
+            }
+        }
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if total(mid) < goal {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        if total(hi).abs_diff(goal) <= total(lo).abs_diff(goal) {
+            hi
+        } else {
+            lo
+        }
+    }
+
+    #[test]
+    fn the_exact_lambda_agrees_with_bisection() {
+        // spread targets, zeros and a cap that binds for some pixels
+        for (salt, want, cap) in [(1u64, 20.0, 100.0), (2, 90.0, 100.0), (3, 5.0, 10.0), (4, 300.0, 200.0)] {
+            let targets: Vec<f64> =
+                (0..5000).map(|i| if i % 7 == 0 { 0.0 } else { at(i, salt).powi(3) * 10.0 }).collect();
+            let exact = solve_continuous(&targets, &descending(&targets), 32.0, cap, want);
+            let reference = solve_continuous_bisection(&targets, 32.0, cap, want);
+            let mean = |l: f64| targets.iter().map(|&t| extra(l, t, 32.0, cap)).sum::<f64>() / targets.len() as f64;
+            let live = targets.iter().filter(|&&t| t > 0.0).count() as f64 / targets.len() as f64;
+            if cap * live >= want {
+                assert!((exact - reference).abs() <= 1e-9 * reference, "{salt}: {exact} vs {reference}");
+                assert!((mean(exact) - want).abs() <= 1e-9 * want, "{salt}: mean {} for {want}", mean(exact));
+            } else {
+                // out of reach: every pixel that can take paths is capped
+                assert!((mean(exact) - cap * live).abs() <= 1e-9 * cap, "{salt}: {}", mean(exact));
+            }
+        }
+        assert_eq!(solve_continuous(&[0.0, 0.0], &[0, 1], 16.0, 10.0, 5.0), 0.0, "nothing to weight");
+    }
+
+    #[test]
+    fn counts_never_fall_as_lambda_grows() {
+        for p in 0..2000 {
+            let (t, u) = (at(p, 1) * 4.0, at(p, 2));
+            let mut last = 0;
+            for i in 0..400 {
+                let c = count(i as f64 * 0.37, t, u, 16.0, 100.0);
+                assert!(c >= last, "pixel {p} at step {i}: {c} after {last}");
+                last = c;
+            }
+        }
+    }
+
+    #[test]
+    fn recounting_only_the_undecided_pixels_gives_the_same_lambda() {
+        // zeros, a cap that binds for some, a far-off start and an
+        // unreachable goal
+        for (salt, goal_per, cap, l0) in
+            [(1u64, 20.0, 100.0, 10.0), (2, 90.0, 100.0, 3.0), (3, 5.0, 10.0, 1e3), (4, 300.0, 200.0, 50.0)]
+        {
+            let targets: Vec<f64> =
+                (0..3000).map(|i| if i % 7 == 0 { 0.0 } else { at(i, salt).powi(3) * 10.0 }).collect();
+            let u: Vec<f64> = (0..3000).map(|i| at(i, salt + 100)).collect();
+            let goal = (goal_per * targets.len() as f64) as u64;
+            let fast = solve_integer(&targets, &u, 32.0, cap, goal, l0);
+            let slow = solve_integer_by_recounting(&targets, &u, 32.0, cap, goal, l0);
+            assert_eq!(fast.to_bits(), slow.to_bits(), "{salt}: {fast} vs {slow}");
+        }
+    }
+}
