@@ -96,7 +96,7 @@ pub fn run(a: &SweepArgs, dir: &Path) -> anyhow::Result<Vec<Row>> {
         bail!("--suite compares every sampler with uniform: add uniform to --samplers");
     }
     let plan = Plan {
-        configs: configurations(&samplers, a.variants),
+        configs: configurations(&samplers, a.variants)?,
         budgets: number_list("--spp", a.spp.as_deref(), "64,256")?,
         seeds: number_list("--seeds", a.seeds.as_deref(), "1,2,3,4")?,
     };

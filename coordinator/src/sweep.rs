@@ -78,25 +78,44 @@ pub struct Config {
     pub node_samples: u32,
 }
 
-/// Every sampler with its defaults; with `variants`, the tree samplers also
-/// with `--unbiased` and with `--node-samples 16`.
-pub fn configurations(samplers: &[String], variants: bool) -> Vec<Config> {
+/// The variants `--variants` adds to a sampler.
+fn variants_of(sampler: &str) -> &'static [&'static str] {
+    match sampler {
+        "entropy-pilot" => &["score-variance"],
+        "adaptive" => &["path-cost-gate", "path-cost-vertices"],
+        "entropy" | "binary-entropy" | "classic" => &["unbiased", "ns16"],
+        _ => &[],
+    }
+}
+
+/// Every sampler with its defaults (an entry `SAMPLER/VARIANT` asks for
+/// that variant alone); with `variants`, each sampler's variants too.
+pub fn configurations(samplers: &[String], variants: bool) -> anyhow::Result<Vec<Config>> {
+    let config = |sampler: &str, variant: &str| Config {
+        sampler: sampler.to_string(),
+        variant: variant.to_string(),
+        unbiased: variant == "unbiased",
+        node_samples: if variant == "ns16" { 16 } else { 4 },
+    };
     let mut out = Vec::new();
     for s in samplers {
-        let base = Config { sampler: s.clone(), variant: String::new(), unbiased: false, node_samples: 4 };
-        out.push(base.clone());
-        if variants && s == "entropy-pilot" {
-            out.push(Config { variant: "score-variance".into(), ..base.clone() });
+        if let Some((sampler, variant)) = s.split_once('/') {
+            let known = variants_of(sampler);
+            if !known.contains(&variant) {
+                bail!(
+                    "--samplers {s}: {sampler} has no variant {variant:?} (it has: {})",
+                    if known.is_empty() { "none".to_string() } else { known.join(", ") }
+                );
+            }
+            out.push(config(sampler, variant));
+            continue;
         }
-        if variants && s == "adaptive" {
-            out.push(Config { variant: "path-cost-vertices".into(), ..base.clone() });
-        }
-        if variants && matches!(s.as_str(), "entropy" | "binary-entropy" | "classic") {
-            out.push(Config { variant: "unbiased".into(), unbiased: true, ..base.clone() });
-            out.push(Config { variant: "ns16".into(), node_samples: 16, ..base });
+        out.push(config(s, ""));
+        if variants {
+            out.extend(variants_of(s).iter().map(|v| config(s, v)));
         }
     }
-    out
+    Ok(out)
 }
 
 /// One scene of a sweep: its file, the `render` flags it needs (e.g. an
@@ -215,8 +234,8 @@ pub fn sweep_scene(a: &SweepArgs, scene: &SweepScene, plan: &Plan, bar: &Progres
                 if variant == "score-variance" {
                     args.score = Some("variance".into());
                 }
-                if variant == "path-cost-vertices" {
-                    args.path_cost = "vertices".into();
+                if let Some(cost) = variant.strip_prefix("path-cost-") {
+                    args.path_cost = cost.into();
                 }
                 let mut row = match args.config() {
                     Err(e) => Row {
@@ -283,7 +302,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
         a.samplers.as_deref().unwrap_or("uniform,classic,entropy,binary-entropy,variance,entropy-pilot,adaptive");
     let samplers: Vec<String> = samplers.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
     let plan = Plan {
-        configs: configurations(&samplers, a.variants),
+        configs: configurations(&samplers, a.variants)?,
         budgets: number_list("--spp", a.spp.as_deref(), "4,8,16,32,60,128,256")?,
         seeds: number_list("--seeds", a.seeds.as_deref(), "0")?,
     };
@@ -397,4 +416,36 @@ pub fn montage(out: &Path, inputs: &[PathBuf], per_row: usize) -> anyhow::Result
     enc.set_depth(png::BitDepth::Eight);
     enc.write_header()?.write_image_data(&data)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(list: &[&str], variants: bool) -> anyhow::Result<Vec<String>> {
+        let samplers: Vec<String> = list.iter().map(|s| s.to_string()).collect();
+        Ok(configurations(&samplers, variants)?
+            .into_iter()
+            .map(|c| format!("{}/{}/{}/{}", c.sampler, c.variant, c.unbiased, c.node_samples))
+            .collect())
+    }
+
+    #[test]
+    fn samplers_name_their_variants() {
+        assert_eq!(
+            names(&["uniform", "adaptive/path-cost-gate"], false).unwrap(),
+            ["uniform//false/4", "adaptive/path-cost-gate/false/4"]
+        );
+        assert_eq!(
+            names(&["adaptive"], true).unwrap(),
+            ["adaptive//false/4", "adaptive/path-cost-gate/false/4", "adaptive/path-cost-vertices/false/4"]
+        );
+        assert_eq!(
+            names(&["classic/ns16", "entropy/unbiased"], false).unwrap(),
+            ["classic/ns16/false/16", "entropy/unbiased/true/4"]
+        );
+        let e = names(&["adaptive/fast"], false).unwrap_err().to_string();
+        assert!(e.contains("no variant \"fast\"") && e.contains("path-cost-gate"), "{e}");
+        assert!(names(&["uniform/unbiased"], false).unwrap_err().to_string().contains("none"));
+    }
 }

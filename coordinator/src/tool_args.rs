@@ -25,8 +25,9 @@ pub struct SweepArgs {
     /// With --suite: spp of the references it renders.
     #[arg(long, default_value_t = 2048)]
     pub reference_spp: u32,
-    /// Comma-separated samplers [default: every sampler; with --suite:
-    /// uniform,adaptive].
+    /// Comma-separated samplers, each with its defaults or as
+    /// SAMPLER/VARIANT (e.g. adaptive/path-cost-gate) [default: every
+    /// sampler; with --suite: uniform,adaptive].
     #[arg(long)]
     pub samplers: Option<String>,
     /// Comma-separated budgets [default: 4,8,16,32,60,128,256; with
@@ -34,7 +35,8 @@ pub struct SweepArgs {
     #[arg(long)]
     pub spp: Option<String>,
     /// Also sweep the tree samplers with --unbiased and with --node-samples 16,
-    /// entropy-pilot with --score variance and adaptive with --path-cost vertices.
+    /// entropy-pilot with --score variance and adaptive with --path-cost gate
+    /// and vertices. (One variant alone: `--samplers adaptive/path-cost-gate`.)
     #[arg(long)]
     pub variants: bool,
     #[arg(long, default_value_t = 256)]

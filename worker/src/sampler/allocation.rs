@@ -11,9 +11,9 @@
 //!    halves ([`super::shrinkage`]): scores from one half predict the other
 //!    half's relMSE; a score that carries no information picks β = 0, i.e.
 //!    uniform.
-//! 4. Water filling ([`super::water_filling`]): e_p = clip(λ·((1 − β)·mean(w)
-//!    + β·w_p) − K, 0, cap), λ for the budget, then stochastic rounding
-//!    keyed by the pixel alone.
+//! 4. Water filling ([`super::water_filling`]):
+//!    e_p = clip(λ·((1 − β)·mean(w) + β·w_p) − K, 0, cap), λ for the
+//!    budget, then stochastic rounding keyed by the pixel alone.
 //!
 //! Beyond DESIGN §3, an option (`--path-cost vertices`; the default is
 //! `equal`, DESIGN's rule, because the suite measured no net gain at equal
@@ -26,7 +26,10 @@
 //! score pays for its paths' cost. A path's cost is its shaded vertices
 //! (each one a closest-hit ray, a BSDF, a light sample and its shadow ray)
 //! plus [`PATH_SETUP_COST`]. `PathCost::Equal` is DESIGN's rule exactly
-//! (every path costs the same).
+//! (every path costs the same). `PathCost::Gate` keeps `Equal`'s weights
+//! (w = s) and takes only the judgement: β by predicted relMSE × predicted
+//! work, so where the noisy pixels are the expensive ones the score keeps
+//! only the β whose gain pays for its paths' time.
 
 use rayon::prelude::*;
 
@@ -76,10 +79,15 @@ pub const PATH_SETUP_COST: f64 = 0.25;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum PathCost {
     /// Its shaded vertices plus [`PATH_SETUP_COST`], as the pilot counted
-    /// them around the pixel: the best error for the time.
+    /// them around the pixel, both in where paths go (n ∝ √(v/c)) and in
+    /// how β is judged: the best error for the time, if the costs are right.
     Vertices,
     /// The same for every path: the best error for the paths (DESIGN §3).
     Equal,
+    /// Paths go where `Equal` sends them, but β is judged as `Vertices`
+    /// judges it, by predicted relMSE × predicted work: the score keeps
+    /// its β only as far as its gain pays for the time its paths take.
+    Gate,
 }
 
 impl PathCost {
@@ -87,14 +95,24 @@ impl PathCost {
         match self {
             PathCost::Vertices => "vertices",
             PathCost::Equal => "equal",
+            PathCost::Gate => "gate",
         }
     }
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "vertices" => Ok(PathCost::Vertices),
             "equal" => Ok(PathCost::Equal),
-            o => Err(format!("unknown --path-cost {o:?}; choose vertices or equal")),
+            "gate" => Ok(PathCost::Gate),
+            o => Err(format!("unknown --path-cost {o:?}; choose equal, gate or vertices")),
         }
+    }
+    /// Whether the costs weight where paths go.
+    pub(super) fn shapes(self) -> bool {
+        self == PathCost::Vertices
+    }
+    /// Whether the cross-validation judges β by error × work.
+    pub(super) fn judges(self) -> bool {
+        self != PathCost::Equal
     }
 }
 
@@ -222,7 +240,7 @@ impl Pooling {
 pub fn path_costs(stats: &[PixelStats], pool: &Pooling, cost: PathCost) -> Vec<f64> {
     match cost {
         PathCost::Equal => vec![1.0; stats.len()],
-        PathCost::Vertices => {
+        PathCost::Vertices | PathCost::Gate => {
             let vertices: Vec<f64> = stats.iter().map(|s| s.vertices as f64).collect();
             pool.means(&vertices, 1.0).into_iter().map(|c| c.max(0.0) + PATH_SETUP_COST).collect()
         }
@@ -235,9 +253,14 @@ pub fn pooled(v: &[f64], w: usize, h: usize) -> Vec<f64> {
 }
 
 /// w_p = s_p / √c_p: the pooled scores of `v`, each divided by the root of
-/// its path cost (all 1 for `PathCost::Equal`, leaving s unchanged).
-pub(super) fn weights(pool: &Pooling, v: &[f64], costs: &[f64]) -> Vec<f64> {
-    pool.scores(v).iter().zip(costs).map(|(s, c)| s / c.sqrt()).collect()
+/// its path cost where the costs shape the allocation, else s itself.
+pub(super) fn weights(pool: &Pooling, v: &[f64], cost: PathCost, costs: &[f64]) -> Vec<f64> {
+    let s = pool.scores(v);
+    if cost.shapes() {
+        s.iter().zip(costs).map(|(s, c)| s / c.sqrt()).collect()
+    } else {
+        s
+    }
 }
 
 /// The per-pixel rounding number u(seed, p), keyed by the pixel only.
@@ -289,7 +312,7 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
         .collect();
     let pool = Pooling::new(w, h);
     let costs = path_costs(stats, &pool, req.cost);
-    let s = weights(&pool, &v, &costs);
+    let s = weights(&pool, &v, req.cost, &costs);
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
     // no noise anywhere (a black image): spend the budget uniformly

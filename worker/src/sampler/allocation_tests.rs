@@ -208,3 +208,35 @@ fn structure_free_noise_with_uneven_costs_moves_paths_to_the_cheap_side() {
     let e = allocate(&stats, &req(w, h, 64));
     assert_eq!(e.beta, 0.0);
 }
+
+#[test]
+fn the_gate_keeps_beta_only_as_far_as_its_gain_pays_for_the_time() {
+    // the left half twice as noisy as the right, and its paths shade 8
+    // vertices to the right's 1: n ∝ s moves paths left for a 3 % lower
+    // relMSE at equal paths, but 13 % more work
+    let (w, h) = (48u32, 32u32);
+    let field = |dear_noise: bool| -> Vec<PixelStats> {
+        (0..(w * h) as usize)
+            .map(|i| {
+                let noisy = (i % w as usize) < 24;
+                let mut s = if noisy { px(0.5, 2.0) } else { px(0.5, 1.0) };
+                s.vertices = if noisy == dear_noise { 8.0 } else { 1.0 };
+                s
+            })
+            .collect()
+    };
+    let with = |stats: &[PixelStats], cost| allocate(stats, &Request { cost, ..req(w, h, 64) });
+    let dear = field(true);
+    let (equal, gate) = (with(&dear, PathCost::Equal), with(&dear, PathCost::Gate));
+    assert_eq!(equal.beta, 1.0);
+    assert!(gate.beta < equal.beta, "gate β {} against {}", gate.beta, equal.beta);
+    assert_eq!(gate.extra.iter().map(|&e| e as u64 + 32).sum::<u64>(), 64 * (w * h) as u64, "the budget is paths");
+    // cheap noise: the score's paths cost less than uniform's, so the gate
+    // has nothing to take back
+    let cheap = field(false);
+    assert_eq!(with(&cheap, PathCost::Gate).beta, with(&cheap, PathCost::Equal).beta);
+    // no information: uniform, whatever the costs
+    let mut flat = structure_free(w * h);
+    flat.iter_mut().enumerate().for_each(|(i, s)| s.vertices = (i % 5) as f32);
+    assert_eq!(with(&flat, PathCost::Gate).beta, 0.0);
+}

@@ -10,7 +10,7 @@
 
 use rayon::prelude::*;
 
-use super::allocation::{noise, weights, PathCost, PixelStats, Pooling, Request, BETA_STEPS, EPSILON};
+use super::allocation::{noise, weights, PixelStats, Pooling, Request, BETA_STEPS, EPSILON};
 use super::water_filling::{descending, extra, gather, solve_sorted, Blend};
 
 /// Pixels per block of per-pixel terms: computed together (vectorised),
@@ -139,7 +139,7 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
             .zip(&mu)
             .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
             .collect();
-        (weights(pool, &v, costs), t)
+        (weights(pool, &v, req.cost, costs), t)
     };
     let ((s_a, t_a), (s_b, t_b)) = rayon::join(|| half(0), || half(1));
     let fold = |scores: Vec<f64>, terms: Vec<f64>| {
@@ -150,7 +150,7 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     };
     let (fold_a, fold_b) = rayon::join(|| fold(s_a, t_b), || fold(s_b, t_a));
     let cv = CrossValidation { folds: [fold_a, fold_b], k, cap, want: req.spp as f64 - k };
-    let costed = req.cost == PathCost::Vertices;
+    let costed = req.cost.judges();
     // per β: its solution, predicted relMSE and (with costs) work; nothing
     // per pixel is kept
     let evals: Vec<(Solved, f64, f64)> = (0..=BETA_STEPS)
