@@ -183,7 +183,9 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
         cv.pixel_losses(&evals[best.1].0, b * BLOCK, x);
         cv.pixel_losses(&evals[0].0, b * BLOCK, y);
     });
-    let d: Vec<f64> = at_best.iter().zip(&at_uniform).map(|(b, u)| r * b - u).collect();
+    // the paired differences, in place of the best β's losses
+    let d = &mut at_best;
+    d.iter_mut().zip(&at_uniform).for_each(|(b, u)| *b = r * *b - u);
     let n = pixels as f64;
     let mean_d = d.iter().sum::<f64>() / n;
     let var_d = d.iter().map(|x| (x - mean_d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
