@@ -129,16 +129,19 @@ pub struct PixelStats {
 }
 
 impl PixelStats {
+    /// Mean of the whole pilot: the first half of [`Self::whole`].
+    pub(super) fn whole_mean(&self) -> [f64; 3] {
+        [0, 1, 2].map(|c| 0.5 * (self.mean[0][c] as f64 + self.mean[1][c] as f64))
+    }
+
     /// Mean and variance of the whole pilot (halves of n = K/2 paths each).
     pub(super) fn whole(&self, n: f64) -> ([f64; 3], [f64; 3]) {
-        let mut mean = [0.0; 3];
+        let mean = self.whole_mean();
         let mut var = [0.0; 3];
         for c in 0..3 {
-            let (ma, mb) = (self.mean[0][c] as f64, self.mean[1][c] as f64);
-            let m = 0.5 * (ma + mb);
+            let (ma, mb, m) = (self.mean[0][c] as f64, self.mean[1][c] as f64, mean[c]);
             let ss =
                 (n - 1.0) * (self.var[0][c] as f64 + self.var[1][c] as f64) + n * ((ma - m).powi(2) + (mb - m).powi(2));
-            mean[c] = m;
             var[c] = ss / (2.0 * n - 1.0);
         }
         (mean, var)

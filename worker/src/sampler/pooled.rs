@@ -29,10 +29,14 @@ pub fn score_of(job: &JobSettings) -> Score {
 
 fn mean_var(xs: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     let n = xs.len().max(1) as f64;
+    // x / n for a power of two n (the halves of the usual budgets: 16, 64)
+    // is exactly x · (1/n): the same bits for a multiplication instead of
+    // a division per sample and channel
+    let per = |x: f64| if xs.len().is_power_of_two() { x * (1.0 / n) } else { x / n };
     let mut m = [0.0f64; 3];
     for x in xs {
         for c in 0..3 {
-            m[c] += x[c] as f64 / n;
+            m[c] += per(x[c] as f64);
         }
     }
     let mut v = [0.0f64; 3];
@@ -122,6 +126,20 @@ pub fn pixel(
 mod tests {
     use super::*;
     use crate::trace::integrator::HARD_MAX_DEPTH;
+
+    #[test]
+    fn halves_of_a_power_of_two_give_the_bits_of_dividing() {
+        let mut r = crate::rng::SampleRng::from_hash(5);
+        for len in [1usize, 2, 16, 17, 64] {
+            let xs: Vec<[f32; 3]> = (0..len)
+                .map(|_| [0, 1, 2].map(|c| r.next_f32() * [1e-30f32, 1.0, 3e30][c] * if c == 1 { 50.0 } else { 1.0 }))
+                .collect();
+            let n = len as f64;
+            let mut m = [0.0f64; 3];
+            xs.iter().for_each(|x| (0..3).for_each(|c| m[c] += x[c] as f64 / n));
+            assert_eq!(mean_var(&xs).0, m.map(|c| c as f32), "{len} samples");
+        }
+    }
 
     #[test]
     fn packed_statistics_round_trip_and_bad_ones_are_refused() {

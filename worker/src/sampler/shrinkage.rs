@@ -122,8 +122,7 @@ impl CrossValidation {
 /// with costs, each β is judged by predicted relMSE × predicted work.
 pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], req: &Request, k: f64, cap: f64) -> f64 {
     let (w, h) = pool.size();
-    let n = k / 2.0;
-    let means: Vec<[f64; 3]> = stats.par_iter().map(|s| s.whole(n).0).collect();
+    let means: Vec<[f64; 3]> = stats.par_iter().map(PixelStats::whole_mean).collect();
     let mu = neighbourhood_means(&means, w, h);
     // scores from half i, relMSE terms of half i
     let half = |i: usize| -> (Vec<f64>, Vec<f64>) {

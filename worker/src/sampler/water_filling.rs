@@ -43,19 +43,19 @@ impl Blend {
 /// which pixels start taking extra paths as λ grows, and (since every
 /// pixel saturates at the same multiple of its start) stop.
 pub(super) fn descending(targets: &[f64]) -> Vec<u32> {
-    use rayon::prelude::*;
-    // (key, index) pairs sorted as integers: the key is `f64::total_cmp`'s
-    // order as an unsigned integer, inverted so that the largest comes
-    // first; 3-4x faster than comparing through the indices. Every pair is
-    // distinct, so the parallel sort's result is the one sorted order.
+    // sorted by an integer key, `f64::total_cmp`'s order inverted so that
+    // the largest comes first, with a stable radix sort: pairs start in
+    // index order, so ties stay by index (the order a comparison sort of
+    // (key, index) gives), in O(pixels) where that sort was a fifth of
+    // the allocation
     let key = |t: f64| {
         let b = t.to_bits() as i64;
         let ordered = b ^ ((((b >> 63) as u64) >> 1) as i64);
         !((ordered as u64) ^ (1 << 63))
     };
-    let mut pairs: Vec<(u64, u32)> = targets.par_iter().enumerate().map(|(i, &t)| (key(t), i as u32)).collect();
-    pairs.par_sort_unstable();
-    pairs.into_par_iter().map(|(_, i)| i).collect()
+    let mut pairs: Vec<(u64, u32)> = targets.iter().enumerate().map(|(i, &t)| (key(t), i as u32)).collect();
+    radsort::sort_by_key(&mut pairs, |p| p.0);
+    pairs.into_iter().map(|(_, i)| i).collect()
 }
 
 /// `values` in the order of `order`.
@@ -249,6 +249,16 @@ mod tests {
             }
         }
         assert_eq!(solve_continuous(&[0.0, 0.0], &[0, 1], 16.0, 10.0, 5.0), 0.0, "nothing to weight");
+    }
+
+    #[test]
+    fn the_radix_order_is_the_comparison_order_ties_by_index() {
+        // many ties, zeros of both signs, a huge and a tiny value
+        let mut targets: Vec<f64> = (0..5000).map(|i| (at(i, 9) * 8.0).floor() * 0.25).collect();
+        targets.extend([0.0, -0.0, 1e300, 1e-300, 0.0]);
+        let mut want: Vec<u32> = (0..targets.len() as u32).collect();
+        want.sort_by(|&a, &b| targets[b as usize].total_cmp(&targets[a as usize]).then(a.cmp(&b)));
+        assert_eq!(descending(&targets), want);
     }
 
     #[test]
