@@ -121,18 +121,7 @@ pub(super) fn solve_integer(targets: &[f64], u: &[f64], k: f64, cap: f64, goal: 
     let at = |l: f64, p: usize| count(l, targets[p], u[p], k, cap);
     // integer sums: the same total in any order, so in parallel
     let total = |l: f64| -> u64 { (0..targets.len()).into_par_iter().map(|p| at(l, p) as u64).sum() };
-    let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
-    let mut guard = 0;
-    while total(hi) < goal && guard < 64 {
-        hi *= 2.0;
-        guard += 1;
-    }
-    while total(lo) > goal && lo > 0.0 {
-        lo *= 0.5;
-        if lo < 1e-300 {
-            lo = 0.0;
-        }
-    }
+    let (mut lo, mut hi) = bracket(&total, goal, l0);
     // Counts never fall as λ grows (λ·t is monotone for t ≥ 0, and so is
     // floor(e) + [u < e − floor(e)] in e), so inside [lo, hi] only pixels
     // whose counts differ at the two ends can move the total: each step
@@ -164,6 +153,25 @@ pub(super) fn solve_integer(targets: &[f64], u: &[f64], k: f64, cap: f64, goal: 
     } else {
         lo
     }
+}
+
+/// λs around `l0` whose totals bracket `goal`: ±10 %, widened by halving
+/// and doubling (a cap that keeps the goal out of reach stops after 64
+/// doublings).
+fn bracket(total: &dyn Fn(f64) -> u64, goal: u64, l0: f64) -> (f64, f64) {
+    let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
+    let mut guard = 0;
+    while total(hi) < goal && guard < 64 {
+        hi *= 2.0;
+        guard += 1;
+    }
+    while total(lo) > goal && lo > 0.0 {
+        lo *= 0.5;
+        if lo < 1e-300 {
+            lo = 0.0;
+        }
+    }
+    (lo, hi)
 }
 
 /// λ with mean_p extra(λ, target_p) = `want` (continuous), by bisection:
@@ -200,21 +208,11 @@ mod tests {
         SampleRng::from_hash(hash_words(&[i as u64, salt])).next_f32() as f64
     }
 
-    /// The reference: bisection that counts every pixel at every step.
+    /// The reference: bisection that counts every pixel at every step
+    /// (the bracket is shared: the steps inside it are what is tested).
     fn solve_integer_by_recounting(targets: &[f64], u: &[f64], k: f64, cap: f64, goal: u64, l0: f64) -> f64 {
         let total = |l: f64| -> u64 { targets.iter().zip(u).map(|(&t, &u)| count(l, t, u, k, cap) as u64).sum() };
-        let (mut lo, mut hi) = (l0 * 0.9, l0 * 1.1 + 1e-9);
-        let mut guard = 0;
-        while total(hi) < goal && guard < 64 {
-            hi *= 2.0;
-            guard += 1;
-        }
-        while total(lo) > goal && lo > 0.0 {
-            lo *= 0.5;
-            if lo < 1e-300 {
-                lo = 0.0;
-            }
-        }
+        let (mut lo, mut hi) = bracket(&total, goal, l0);
         for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
             if total(mid) < goal {
