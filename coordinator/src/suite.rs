@@ -130,6 +130,7 @@ pub fn summary(rows: &[Row]) -> String {
         seconds: Vec<f64>,
         mean_ratio: Vec<f64>,
         by_seed: BTreeMap<u64, f64>,
+        beta: Vec<f64>,
     }
     let mut acc: BTreeMap<(String, u32, String), Acc> = BTreeMap::new();
     for r in rows {
@@ -140,6 +141,7 @@ pub fn summary(rows: &[Row]) -> String {
         e.seconds.push(r.seconds);
         e.mean_ratio.extend(m.mean_ratio);
         e.by_seed.insert(r.seed, m.relmse);
+        e.beta.extend(r.beta);
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let range = |v: &mut dyn Iterator<Item = f64>| {
@@ -153,8 +155,8 @@ pub fn summary(rows: &[Row]) -> String {
         }
     };
     let mut out = String::from(
-        "| scene | spp | sampler | relMSE | ratio to uniform (equal spp) | seeds' range | ratio (equal time) | seconds | mean ratio |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| scene | spp | sampler | relMSE | ratio to uniform (equal spp) | seeds' range | ratio (equal time) | seconds | mean ratio | β |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for ((scene, spp, label), e) in &acc {
         if label == "uniform" {
@@ -165,13 +167,21 @@ pub fn summary(rows: &[Row]) -> String {
         let equal_spp = rel / urel;
         let equal_time = rel * mean(&e.seconds) / (urel * mean(&u.seconds));
         let mut per_seed = e.by_seed.iter().filter_map(|(s, v)| u.by_seed.get(s).map(|w| v / w));
+        let beta = match (
+            e.beta.iter().copied().fold(f64::INFINITY, f64::min),
+            e.beta.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        ) {
+            _ if e.beta.is_empty() => "–".to_string(),
+            (lo, hi) if lo == hi => format!("{lo:.1}"),
+            (lo, hi) => format!("{lo:.1}–{hi:.1}"),
+        };
         let mean_ratios = format!(
             "{:.4}–{:.4}",
             e.mean_ratio.iter().copied().fold(f64::INFINITY, f64::min),
             e.mean_ratio.iter().copied().fold(0.0, f64::max)
         );
         out += &format!(
-            "| {scene} | {spp} | {label} | {rel:.3e} (uniform {urel:.3e}) | {equal_spp:.3} | {} | {equal_time:.3} | {:.2} (uniform {:.2}) | {mean_ratios} |\n",
+            "| {scene} | {spp} | {label} | {rel:.3e} (uniform {urel:.3e}) | {equal_spp:.3} | {} | {equal_time:.3} | {:.2} (uniform {:.2}) | {mean_ratios} | {beta} |\n",
             range(&mut per_seed),
             mean(&e.seconds),
             mean(&u.seconds),
@@ -206,6 +216,7 @@ mod tests {
             target_spp: 64,
             achieved_spp: 64.0,
             delta: None,
+            beta: (sampler == "adaptive").then_some(0.1 * seed as f64),
             seconds,
             paths: 0,
             metrics: Some(Metrics { relmse, rmse: 0.0, mae: 0.0, mean_ratio: [1.0, 0.999, 1.001], stuck_black: 0 }),
@@ -228,6 +239,7 @@ mod tests {
         assert!(line.contains("| 0.500–0.800 |"), "{line}");
         assert!(line.contains("| 0.975 |"), "{line}");
         assert!(line.contains("0.9990–1.0010"), "{line}");
+        assert!(line.ends_with("| 0.1–0.2 |"), "β over the seeds: {line}");
         assert!(!t.lines().any(|l| l.contains("| uniform |")), "uniform is the baseline, not a row:\n{t}");
     }
 }

@@ -33,20 +33,22 @@ pub struct Row {
     pub target_spp: u32,
     pub achieved_spp: f64,
     pub delta: Option<f64>,
+    /// adaptive: the shrinkage β its allocation chose.
+    pub beta: Option<f64>,
     pub seconds: f64,
     pub paths: u64,
     pub metrics: Option<Metrics>,
     pub note: String,
 }
 
-pub const CSV_HEADER: &str = "scene,seed,sampler,variant,target_spp,achieved_spp,delta,seconds,paths,relmse,rmse,mae,mean_ratio_r,mean_ratio_g,mean_ratio_b,stuck_black,note";
+pub const CSV_HEADER: &str = "scene,seed,sampler,variant,target_spp,achieved_spp,delta,beta,seconds,paths,relmse,rmse,mae,mean_ratio_r,mean_ratio_g,mean_ratio_b,stuck_black,note";
 
 impl Row {
     pub fn csv(&self) -> String {
         let f = |x: Option<f64>| x.map(|v| format!("{v:.6e}")).unwrap_or_default();
         let m = self.metrics;
         format!(
-            "{},{},{},{},{},{:.4},{},{:.3},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{:.4},{},{},{:.3},{},{},{},{},{},{},{},{},{}",
             self.scene.replace(',', ";"),
             self.seed,
             self.sampler,
@@ -54,6 +56,7 @@ impl Row {
             self.target_spp,
             self.achieved_spp,
             f(self.delta),
+            self.beta.map(|b| format!("{b:.1}")).unwrap_or_default(),
             self.seconds,
             self.paths,
             f(m.map(|m| m.relmse)),
@@ -176,6 +179,7 @@ fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) 
         target_spp: job.spp(),
         achieved_spp: o.image.mean_spp(),
         delta: o.delta,
+        beta: o.allocation.map(|a| a.beta),
         seconds: o.elapsed.as_secs_f64(),
         paths: o.traced,
         metrics: Some(metrics),
@@ -246,6 +250,7 @@ pub fn sweep_scene(a: &SweepArgs, scene: &SweepScene, plan: &Plan, bar: &Progres
                         target_spp: spp,
                         achieved_spp: 0.0,
                         delta: None,
+                        beta: None,
                         seconds: 0.0,
                         paths: 0,
                         metrics: None,
