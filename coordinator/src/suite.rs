@@ -144,14 +144,15 @@ pub fn summary(rows: &[Row]) -> String {
         e.beta.extend(r.beta);
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let range = |v: &mut dyn Iterator<Item = f64>| {
+    // "lo–hi" of the values, to `digits` decimals
+    let range = |v: &mut dyn Iterator<Item = f64>, digits: usize| {
         let v: Vec<f64> = v.collect();
         let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         if v.is_empty() {
             "–".to_string()
         } else {
-            format!("{lo:.3}–{hi:.3}")
+            format!("{lo:.digits$}–{hi:.digits$}")
         }
     };
     let mut out = String::from(
@@ -167,24 +168,17 @@ pub fn summary(rows: &[Row]) -> String {
         let equal_spp = rel / urel;
         let equal_time = rel * mean(&e.seconds) / (urel * mean(&u.seconds));
         let mut per_seed = e.by_seed.iter().filter_map(|(s, v)| u.by_seed.get(s).map(|w| v / w));
-        let beta = match (
-            e.beta.iter().copied().fold(f64::INFINITY, f64::min),
-            e.beta.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        ) {
-            _ if e.beta.is_empty() => "–".to_string(),
-            (lo, hi) if lo == hi => format!("{lo:.1}"),
-            (lo, hi) => format!("{lo:.1}–{hi:.1}"),
-        };
         let mean_ratios = format!(
             "{:.4}–{:.4}",
             e.mean_ratio.iter().copied().fold(f64::INFINITY, f64::min),
             e.mean_ratio.iter().copied().fold(0.0, f64::max)
         );
         out += &format!(
-            "| {scene} | {spp} | {label} | {rel:.3e} (uniform {urel:.3e}) | {equal_spp:.3} | {} | {equal_time:.3} | {:.2} (uniform {:.2}) | {mean_ratios} | {beta} |\n",
-            range(&mut per_seed),
+            "| {scene} | {spp} | {label} | {rel:.3e} (uniform {urel:.3e}) | {equal_spp:.3} | {} | {equal_time:.3} | {:.2} (uniform {:.2}) | {mean_ratios} | {} |\n",
+            range(&mut per_seed, 3),
             mean(&e.seconds),
             mean(&u.seconds),
+            range(&mut e.beta.iter().copied(), 1),
         );
     }
     out

@@ -280,7 +280,7 @@ pub struct Allocation {
     pub extra: Vec<u32>,
     pub lambda: f64,
     pub beta: f64,
-    /// mean(w) over the image (w = s / √c; s itself for `PathCost::Equal`).
+    /// mean(w) over the image (w = s / √c for `PathCost::Vertices`, s itself otherwise).
     pub mean_score: f64,
     /// Paths per pixel the cap kept the image from spending (0 when met).
     pub shortfall: f64,

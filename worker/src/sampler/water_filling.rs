@@ -71,7 +71,7 @@ pub(super) fn gather(values: &[f64], order: &[u32]) -> Vec<f64> {
 /// the same scores). When the cap keeps the budget out of reach, the λ at
 /// which every pixel is capped.
 pub(super) fn solve_continuous(targets: &[f64], order: &[u32], k: f64, cap: f64, want: f64) -> f64 {
-    let sorted: Vec<f64> = order.iter().map(|&i| targets[i as usize]).collect();
+    let sorted = gather(targets, order);
     // β = 1 around a mean of 0 maps every finite target to itself exactly
     solve_sorted(&sorted, Blend::of(0.0, 1.0), k, cap, want)
 }
