@@ -34,7 +34,7 @@
 use rayon::prelude::*;
 
 use super::shrinkage::choose_beta;
-use super::water_filling::{count, descending, solve_continuous, solve_integer, Blend};
+use super::water_filling::{count, descending, extra, solve_continuous, solve_integer, Blend};
 use crate::rng::{hash_words, SampleRng};
 
 /// ε of the relative error (the relMSE ε).
@@ -334,6 +334,29 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     let spent: u64 = extra.iter().map(|&e| e as u64).sum();
     let shortfall = goal.saturating_sub(spent) as f64 / pixels;
     Allocation { extra, lambda, beta, mean_score: mean_s, shortfall }
+}
+
+/// The equal-spp relMSE ratio to uniform this allocation's form reaches
+/// when it knows every pixel's error exactly: the headroom of any score a
+/// pilot could estimate. `errors` are per-pixel relMSE terms of uniform
+/// renders at `spp` (row-major, `w × h`); a pixel's error is taken to fall
+/// as 1/n; its weight is the square root of the errors, pooled over the
+/// allocation's window (the pixel excluded) when `pooled`, else its own;
+/// the counts are water-filled with the pilot's floor K and the cap, and
+/// not rounded. Returns Σ e_p·N/n_p / Σ e_p (1 for an error-free image).
+pub fn headroom(errors: &[f64], w: usize, h: usize, spp: u32, pooled: bool) -> f64 {
+    assert_eq!(errors.len(), w * h, "one error per pixel");
+    let total: f64 = errors.iter().sum();
+    if total <= 0.0 || spp == 0 {
+        return 1.0;
+    }
+    let (k, cap) = (pilot_samples(spp) as f64, cap(spp) as f64);
+    let targets: Vec<f64> =
+        if pooled { Pooling::new(w, h).scores(errors) } else { errors.iter().map(|e| e.max(0.0).sqrt()).collect() };
+    let want = (spp as f64 - k).max(0.0);
+    let lambda = solve_continuous(&targets, &descending(&targets), k, cap, want);
+    let spent: f64 = errors.iter().zip(&targets).map(|(&e, &t)| e * spp as f64 / (k + extra(lambda, t, k, cap))).sum();
+    spent / total
 }
 
 #[cfg(test)]

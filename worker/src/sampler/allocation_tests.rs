@@ -240,3 +240,25 @@ fn the_gate_keeps_beta_only_as_far_as_its_gain_pays_for_the_time() {
     flat.iter_mut().enumerate().for_each(|(i, s)| s.vertices = (i % 5) as f32);
     assert_eq!(with(&flat, PathCost::Gate).beta, 0.0);
 }
+
+#[test]
+fn headroom_on_hand_computed_fields() {
+    // no structure to exploit: uniform is the best there is
+    assert!((headroom(&[0.3; 64], 8, 8, 64, true) - 1.0).abs() < 1e-12);
+    assert!((headroom(&[0.3; 64], 8, 8, 64, false) - 1.0).abs() < 1e-12);
+    assert_eq!(headroom(&[0.0; 16], 4, 4, 64, true), 1.0, "an error-free image");
+    // half the pixels 4× the error: weights 1 and 2, λ·(1 + 2) = 2·64, so
+    // n = 128/3 and 256/3 (both above K = 32), and the ratio is
+    // (1·64/(128/3) + 4·64/(256/3)) / (1 + 4) = (1.5 + 3) / 5 = 0.9
+    let two: Vec<f64> = (0..64).map(|i| if i % 2 == 0 { 1.0 } else { 4.0 }).collect();
+    assert!((headroom(&two, 8, 8, 64, false) - 0.9).abs() < 1e-12);
+    // the floor binds: one pixel in 64 with all the error gets at most
+    // K + cap, the rest keep K
+    let mut one = vec![0.0; 64];
+    one[9] = 1.0;
+    let want = 64.0 / (32.0 + cap(64) as f64);
+    assert!((headroom(&one, 8, 8, 64, false) - want).abs() < 1e-12);
+    // pooling spreads a region's weight over its border: less than the
+    // unpooled gain on a checker, where neighbours carry no information
+    assert!((headroom(&two, 8, 8, 64, true) - 1.0).abs() < 0.05);
+}
