@@ -3,7 +3,7 @@
 //! if it knew every pixel's error exactly (`worker::sampler::allocation::headroom`).
 //!
 //!   coordinator render S.gltf --sampler uniform --spp 64 --seed 1 -o u1.exr   # … seeds 1–4
-//!   cargo run --release -p coordinator --example allocation_headroom -- REF.exr 64 u1.exr u2.exr u3.exr u4.exr
+//!   cargo run --release -p coordinator --example allocation_headroom -- REF.exr 64 u1.exr u2.exr u3.exr u4.exr [--rate 1.06]
 //!
 //! Each pixel's error is its relMSE term Σ_c (I − R)² / (R² + ε) averaged
 //! over the renders, then over its 3×3 neighbourhood (four renders are too
@@ -11,26 +11,42 @@
 //! it, so a noisy reference flattens the field and understates the gain).
 //! Printed: the headroom with the allocation's pooling (σ = 4 px, the pixel
 //! excluded: what the default can reach at best) and with each pixel's own
-//! error (any per-pixel score).
+//! error (any per-pixel score). `--rate` is the error's convergence rate α
+//! (relMSE ∝ n^−α; 1 for independent samples, measure it from two budgets:
+//! α = log(relMSE₆₄ / relMSE₂₅₆) / log 4).
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
+use clap::Parser;
 use coordinator::output::read_exr;
 use worker::sampler::allocation::{headroom, EPSILON};
 
+#[derive(Parser)]
+struct Args {
+    /// The reference image.
+    reference: PathBuf,
+    /// The renders' paths per pixel (the budget whose headroom is asked).
+    spp: u32,
+    /// Uniform renders at SPP of the same scene, different seeds.
+    #[arg(required = true)]
+    renders: Vec<PathBuf>,
+    /// α of the error model relMSE ∝ n^−α.
+    #[arg(long, default_value_t = 1.0)]
+    rate: f64,
+}
+
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.len() < 3 {
-        bail!("usage: allocation_headroom REFERENCE.exr SPP RENDER.exr [RENDER.exr …] (uniform renders at SPP)");
+    let Args { reference, spp, renders, rate } = Args::parse();
+    if !(rate.is_finite() && rate > 0.0) || spp == 0 {
+        bail!("--rate must be a positive number and SPP at least 1");
     }
-    let spp: u32 = args[1].parse().with_context(|| format!("SPP must be a whole number, not {:?}", args[1]))?;
-    let (reference, _) = read_exr(&PathBuf::from(&args[0]))?;
+    let (reference, _) = read_exr(&reference)?;
     let (w, h) = (reference.width as usize, reference.height as usize);
     let mut errors = vec![0.0f64; w * h];
-    let renders = &args[2..];
-    for path in renders {
-        let (image, _) = read_exr(&PathBuf::from(path))?;
+    for path in &renders {
+        let path = path.display().to_string();
+        let (image, _) = read_exr(&PathBuf::from(&path))?;
         if (image.width, image.height) != (reference.width, reference.height) {
             bail!("{path} is {}×{}, the reference {w}×{h}: render at the reference's size", image.width, image.height);
         }
@@ -60,10 +76,10 @@ fn main() -> anyhow::Result<()> {
     let relmse = errors.iter().sum::<f64>() / (3 * w * h) as f64;
     println!(
         "{} renders at {spp} spp, uniform relMSE {relmse:.4e}; headroom (adaptive/uniform relMSE at equal spp, \
-         exact errors): pooled as the allocation pools {:.3}, per pixel {:.3}",
+         exact errors, rate {rate}): pooled as the allocation pools {:.3}, per pixel {:.3}",
         renders.len(),
-        headroom(&smooth, w, h, spp, true),
-        headroom(&smooth, w, h, spp, false)
+        headroom(&smooth, w, h, spp, true, rate),
+        headroom(&smooth, w, h, spp, false, rate)
     );
     Ok(())
 }
