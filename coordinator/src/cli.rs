@@ -123,7 +123,7 @@ pub struct RenderArgs {
     /// Variance sampler: the most paths a pixel gets.
     #[arg(long, default_value_t = 1024)]
     pub max_spp: u32,
-    /// adaptive and entropy-pilot: the pilot's noise score, variance or entropy [default: variance for adaptive, entropy for entropy-pilot].
+    /// adaptive and entropy-pilot: the pilot's noise score: variance (of its paths), spread (between the means of its halves: the estimator's own error, which QMC makes smaller than the paths' variance) or entropy [default: variance for adaptive, entropy for entropy-pilot].
     #[arg(long)]
     pub score: Option<String>,
     /// Where each path's numbers come from after its pixel position: qmc

@@ -85,7 +85,7 @@ pub struct Config {
 fn variants_of(sampler: &str) -> &'static [&'static str] {
     match sampler {
         "entropy-pilot" => &["score-variance"],
-        "adaptive" => &["path-cost-gate", "path-cost-vertices"],
+        "adaptive" => &["path-cost-gate", "path-cost-vertices", "score-spread"],
         "entropy" | "binary-entropy" | "classic" => &["unbiased", "ns16"],
         _ => &[],
     }
@@ -235,8 +235,8 @@ pub fn sweep_scene(a: &SweepArgs, scene: &SweepScene, plan: &Plan, bar: &Progres
                 let mut args = base_args(a, scene, sampler, spp, seed)?;
                 args.node_samples = *node_samples;
                 args.unbiased = *unbiased;
-                if variant == "score-variance" {
-                    args.score = Some("variance".into());
+                if let Some(score) = variant.strip_prefix("score-") {
+                    args.score = Some(score.into());
                 }
                 if let Some(cost) = variant.strip_prefix("path-cost-") {
                     args.path_cost = cost.into();
@@ -443,7 +443,12 @@ mod tests {
         );
         assert_eq!(
             names(&["adaptive"], true).unwrap(),
-            ["adaptive//false/4", "adaptive/path-cost-gate/false/4", "adaptive/path-cost-vertices/false/4"]
+            [
+                "adaptive//false/4",
+                "adaptive/path-cost-gate/false/4",
+                "adaptive/path-cost-vertices/false/4",
+                "adaptive/score-spread/false/4"
+            ]
         );
         assert_eq!(
             names(&["classic/ns16", "entropy/unbiased"], false).unwrap(),

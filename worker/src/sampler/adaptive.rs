@@ -37,6 +37,10 @@ pub const CAP_FACTOR: f64 = 16.0;
 pub enum ScoreKind {
     Entropy,
     Variance,
+    /// The spread between the means of the pilot's halves: the error the
+    /// pixel's estimator itself makes, which under QMC is less than the
+    /// sample variance says (stratification removes part of it).
+    Spread,
 }
 
 impl ScoreKind {
@@ -44,13 +48,15 @@ impl ScoreKind {
         match self {
             ScoreKind::Entropy => "entropy",
             ScoreKind::Variance => "variance",
+            ScoreKind::Spread => "spread",
         }
     }
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
             "entropy" => Ok(ScoreKind::Entropy),
             "variance" => Ok(ScoreKind::Variance),
-            o => Err(format!("unknown --score {o:?}; choose entropy or variance")),
+            "spread" => Ok(ScoreKind::Spread),
+            o => Err(format!("unknown --score {o:?}; choose variance, spread or entropy")),
         }
     }
 }
@@ -59,6 +65,8 @@ impl ScoreKind {
 pub fn noise_score(pilot: &[[f32; 3]], kind: ScoreKind) -> f64 {
     let n = pilot.len().max(1) as f64;
     let mut acc = 0.0;
+    let (a, b) = pilot.split_at(pilot.len() / 2);
+    let mean_of = |xs: &[[f32; 3]], c: usize| xs.iter().map(|p| p[c] as f64).sum::<f64>() / xs.len().max(1) as f64;
     for c in 0..3 {
         let xs: Vec<f32> = pilot.iter().map(|p| p[c]).collect();
         let mean = xs.iter().map(|&x| x as f64).sum::<f64>() / n;
@@ -69,9 +77,19 @@ pub fn noise_score(pilot: &[[f32; 3]], kind: ScoreKind) -> f64 {
                 let var = xs.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
                 var / (m2 + SCORE_EPSILON)
             }
+            ScoreKind::Spread => spread_variance(mean_of(a, c), mean_of(b, c), n) / (m2 + SCORE_EPSILON),
         };
     }
     acc.max(0.0).sqrt()
+}
+
+/// The per-path variance that two sub-estimates of `n` paths in all (each
+/// the mean of half of them) imply: their difference has variance 4σ²/n
+/// when each path has variance σ², so σ² ≈ n·(a − b)²/4. Under QMC it is
+/// the estimator's own error per path, which the sample variance
+/// overstates wherever stratification works.
+pub fn spread_variance(a: f64, b: f64, n: f64) -> f64 {
+    n * (a - b).powi(2) / 4.0
 }
 
 /// Mean of the raw scores of (x, y)'s 8 neighbours inside a w × h image
@@ -251,6 +269,14 @@ mod tests {
         // variance control on the same pilot: σ² = (1/16)(15/16)·16/15 = 1/16
         let want_v = (3.0 * (1.0 / 16.0) / (m2 + 0.01)).sqrt();
         assert!((noise_score(&p, ScoreKind::Variance) - want_v).abs() < 1e-12);
+        // spread: halves of means 1/8 and 0 (the hot sample is in the first):
+        // σ² = 16·(1/8)²/4 = 1/16, the same as the variance here
+        assert!((noise_score(&p, ScoreKind::Spread) - want_v).abs() < 1e-12);
+        // a pilot whose halves agree has no spread, however its paths vary
+        let mut alternating = [[0.0f32; 3]; 16];
+        (0..16).step_by(2).for_each(|i| alternating[i] = [1.0; 3]);
+        assert_eq!(noise_score(&alternating, ScoreKind::Spread), 0.0);
+        assert!(noise_score(&alternating, ScoreKind::Variance) > 1.0);
     }
 
     #[test]

@@ -33,6 +33,7 @@
 
 use rayon::prelude::*;
 
+use super::adaptive::spread_variance;
 use super::shrinkage::choose_beta;
 use super::water_filling::{count, descending, extra, solve_continuous, solve_integer, Blend};
 use crate::rng::{hash_words, SampleRng};
@@ -66,6 +67,10 @@ pub enum Score {
     Variance,
     /// Σ_c mean_c²·h_c / (mean_c² + ε), h the entropy defect of the samples.
     Entropy,
+    /// [`Score::Variance`] with the variance the spread between the means
+    /// of two halves implies (`adaptive::spread_variance`): the estimator's
+    /// own error, which QMC makes smaller than the samples' variance.
+    Spread,
 }
 
 /// A path's work apart from its shaded vertices (its camera ray, its
@@ -126,12 +131,37 @@ pub struct PixelStats {
     pub entropy: [[f32; 3]; 3],
     /// Shaded vertices (closest-hit rays that found a surface) per pilot path.
     pub vertices: f32,
+    /// Means of the pilot's quarters, in path order (spread score only).
+    pub quarters: [[f32; 3]; 4],
 }
 
 impl PixelStats {
     /// Mean of the whole pilot: the first half of [`Self::whole`].
     pub(super) fn whole_mean(&self) -> [f64; 3] {
         [0, 1, 2].map(|c| 0.5 * (self.mean[0][c] as f64 + self.mean[1][c] as f64))
+    }
+
+    /// Mean and per-path variance of the whole pilot of K paths as `score`
+    /// measures the variance.
+    pub(super) fn whole_for(&self, score: Score, k: f64) -> ([f64; 3], [f64; 3]) {
+        match score {
+            Score::Spread => {
+                let spread = |c: usize| spread_variance(self.mean[0][c] as f64, self.mean[1][c] as f64, k);
+                (self.whole_mean(), [0, 1, 2].map(spread))
+            }
+            Score::Variance | Score::Entropy => self.whole(k / 2.0),
+        }
+    }
+
+    /// Per-path variance of half `i` (K/2 paths) as `score` measures it.
+    pub(super) fn half_var(&self, i: usize, score: Score, k: f64) -> [f64; 3] {
+        match score {
+            Score::Spread => {
+                let q = &self.quarters;
+                [0, 1, 2].map(|c| spread_variance(q[2 * i][c] as f64, q[2 * i + 1][c] as f64, k / 2.0))
+            }
+            Score::Variance | Score::Entropy => self.var[i].map(|x| x as f64),
+        }
     }
 
     /// Mean and variance of the whole pilot (halves of n = K/2 paths each).
@@ -154,7 +184,7 @@ pub fn noise(mean: [f64; 3], var: [f64; 3], entropy: [f32; 3], score: Score) -> 
         .map(|c| {
             let m2 = mean[c] * mean[c];
             match score {
-                Score::Variance => var[c].max(0.0) / (m2 + EPSILON),
+                Score::Variance | Score::Spread => var[c].max(0.0) / (m2 + EPSILON),
                 Score::Entropy => m2 * (entropy[c] as f64).clamp(0.0, 1.0) / (m2 + EPSILON),
             }
         })
@@ -309,7 +339,7 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     let v: Vec<f64> = stats
         .par_iter()
         .map(|s| {
-            let (m, var) = s.whole(k / 2.0);
+            let (m, var) = s.whole_for(req.score, k);
             noise(m, var, s.entropy[2], req.score)
         })
         .collect();

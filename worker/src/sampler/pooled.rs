@@ -12,10 +12,12 @@ use crate::sampler::adaptive::ScoreKind;
 use crate::trace::{PathStats, World};
 
 /// Floats per pixel in a pilot result: means and variances of both halves,
-/// the shaded vertices per path, then (entropy score only) the entropy defects of A,
-/// B and the whole.
+/// the shaded vertices per path, then (entropy score only) the entropy
+/// defects of A, B and the whole, or (spread score only) the means of the
+/// four quarters.
 pub const STATS_VARIANCE: usize = 13;
 pub const STATS_ENTROPY: usize = 22;
+pub const STATS_SPREAD: usize = 25;
 /// Where the vertices per path sit in a pilot result.
 const VERTICES_AT: usize = 12;
 
@@ -24,6 +26,7 @@ pub fn score_of(job: &JobSettings) -> Score {
     match job.score {
         ScoreKind::Variance => Score::Variance,
         ScoreKind::Entropy => Score::Entropy,
+        ScoreKind::Spread => Score::Spread,
     }
 }
 
@@ -67,10 +70,20 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
     let mut packed: Vec<f32> = [ma, va, mb, vb].iter().flatten().copied().collect();
     debug_assert_eq!(packed.len(), VERTICES_AT);
     packed.push((vertices as f64 / k.max(1) as f64) as f32);
-    if score_of(job) == Score::Entropy {
-        packed.extend(defects(a));
-        packed.extend(defects(b));
-        packed.extend(defects(&values));
+    match score_of(job) {
+        Score::Entropy => {
+            packed.extend(defects(a));
+            packed.extend(defects(b));
+            packed.extend(defects(&values));
+        }
+        Score::Spread => {
+            for half in [a, b] {
+                let (q0, q1) = half.split_at(half.len() / 2);
+                packed.extend(mean_var(q0).0);
+                packed.extend(mean_var(q1).0);
+            }
+        }
+        Score::Variance => {}
     }
     (sum, packed)
 }
@@ -78,7 +91,11 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
 /// Reads packed pilot statistics back; None if malformed (wrong length,
 /// non-finite, negative, more vertices per path than a path can have).
 pub fn unpack(v: &[f32], score: Score) -> Option<PixelStats> {
-    let want = if score == Score::Entropy { STATS_ENTROPY } else { STATS_VARIANCE };
+    let want = match score {
+        Score::Variance => STATS_VARIANCE,
+        Score::Entropy => STATS_ENTROPY,
+        Score::Spread => STATS_SPREAD,
+    };
     if v.len() != want || !v.iter().all(|x| x.is_finite() && *x >= 0.0) {
         return None;
     }
@@ -86,9 +103,18 @@ pub fn unpack(v: &[f32], score: Score) -> Option<PixelStats> {
         return None;
     }
     let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
-    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3], vertices: v[VERTICES_AT] };
-    if score == Score::Entropy {
-        s.entropy = [t(VERTICES_AT + 1), t(VERTICES_AT + 4), t(VERTICES_AT + 7)];
+    let mut s = PixelStats {
+        mean: [t(0), t(6)],
+        var: [t(3), t(9)],
+        entropy: [[0.0; 3]; 3],
+        vertices: v[VERTICES_AT],
+        quarters: [[0.0; 3]; 4],
+    };
+    let extra = VERTICES_AT + 1;
+    match score {
+        Score::Entropy => s.entropy = [t(extra), t(extra + 3), t(extra + 6)],
+        Score::Spread => s.quarters = [t(extra), t(extra + 3), t(extra + 6), t(extra + 9)],
+        Score::Variance => {}
     }
     Some(s)
 }
@@ -153,6 +179,10 @@ mod tests {
             w[12] = bad;
             assert!(unpack(&w, Score::Variance).is_none(), "{bad}");
         }
+        let mut q: Vec<f32> = vec![0.5; STATS_SPREAD];
+        q[24] = 2.0;
+        assert_eq!(unpack(&q, Score::Spread).map(|s| s.quarters[3]), Some([0.5, 0.5, 2.0]));
+        assert!(unpack(&q, Score::Variance).is_none() && unpack(&v, Score::Spread).is_none(), "wrong lengths");
         let mut e: Vec<f32> = vec![0.25; STATS_ENTROPY];
         e[19] = 0.75;
         assert_eq!(unpack(&e, Score::Entropy).map(|s| s.entropy[2]), Some([0.75, 0.25, 0.25]));
