@@ -236,8 +236,16 @@ unsafe fn intersect_node_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32
     let (zn, zf) = slabs(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0, adj_dir_inv.z, adj_origin.z);
     let t0 = _mm256_max_ps(_mm256_max_ps(xn, _mm256_max_ps(yn, zn)), _mm256_set1_ps(NODE_EPSILON));
     let t1 = _mm256_min_ps(_mm256_min_ps(xf, _mm256_min_ps(yf, zf)), _mm256_set1_ps(ray.tmax));
-    let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1)) as u32;
-    child_hits(mask, child_bits8, bit_index8)
+    let entered = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1));
+    // `child_hits` without its loop: each lane's bits shifted to its index
+    // (every index is below 32, where a variable shift equals `<<`), the
+    // lanes not entered cleared, and the eight ORed together
+    let bytes = |v: u64| _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(v as i64));
+    let shifted = _mm256_and_si256(_mm256_sllv_epi32(bytes(child_bits8), bytes(bit_index8)), entered);
+    let x = _mm_or_si128(_mm256_castsi256_si128(shifted), _mm256_extracti128_si256::<1>(shifted));
+    let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b01_00_11_10>(x));
+    let x = _mm_or_si128(x, _mm_shuffle_epi32::<0b10_11_00_01>(x));
+    _mm_cvtsi128_si32(x) as u32
 }
 
 /// The walk's hit mask from the entered children (`mask`, bit per child):
