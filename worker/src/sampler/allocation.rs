@@ -367,25 +367,27 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
 }
 
 /// The equal-spp relMSE ratio to uniform this allocation's form reaches
-/// when it knows every pixel's error exactly: the headroom of any score a
-/// pilot could estimate. `errors` are per-pixel relMSE terms of uniform
-/// renders at `spp` (row-major, `w × h`). A pixel's error is modelled as
+/// when it knows the pixels' errors: the headroom of any score a pilot
+/// could estimate. `errors` are per-pixel relMSE terms of uniform renders
+/// at `spp` (row-major, `w × h`); the counts follow `guide`, the same
+/// field (in-sample: knowing every error exactly, noise included, which
+/// flatters) or one measured from other renders (cross-validated: noisy
+/// counts, which understates). A pixel's error is modelled as
 /// e·(N/n)^`rate` (rate 1 for independent samples; QMC converges a little
-/// faster), so the best counts are n ∝ e^(1/(1 + rate)) (√e at rate 1,
-/// which is the allocation's own rule), with e pooled over the
-/// allocation's window (the pixel excluded) when `pooled`, else each
-/// pixel's own; the counts are water-filled with the pilot's floor K and
-/// the cap, and not rounded. Returns Σ e_p·(N/n_p)^rate / Σ e_p (1 for an
-/// error-free image).
-pub fn headroom(errors: &[f64], w: usize, h: usize, spp: u32, pooled: bool, rate: f64) -> f64 {
-    assert_eq!(errors.len(), w * h, "one error per pixel");
+/// faster), so the best counts are n ∝ g^(1/(1 + rate)) (√g at rate 1,
+/// the allocation's own rule), with g pooled over the allocation's window
+/// (the pixel excluded) when `pooled`, else each pixel's own; the counts
+/// are water-filled with the pilot's floor K and the cap, and not rounded.
+/// Returns Σ e_p·(N/n_p)^rate / Σ e_p (1 for an error-free image).
+pub fn headroom(guide: &[f64], errors: &[f64], (w, h): (usize, usize), spp: u32, pooled: bool, rate: f64) -> f64 {
+    assert!(errors.len() == w * h && guide.len() == w * h, "one error per pixel");
     let total: f64 = errors.iter().sum();
     if total <= 0.0 || spp == 0 {
         return 1.0;
     }
     let (k, cap) = (pilot_samples(spp) as f64, cap(spp) as f64);
     let exponent = 1.0 / (1.0 + rate);
-    let field = if pooled { Pooling::new(w, h).means(errors, 0.0) } else { errors.to_vec() };
+    let field = if pooled { Pooling::new(w, h).means(guide, 0.0) } else { guide.to_vec() };
     let targets: Vec<f64> = field.iter().map(|e| e.max(0.0).powf(exponent)).collect();
     let want = (spp as f64 - k).max(0.0);
     let lambda = solve_continuous(&targets, &descending(&targets), k, cap, want);

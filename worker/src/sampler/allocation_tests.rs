@@ -244,30 +244,34 @@ fn the_gate_keeps_beta_only_as_far_as_its_gain_pays_for_the_time() {
 #[test]
 fn headroom_on_hand_computed_fields() {
     // no structure to exploit: uniform is the best there is
-    assert!((headroom(&[0.3; 64], 8, 8, 64, true, 1.0) - 1.0).abs() < 1e-12);
-    assert!((headroom(&[0.3; 64], 8, 8, 64, false, 1.0) - 1.0).abs() < 1e-12);
-    assert_eq!(headroom(&[0.0; 16], 4, 4, 64, true, 1.0), 1.0, "an error-free image");
+    assert!((headroom(&[0.3; 64], &[0.3; 64], (8, 8), 64, true, 1.0) - 1.0).abs() < 1e-12);
+    assert!((headroom(&[0.3; 64], &[0.3; 64], (8, 8), 64, false, 1.0) - 1.0).abs() < 1e-12);
+    assert_eq!(headroom(&[0.0; 16], &[0.0; 16], (4, 4), 64, true, 1.0), 1.0, "an error-free image");
     // half the pixels 4× the error: weights 1 and 2, λ·(1 + 2) = 2·64, so
     // n = 128/3 and 256/3 (both above K = 32), and the ratio is
     // (1·64/(128/3) + 4·64/(256/3)) / (1 + 4) = (1.5 + 3) / 5 = 0.9
     let two: Vec<f64> = (0..64).map(|i| if i % 2 == 0 { 1.0 } else { 4.0 }).collect();
-    assert!((headroom(&two, 8, 8, 64, false, 1.0) - 0.9).abs() < 1e-12);
+    assert!((headroom(&two, &two, (8, 8), 64, false, 1.0) - 0.9).abs() < 1e-12);
     // the floor binds: one pixel in 64 with all the error gets at most
     // K + cap, the rest keep K
     let mut one = vec![0.0; 64];
     one[9] = 1.0;
     let want = 64.0 / (32.0 + cap(64) as f64);
-    assert!((headroom(&one, 8, 8, 64, false, 1.0) - want).abs() < 1e-12);
+    assert!((headroom(&one, &one, (8, 8), 64, false, 1.0) - want).abs() < 1e-12);
     // pooling spreads a region's weight over its border: less than the
     // unpooled gain on a checker, where neighbours carry no information
-    assert!((headroom(&two, 8, 8, 64, true, 1.0) - 1.0).abs() < 0.05);
+    assert!((headroom(&two, &two, (8, 8), 64, true, 1.0) - 1.0).abs() < 0.05);
     // faster convergence (rate 2): n ∝ e^(1/3), weights 1 and 4^(1/3), and
     // the ratio Σ e·(64/n)² / Σ e; more gain than at rate 1 here
     let r = 4f64.powf(1.0 / 3.0);
     let (n1, n2) = (128.0 / (1.0 + r), 128.0 * r / (1.0 + r));
     let want2 = ((64.0 / n1).powi(2) + 4.0 * (64.0 / n2).powi(2)) / 5.0;
-    assert!((headroom(&two, 8, 8, 64, false, 2.0) - want2).abs() < 1e-12);
+    assert!((headroom(&two, &two, (8, 8), 64, false, 2.0) - want2).abs() < 1e-12);
     assert!(want2 < 0.9);
+    // counts guided by the wrong field: the checker's phase swapped sends
+    // the paths to the quiet pixels, worse than uniform
+    let swapped: Vec<f64> = two.iter().map(|&e| 5.0 - e).collect();
+    assert!(headroom(&swapped, &two, (8, 8), 64, false, 1.0) > 1.0);
 }
 
 #[test]
