@@ -224,12 +224,13 @@ fn plan_lambda(job: &JobSettings, pilot: &Pilot, spp: u32) -> f64 {
 fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, EngineError> {
     let (w, h) = (job.width as usize, job.height as usize);
     let score = worker::sampler::pooled::score_of(job);
+    let k = worker::sampler::allocation::pilot_samples(job.spp());
     let mut stats = vec![PixelStats::default(); w * h];
     let mut seen = vec![false; w * h];
     for p in &pilot.pixels {
         let i = p.y as usize * w + p.x as usize;
         // validated on arrival; a gap here is a bug, not a worker's fault
-        stats[i] = unpack(&p.stats, score)
+        stats[i] = unpack(&p.stats, score, k)
             .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
         seen[i] = true;
     }

@@ -35,7 +35,7 @@ fn main() {
             let (ma, mb) = (half(), half());
             let mut var = |m: [f32; 3]| m.map(|c| c * c * 0.5 * hot * (0.5 + r.next_f32()));
             let (va, vb) = (var(ma), var(mb));
-            PixelStats { mean: [ma, mb], var: [va, vb], entropy: [[0.0; 3]; 3], vertices: 1.0, quarters: [[0.0; 3]; 4] }
+            PixelStats { mean: [ma, mb], var: [va, vb], entropy: [[0.0; 3]; 3], vertices: 1.0 }
         })
         .collect();
     let req = Request { width: size, height: size, spp, score: Score::Variance, cost: PathCost::Equal, seed: 1 };

@@ -249,7 +249,7 @@ fn check_pilot_count(px: &pb::PilotPixel, job: &JobSettings, tree: bool) -> Resu
     if job.sampler == SamplerKind::Adaptive {
         let score = crate::sampler::pooled::score_of(job);
         let k = crate::sampler::allocation::pilot_samples(job.spp());
-        if crate::sampler::pooled::unpack(&px.stats, score).is_none() || px.count != k {
+        if crate::sampler::pooled::unpack(&px.stats, score, k).is_none() || px.count != k {
             return err(format!(
                 "pilot pixel ({}, {}) has malformed statistics ({} values, count {})",
                 px.x,

@@ -125,14 +125,14 @@ impl PathCost {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PixelStats {
     pub mean: [[f32; 3]; 2],
-    /// Sample variances (n − 1) of each half.
+    /// Per-path variances of each half as the score measures them: the
+    /// sample variance (n − 1), or for [`Score::Spread`] the variance the
+    /// spread between the means of the half's two quarters implies.
     pub var: [[f32; 3]; 2],
     /// Entropy defects of halves A, B and of the whole pilot (entropy score only).
     pub entropy: [[f32; 3]; 3],
     /// Shaded vertices (closest-hit rays that found a surface) per pilot path.
     pub vertices: f32,
-    /// Means of the pilot's quarters, in path order (spread score only).
-    pub quarters: [[f32; 3]; 4],
 }
 
 impl PixelStats {
@@ -150,17 +150,6 @@ impl PixelStats {
                 (self.whole_mean(), [0, 1, 2].map(spread))
             }
             Score::Variance | Score::Entropy => self.whole(k / 2.0),
-        }
-    }
-
-    /// Per-path variance of half `i` (K/2 paths) as `score` measures it.
-    pub(super) fn half_var(&self, i: usize, score: Score, k: f64) -> [f64; 3] {
-        match score {
-            Score::Spread => {
-                let q = &self.quarters;
-                [0, 1, 2].map(|c| spread_variance(q[2 * i][c] as f64, q[2 * i + 1][c] as f64, k / 2.0))
-            }
-            Score::Variance | Score::Entropy => self.var[i].map(|x| x as f64),
         }
     }
 

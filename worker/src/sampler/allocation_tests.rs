@@ -4,7 +4,7 @@ use super::*;
 
 /// A pilot whose halves both have mean `m` and variance `var` in every channel.
 fn px(m: f32, var: f32) -> PixelStats {
-    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3], vertices: 1.0, quarters: [[0.0; 3]; 4] }
+    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3], vertices: 1.0 }
 }
 
 /// A deterministic "random" number in [0, 1) per index.
@@ -276,29 +276,33 @@ fn headroom_on_hand_computed_fields() {
 
 #[test]
 fn the_spread_score_follows_the_estimators_error_not_the_paths_variance() {
-    // left half: paths that vary a lot but whose quarters agree (noise the
-    // stratification removes); right half: quieter paths whose quarters
-    // disagree. The variance score sends the extra paths left, spread right.
+    // left half: paths that vary a lot but whose sub-estimates agree (noise
+    // the stratification removes); right half: quieter paths whose halves
+    // and quarters disagree. The variance score sends the extra paths left,
+    // spread right.
     let (w, h) = (64u32, 32u32);
-    let stats: Vec<PixelStats> = (0..w * h)
-        .map(|i| {
-            let left = i % w < w / 2;
-            let mut s = px(0.5, if left { 1.0 } else { 0.1 });
-            let d = if left { 0.0 } else { 0.2 * (0.5 + noise_at(i as usize, 5)) };
-            s.quarters = [[0.5 + 2.0 * d; 3], [0.5; 3], [0.5 - 2.0 * d; 3], [0.5; 3]];
-            s.mean = [[0.5 + d; 3], [0.5 - d; 3]];
-            s
-        })
-        .collect();
+    let pixel = |i: u32, spread: bool| {
+        let left = i % w < w / 2;
+        let d = if left { 0.0 } else { 0.1 * (0.5 + noise_at(i as usize, 5)) };
+        let mut s = px(0.5, if left { 1.0 } else { 0.1 });
+        s.mean = [[0.5 + d; 3], [0.5 - d; 3]];
+        if spread {
+            // what unpack makes of quarters 2d apart: 16 paths a half
+            let v = spread_variance(0.0, 2.0 * d as f64, 16.0) as f32;
+            s.var = [[v; 3]; 2];
+        }
+        s
+    };
+    let stats = |spread: bool| (0..w * h).map(|i| pixel(i, spread)).collect::<Vec<_>>();
     let mean_extra = |a: &Allocation, left: bool| {
         let xs: Vec<f64> =
             (0..(w * h) as usize).filter(|&p| (p as u32 % w < w / 2) == left).map(|p| a.extra[p] as f64).collect();
         xs.iter().sum::<f64>() / xs.len() as f64
     };
-    let variance = allocate(&stats, &req(w, h, 64));
-    let spread = allocate(&stats, &Request { score: Score::Spread, ..req(w, h, 64) });
+    let variance = allocate(&stats(false), &req(w, h, 64));
+    let spread = allocate(&stats(true), &Request { score: Score::Spread, ..req(w, h, 64) });
     assert!(variance.beta > 0.5 && mean_extra(&variance, true) > 2.0 * mean_extra(&variance, false));
-    assert!(mean_extra(&spread, false) > 2.0 * mean_extra(&spread, true), "{spread:?}");
+    assert!(spread.beta > 0.5 && mean_extra(&spread, false) > 2.0 * mean_extra(&spread, true), "{spread:?}");
     // both meet the budget exactly
     for a in [&variance, &spread] {
         let total: u64 = a.extra.iter().map(|&e| e as u64).sum();

@@ -130,16 +130,13 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
             .par_iter()
             .map(|s| {
                 let m = s.mean[i].map(|x| x as f64);
-                noise(m, s.half_var(i, req.score, k), s.entropy[i], req.score)
+                noise(m, s.var[i].map(|x| x as f64), s.entropy[i], req.score)
             })
             .collect();
         let t: Vec<f64> = stats
             .par_iter()
             .zip(&mu)
-            .map(|(s, m)| {
-                let var = s.half_var(i, req.score, k);
-                (0..3).map(|c| var[c].max(0.0) / (m[c] * m[c] + EPSILON)).sum()
-            })
+            .map(|(s, m)| (0..3).map(|c| (s.var[i][c] as f64).max(0.0) / (m[c] * m[c] + EPSILON)).sum())
             .collect();
         (weights(pool, &v, req.cost, costs), t)
     };
