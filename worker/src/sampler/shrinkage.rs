@@ -17,6 +17,14 @@ use super::water_filling::{descending, extra, gather, solve_sorted, Blend};
 /// then added in order.
 const BLOCK: usize = 4096;
 
+/// How many standard errors the chosen β's predicted gain over uniform
+/// must clear. Two would be a one-sided test at 2.3 % for one β, but the
+/// best of the ten non-zero β is the one tested; Bonferroni keeps the
+/// 2.3 % for that choice: z for 2.3 %/10 is 2.84. (With the spread score
+/// a chance gain at z = 2.65 on even noise got past two standard errors;
+/// every informative suite scene clears 4.6: BENCHMARKS.md §17.)
+const SAFETY_Z: f64 = 2.84;
+
 /// μ_p: the 3×3 mean of the pilot means around p (p included, the window
 /// clipped at the borders), row by row in parallel.
 fn neighbourhood_means(means: &[[f64; 3]], w: usize, h: usize) -> Vec<[f64; 3]> {
@@ -173,9 +181,9 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     let beta = best.1 as f64 / BETA_STEPS as f64;
     let r = relative_cost(best.1);
     // The safety net: trust the score only if its gain over uniform is
-    // larger than the noise of the estimate (two standard errors of the
-    // paired per-pixel difference, at equal work); a flat loss curve means
-    // "no information".
+    // larger than the noise of the estimate ([`SAFETY_Z`] standard errors
+    // of the paired per-pixel difference, at equal work); a flat loss
+    // curve means "no information".
     let pixels = w * h;
     let (mut at_best, mut at_uniform) = (vec![0.0; pixels], vec![0.0; pixels]);
     at_best.par_chunks_mut(BLOCK).zip(at_uniform.par_chunks_mut(BLOCK)).enumerate().for_each(|(b, (x, y))| {
@@ -188,7 +196,7 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     let n = pixels as f64;
     let mean_d = d.iter().sum::<f64>() / n;
     let var_d = d.iter().map(|x| (x - mean_d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    if mean_d < -2.0 * (var_d / n).sqrt() {
+    if mean_d < -SAFETY_Z * (var_d / n).sqrt() {
         beta
     } else {
         0.0
