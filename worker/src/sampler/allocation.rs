@@ -380,9 +380,9 @@ pub fn headroom(guide: &[f64], errors: &[f64], (w, h): (usize, usize), spp: u32,
     let targets: Vec<f64> = field.iter().map(|e| e.max(0.0).powf(exponent)).collect();
     let want = (spp as f64 - k).max(0.0);
     let lambda = solve_continuous(&targets, &descending(&targets), k, cap, want);
-    let spent: f64 =
+    let error: f64 =
         errors.iter().zip(&targets).map(|(&e, &t)| e * (spp as f64 / (k + extra(lambda, t, k, cap))).powf(rate)).sum();
-    spent / total
+    error / total
 }
 
 #[cfg(test)]

@@ -193,12 +193,40 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     // the paired differences, in place of the best β's losses
     let d = &mut at_best;
     d.iter_mut().zip(&at_uniform).for_each(|(b, u)| *b = r * *b - u);
-    let n = pixels as f64;
-    let mean_d = d.iter().sum::<f64>() / n;
-    let var_d = d.iter().map(|x| (x - mean_d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    if mean_d < -SAFETY_Z * (var_d / n).sqrt() {
+    if gain_is_significant(d) {
         beta
     } else {
         0.0
+    }
+}
+
+/// Whether paired per-pixel loss differences (the chosen β's minus
+/// uniform's) show a gain: their mean below zero by more than
+/// [`SAFETY_Z`] standard errors.
+fn gain_is_significant(d: &[f64]) -> bool {
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    mean < -SAFETY_Z * (var / n).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Differences ±1 around a mean of −m·SE (SE = 1/√n for unit spread):
+    /// 2.5 standard errors, which two would have trusted, is refused; 3 is
+    /// trusted; no difference at all is no gain.
+    #[test]
+    fn the_safety_net_asks_for_the_corrected_number_of_standard_errors() {
+        let n = 10_000usize;
+        let at = |z: f64| -> Vec<f64> {
+            let shift = -z / (n as f64).sqrt();
+            (0..n).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 } + shift).collect()
+        };
+        assert!(!gain_is_significant(&at(2.5)));
+        assert!(gain_is_significant(&at(3.0)));
+        assert!(!gain_is_significant(&at(-3.0)), "a loss is not a gain");
+        assert!(!gain_is_significant(&[0.0; 64]), "a flat curve carries no information");
     }
 }
