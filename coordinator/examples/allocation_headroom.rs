@@ -23,8 +23,9 @@ use std::path::PathBuf;
 
 use anyhow::bail;
 use clap::Parser;
+use coordinator::metrics::relmse_term;
 use coordinator::output::read_exr;
-use worker::sampler::allocation::{headroom, EPSILON};
+use worker::sampler::allocation::headroom;
 
 #[derive(Parser)]
 struct Args {
@@ -83,20 +84,9 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Σ_c (I − R)² / (R² + ε) per pixel.
+/// Σ_c (I − R)² / (R² + ε) per pixel: `compare`'s relMSE before its mean.
 fn relmse_terms(image: &[[f32; 3]], reference: &[[f32; 3]]) -> Vec<f64> {
-    image
-        .iter()
-        .zip(reference)
-        .map(|(a, r)| {
-            (0..3)
-                .map(|c| {
-                    let (a, r) = (a[c] as f64, r[c] as f64);
-                    (a - r).powi(2) / (r * r + EPSILON)
-                })
-                .sum()
-        })
-        .collect()
+    image.iter().zip(reference).map(|(a, r)| (0..3).map(|c| relmse_term(a[c] as f64, r[c] as f64)).sum()).collect()
 }
 
 /// The renders' mean error field, then its 3×3 mean (clipped at the borders).

@@ -19,6 +19,13 @@ pub struct Metrics {
     pub stuck_black: u64,
 }
 
+/// One channel's relMSE term, (a − r)² / (r² + ε).
+#[inline]
+pub fn relmse_term(a: f64, r: f64) -> f64 {
+    let d = a - r;
+    d * d / (r * r + RELMSE_EPSILON)
+}
+
 pub fn compare(a: &Image, r: &Image) -> Result<Metrics, String> {
     if (a.width, a.height) != (r.width, r.height) {
         return Err(format!("image sizes differ: {}x{} vs reference {}x{}", a.width, a.height, r.width, r.height));
@@ -31,7 +38,7 @@ pub fn compare(a: &Image, r: &Image) -> Result<Metrics, String> {
         for c in 0..3 {
             let (x, y) = (pa[c] as f64, pr[c] as f64);
             let d = x - y;
-            rel += d * d / (y * y + RELMSE_EPSILON);
+            rel += relmse_term(x, y);
             se += d * d;
             ae += d.abs();
             sa[c] += x;

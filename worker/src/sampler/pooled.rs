@@ -30,7 +30,7 @@ pub fn score_of(job: &JobSettings) -> Score {
     }
 }
 
-fn mean_var(xs: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+fn mean(xs: &[[f32; 3]]) -> [f64; 3] {
     let n = xs.len().max(1) as f64;
     // x / n for a power of two n (the halves of the usual budgets: 16, 64)
     // is exactly x · (1/n): the same bits for a multiplication instead of
@@ -42,6 +42,12 @@ fn mean_var(xs: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
             m[c] += per(x[c] as f64);
         }
     }
+    m
+}
+
+fn mean_var(xs: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    let n = xs.len().max(1) as f64;
+    let m = mean(xs);
     let mut v = [0.0f64; 3];
     for x in xs {
         for c in 0..3 {
@@ -79,8 +85,8 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
         Score::Spread => {
             for half in [a, b] {
                 let (q0, q1) = half.split_at(half.len() / 2);
-                packed.extend(mean_var(q0).0);
-                packed.extend(mean_var(q1).0);
+                packed.extend(mean(q0).map(|c| c as f32));
+                packed.extend(mean(q1).map(|c| c as f32));
             }
         }
         Score::Variance => {}
