@@ -145,17 +145,78 @@ struct Pilot {
     values: Vec<PixelValue>,
     means: ImageMeans,
     traced: u64,
+    /// adaptive: every pixel's statistics, row-major.
+    stats: Option<Vec<PixelStats>>,
 }
 
-fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -> Result<Pilot, EngineError> {
+/// adaptive's pilot statistics, unpacked into image order as each tile
+/// arrives: while other tiles still render, not in the step between the
+/// phases, where every worker waits (a ninth of that step was this loop).
+struct Unpacked {
+    stats: Vec<PixelStats>,
+    seen: Vec<bool>,
+    score: worker::sampler::allocation::Score,
+    k: u32,
+    width: usize,
+}
+
+impl Unpacked {
+    fn for_job(job: &JobSettings) -> Option<Self> {
+        if !matches!((job.sampler, job.budget), (SamplerKind::Adaptive, Budget::Spp(_))) {
+            return None;
+        }
+        let pixels = job.width as usize * job.height as usize;
+        Some(Self {
+            stats: vec![PixelStats::default(); pixels],
+            seen: vec![false; pixels],
+            score: worker::sampler::pooled::score_of(job),
+            k: worker::sampler::allocation::pilot_samples(job.spp()),
+            width: job.width as usize,
+        })
+    }
+
+    fn add(&mut self, pixels: &[worker::PilotPixel]) -> Result<(), EngineError> {
+        for p in pixels {
+            // validated on arrival; a gap here is a bug, not a worker's fault
+            let i = p.y as usize * self.width + p.x as usize;
+            let s = unpack(&p.stats, self.score, self.k)
+                .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
+            match (self.stats.get_mut(i), self.seen.get_mut(i)) {
+                (Some(slot), Some(seen)) => (*slot, *seen) = (s, true),
+                _ => return Err(EngineError::Executor(format!("pilot pixel ({}, {}) is outside the image", p.x, p.y))),
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> Result<Vec<PixelStats>, EngineError> {
+        match self.seen.iter().position(|s| !s) {
+            Some(i) => {
+                Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % self.width, i / self.width)))
+            }
+            None => Ok(self.stats),
+        }
+    }
+}
+
+fn run_pilot(
+    job: &JobSettings,
+    exec: &mut dyn Executor,
+    tiles: &[Rect],
+    progress: &mut Progress,
+) -> Result<Pilot, EngineError> {
     let mut by_tile: Vec<Vec<worker::PilotPixel>> = vec![Vec::new(); tiles.len()];
     let mut traced = 0u64;
+    let mut unpacked = Unpacked::for_job(job);
     let (stats, start, first) = (&mut progress.stats, progress.start, &mut progress.first_result);
     exec.run("pilot", items(tiles, Work::Pilot), &mut |o| match o {
         WorkOutput::Pilot(p) => {
             first.get_or_insert_with(|| start.elapsed());
             traced = traced.saturating_add(p.traced);
             stats.add(&p.stats);
+            if let Some(u) = unpacked.as_mut() {
+                u.add(&p.pixels)?;
+            }
             let slot = by_tile.get_mut(p.tile as usize).ok_or(EngineError::WrongOutput { phase: "pilot" })?;
             *slot = p.pixels;
             Ok(())
@@ -170,7 +231,8 @@ fn run_pilot(exec: &mut dyn Executor, tiles: &[Rect], progress: &mut Progress) -
     let values: Vec<PixelValue> =
         pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
     let means = image_means(&values);
-    Ok(Pilot { pixels, values, means, traced })
+    let stats = unpacked.map(Unpacked::finish).transpose()?;
+    Ok(Pilot { pixels, values, means, traced, stats })
 }
 
 /// The tiles' pilot pixels (each tile's row-major, as validated on arrival)
@@ -222,24 +284,11 @@ fn plan_lambda(job: &JobSettings, pilot: &Pilot, spp: u32) -> f64 {
 
 /// adaptive's plan: the whole-image allocation from every pixel's pilot.
 fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, EngineError> {
-    let (w, h) = (job.width as usize, job.height as usize);
+    let stats = pilot.stats.as_deref().ok_or_else(|| EngineError::Executor("the pilot kept no statistics".into()))?;
     let score = worker::sampler::pooled::score_of(job);
-    let k = worker::sampler::allocation::pilot_samples(job.spp());
-    let mut stats = vec![PixelStats::default(); w * h];
-    let mut seen = vec![false; w * h];
-    for p in &pilot.pixels {
-        let i = p.y as usize * w + p.x as usize;
-        // validated on arrival; a gap here is a bug, not a worker's fault
-        stats[i] = unpack(&p.stats, score, k)
-            .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
-        seen[i] = true;
-    }
-    if let Some(i) = seen.iter().position(|s| !s) {
-        return Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % w, i / w)));
-    }
     let req =
         Request { width: job.width, height: job.height, spp: job.spp(), score, cost: job.path_cost, seed: job.seed };
-    let a = allocate(&stats, &req);
+    let a = allocate(stats, &req);
     if !(a.lambda.is_finite() && a.beta.is_finite()) {
         return Err(EngineError::Executor(format!("the allocation is not finite (λ {}, β {})", a.lambda, a.beta)));
     }
@@ -348,7 +397,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
             first_result: progress.first_result,
         });
     }
-    let pilot = run_pilot(exec, tiles, &mut progress)?;
+    let pilot = run_pilot(job, exec, tiles, &mut progress)?;
     tracing::info!(seconds = start.elapsed().as_secs_f64(), "pilot done");
     let mut allocation = None;
     let (value, passes) = match (job.sampler, job.budget) {
