@@ -71,6 +71,11 @@ pub struct RenderArgs {
     /// Render threads (0 = every core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Leave the render threads idle while adaptive's allocation runs
+    /// instead of tracing its likely pass ahead at idle priority (the image
+    /// is the same either way; for measuring what tracing ahead saves).
+    #[arg(long)]
+    pub no_trace_ahead: bool,
     /// Camera to render: node or camera name, or index in depth-first order [default: the first; without one, a default framing].
     #[arg(long, conflicts_with = "look_from")]
     pub camera: Option<String>,
@@ -247,6 +252,7 @@ impl RenderArgs {
             }),
             tile_size: self.tile_size,
             threads: self.threads,
+            trace_ahead: !self.no_trace_ahead,
             outputs: Outputs { png: self.png, heatmap: self.heatmap.clone(), report: self.report.clone() },
             quiet: self.quiet,
             direct: self.direct,

@@ -24,6 +24,9 @@ pub struct RenderConfig {
     pub tile_size: u32,
     /// Render threads of this process (0 = every core).
     pub threads: usize,
+    /// Idle render threads trace adaptive's likely pass ahead (in-process
+    /// executor and workers).
+    pub trace_ahead: bool,
     pub outputs: Outputs,
     pub quiet: bool,
     /// Render on this process's threads without the gRPC layer.

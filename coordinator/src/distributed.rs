@@ -223,6 +223,7 @@ fn start_local_workers(rt: &Runtime, cfg: &RenderConfig, url: &str, state: &Arc<
                 tls_ca: cfg.serve.tls.as_ref().map(|t| t.ca.clone()),
                 tls_domain: cfg.serve.tls.as_ref().map(|_| "localhost".to_string()),
                 give_up_after: Duration::from_secs(10),
+                trace_ahead: cfg.trace_ahead,
             };
             let st = state.clone();
             rt.spawn(async move {

@@ -36,6 +36,11 @@ pub type Sink<'a> = &'a mut dyn FnMut(WorkOutput) -> Result<(), EngineError>;
 /// that no phase's results are ever held all at once.
 pub trait Executor {
     fn run(&mut self, phase: &str, items: Vec<WorkItem>, sink: Sink) -> Result<(), EngineError>;
+
+    /// The next phase's items wait on a whole-image step (adaptive's
+    /// allocation): an executor may let its idle workers trace ahead
+    /// ([`worker::Renderer::trace_ahead`]) until its next `run`.
+    fn between_phases(&mut self) {}
 }
 
 /// One pass of the δ search: the threshold and the average it achieved.
@@ -402,6 +407,7 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
     let mut allocation = None;
     let (value, passes) = match (job.sampler, job.budget) {
         (SamplerKind::Adaptive, Budget::Spp(_)) => {
+            exec.between_phases();
             let t0 = Instant::now();
             let a = plan_allocation(job, &pilot)?;
             tracing::info!(

@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use worker::{Renderer, WorkItem, WorkOutput};
+use worker::{Renderer, TracingAhead, WorkItem, WorkOutput};
 
 use crate::engine::{EngineError, Executor, Sink};
 use crate::progress::Progress;
@@ -12,6 +12,9 @@ pub struct LocalExecutor {
     pub renderer: Arc<Renderer>,
     pool: rayon::ThreadPool,
     progress: Progress,
+    /// Threads tracing ahead between phases (stopped by the next phase).
+    ahead: Option<TracingAhead>,
+    trace_ahead: bool,
 }
 
 impl LocalExecutor {
@@ -21,12 +24,29 @@ impl LocalExecutor {
             .num_threads(threads)
             .build()
             .map_err(|e| EngineError::Executor(format!("cannot start {threads} render threads: {e}")))?;
-        Ok(Self { renderer, pool, progress })
+        Ok(Self { renderer, pool, progress, ahead: None, trace_ahead: true })
+    }
+
+    /// Leaves the render threads idle between phases instead of tracing ahead.
+    pub fn without_tracing_ahead(mut self) -> Self {
+        self.trace_ahead = false;
+        self
     }
 }
 
 impl Executor for LocalExecutor {
+    /// The render threads idle while the coordinator allocates: as many
+    /// threads trace ahead at idle priority in the meantime.
+    fn between_phases(&mut self) {
+        self.ahead = None;
+        if self.trace_ahead {
+            self.ahead = Some(TracingAhead::start(&self.renderer, self.pool.current_num_threads()));
+        }
+    }
+
     fn run(&mut self, phase: &str, items: Vec<WorkItem>, sink: Sink) -> Result<(), EngineError> {
+        // each stops at the end of its pixel
+        self.ahead = None;
         self.progress.start_phase(phase, items.len() as u64);
         let renderer = &self.renderer;
         let progress = &self.progress;

@@ -92,6 +92,9 @@ pub fn run_local(cfg: &RenderConfig) -> anyhow::Result<Report> {
     );
     let renderer = Arc::new(Renderer::new(Arc::new(world), job.clone()));
     let mut exec = LocalExecutor::new(renderer, cfg.threads, Progress::new(cfg.quiet))?;
+    if !cfg.trace_ahead {
+        exec = exec.without_tracing_ahead();
+    }
     let outcome = render_job(job, &tiles(job.width, job.height, cfg.tile_size), &mut exec)?;
     let mut report = write_outputs(cfg, &digest, &outcome)?;
     report.preparation = Some(preparation);

@@ -43,7 +43,9 @@ fn bit_identical_across_tile_sizes_and_thread_counts() {
 fn adaptive_meets_the_budget_exactly_and_records_its_allocation() {
     let world = world_from_json(&scene_json("cornell-mirror.gltf"));
     for n in [16u32, 17, 60, 256] {
-        let o = render(&world, &job(SamplerKind::Adaptive, 64, 64, Budget::Spp(n)), 32, 0);
+        let j = job(SamplerKind::Adaptive, 64, 64, Budget::Spp(n));
+        // without tracing ahead, so that every path traced is counted once
+        let o = render_with(&world, &j, 32, 0, false);
         // the whole-image allocation spends exactly N·pixels paths
         assert_eq!(o.image.total_samples(), n as u64 * 64 * 64, "adaptive --spp {n}");
         let k = worker::sampler::allocation::pilot_samples(n);
@@ -52,6 +54,10 @@ fn adaptive_meets_the_budget_exactly_and_records_its_allocation() {
         assert!((0.0..=1.0).contains(&a.beta) && a.lambda.is_finite() && a.shortfall == 0.0);
         // nothing is traced twice: the pilot is the first K paths of the image
         assert_eq!(o.traced, o.image.total_samples());
+        // tracing ahead changes no bit, and its paths are counted
+        let ahead = render_with(&world, &j, 32, 0, true);
+        assert_eq!(bits(&ahead), bits(&o), "adaptive --spp {n}: tracing ahead changed the image");
+        assert!(ahead.traced >= o.traced);
     }
     // a black image: no noise to steer by, the budget is spread evenly
     let json = scene_json("cornell-box.gltf").replace("\"emissiveStrength\": 17.0", "\"emissiveStrength\": 0.0");

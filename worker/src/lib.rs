@@ -45,7 +45,7 @@ pub use job::{Budget, JobSettings, Rect, SamplerKind};
 pub use sampler::{render_tile, TileCache, TileResult};
 pub use scene::{Scene, SceneError};
 pub use trace::{PathSample, PathStats, World};
-pub use work::{PilotPixel, PilotResult, Renderer, Work, WorkItem, WorkOutput};
+pub use work::{PilotPixel, PilotResult, Renderer, TracingAhead, Work, WorkItem, WorkOutput};
 
 /// The version recorded in outputs and checked between coordinator and workers.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -26,9 +26,23 @@ pub fn world_from_json(json: &str) -> Arc<World> {
 }
 
 pub fn render(world: &Arc<World>, job: &JobSettings, tile_size: u32, threads: usize) -> RenderOutcome {
+    render_with(world, job, tile_size, threads, true)
+}
+
+/// [`render`], with the render threads tracing ahead between phases or not.
+pub fn render_with(
+    world: &Arc<World>,
+    job: &JobSettings,
+    tile_size: u32,
+    threads: usize,
+    trace_ahead: bool,
+) -> RenderOutcome {
     job.validate().expect("valid job");
     let renderer = Arc::new(Renderer::new(world.clone(), job.clone()));
     let mut exec = LocalExecutor::new(renderer, threads, Progress::hidden()).expect("thread pool");
+    if !trace_ahead {
+        exec = exec.without_tracing_ahead();
+    }
     render_job(job, &tiles(job.width, job.height, tile_size), &mut exec).expect("render")
 }
 

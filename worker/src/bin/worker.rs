@@ -47,6 +47,11 @@ struct Cli {
     /// Give up after the coordinator has been unreachable this many seconds (without --stay).
     #[arg(long, default_value_t = 60)]
     give_up_after: u64,
+    /// Leave the cores idle while no work is leased instead of tracing
+    /// adaptive's likely pass ahead at idle priority (images are the same
+    /// either way; for measuring what tracing ahead saves).
+    #[arg(long)]
+    no_trace_ahead: bool,
 }
 
 fn main() -> ExitCode {
@@ -84,6 +89,7 @@ fn start(cli: Cli) -> anyhow::Result<()> {
         tls_ca: cli.tls_ca,
         tls_domain: cli.tls_domain,
         give_up_after: Duration::from_secs(cli.give_up_after),
+        trace_ahead: !cli.no_trace_ahead,
     };
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     // SIGINT or SIGTERM: hand the leases in flight back and exit 0

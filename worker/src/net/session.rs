@@ -51,6 +51,9 @@ pub struct SessionConfig {
     pub tls_domain: Option<String>,
     /// Give up after failing to reach the coordinator for this long (ignored with `stay`).
     pub give_up_after: Duration,
+    /// Trace adaptive's likely pass ahead while no work is leased
+    /// ([`crate::TracingAhead`]).
+    pub trace_ahead: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -251,13 +254,26 @@ async fn render_job(
     let mut next_lease = tokio::time::Instant::now();
     let mut heartbeat = tokio::time::interval(heartbeat_every);
     heartbeat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // while nothing is leased (the coordinator allocating, or the phase's
+    // last tiles on other machines), the pool traces ahead at idle priority
+    let mut ahead: Option<crate::TracingAhead> = None;
     loop {
         let now = tokio::time::Instant::now();
         if in_flight.len() < max_in_flight && now >= next_lease && !*stop.borrow() {
             let want = (max_in_flight - in_flight.len()) as u32;
             match take_leases(cfg, j, want, renderer, pool, &tx, &mut in_flight).await? {
-                LeaseStep::Leased => continue,
-                LeaseStep::RetryAfter(d) => next_lease = now + d,
+                LeaseStep::Leased => {
+                    if let Some(a) = ahead.take() {
+                        a.stop_soon();
+                    }
+                    continue;
+                }
+                LeaseStep::RetryAfter(d) => {
+                    next_lease = now + d;
+                    if cfg.trace_ahead && in_flight.is_empty() && ahead.is_none() {
+                        ahead = Some(crate::TracingAhead::start(renderer, pool.current_num_threads()));
+                    }
+                }
                 // nothing in flight is needed any more (and the coordinator
                 // may already be gone): stop
                 LeaseStep::Done => return Ok(JobEnd::Done),

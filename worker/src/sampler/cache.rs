@@ -5,6 +5,7 @@
 
 use crate::refine::PixelTree;
 use crate::sampler::variance::VariancePixel;
+use crate::trace::PathStats;
 
 #[derive(Clone, Debug, Default)]
 pub struct TileCache {
@@ -14,6 +15,17 @@ pub struct TileCache {
     pub pilot: Vec<Option<([f64; 3], f64)>>,
     /// entropy-pilot: paths traced (pilot, halo around the tile, extra).
     pub ep_traced: u64,
+    /// adaptive: paths K…K + c of a pixel traced ahead of its pass, while
+    /// the coordinator allocated (their sum and c); the pass continues the
+    /// sum when it asks for at least c, so the bits are the same.
+    pub ahead: Vec<Option<([f64; 3], u32)>>,
+    /// The paths traced ahead and their rays, reported with the tile's
+    /// pass whether it used them or not.
+    pub ahead_traced: u64,
+    pub ahead_stats: PathStats,
+    /// Whether the tile still waits for its pass (set by the pilot,
+    /// cleared by the pass): nothing is traced ahead after it.
+    pub ahead_open: bool,
 }
 
 impl TileCache {
@@ -32,6 +44,9 @@ impl TileCache {
         }
         if self.pilot.len() != pixels {
             self.pilot = vec![None; pixels];
+        }
+        if self.ahead.len() != pixels {
+            self.ahead = vec![None; pixels];
         }
     }
 }

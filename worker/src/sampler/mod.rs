@@ -284,7 +284,13 @@ pub fn render_tile(
             samples.push(count);
         }
     }
-    let traced = if job.sampler.is_adaptive() { cache.traced() - traced_before } else { spp as u64 * n as u64 };
+    let mut traced = if job.sampler.is_adaptive() { cache.traced() - traced_before } else { spp as u64 * n as u64 };
+    if pass.is_some() {
+        // the paths traced ahead are this pass's work, used or not
+        cache.ahead_open = false;
+        traced += std::mem::take(&mut cache.ahead_traced);
+        stats.add(&std::mem::take(&mut cache.ahead_stats));
+    }
     TileResult { rect, radiance, samples, traced, stats }
 }
 
@@ -308,6 +314,7 @@ pub fn pilot_tile(
             SamplerKind::Adaptive => {
                 let (sum, st) = pooled::pilot(world, job, x, y, stats);
                 cache.pilot[local] = Some((sum, 0.0));
+                cache.ahead_open = pooled::ahead_paths(job) > 0;
                 let k = allocation::pilot_samples(job.spp());
                 cache.ep_traced += k as u64;
                 PilotPixel { colour: sum.map(|c| c / k as f64), count: k, stats: st, ..none }

@@ -5,7 +5,7 @@
 
 use super::allocation::{pilot_samples, PixelStats, Score};
 use super::cache::TileCache;
-use super::uniform::{add, for_each_progressive, progressive_sum};
+use super::uniform::{add, continued_sum, for_each_progressive, progressive_sum};
 use crate::job::JobSettings;
 use crate::refine::criteria::entropy_defect;
 use crate::sampler::adaptive::{spread_variance, ScoreKind};
@@ -127,6 +127,35 @@ pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<PixelStats> {
     Some(s)
 }
 
+/// How many paths past the pilot a pixel is traced ahead of its pass at
+/// most: N − K, the count every pixel gets when the allocation falls back
+/// to uniform, and the mean count for any β.
+pub fn ahead_paths(job: &JobSettings) -> u32 {
+    job.spp().saturating_sub(pilot_samples(job.spp()))
+}
+
+/// [`ahead_paths`] in four steps: a step wasted (a pass that wants fewer)
+/// is a quarter of a pixel's paths ahead, and a short wait still reaches
+/// many pixels.
+fn ahead_step(job: &JobSettings) -> u32 {
+    ahead_paths(job).div_ceil(4)
+}
+
+/// Pixel (x, y)'s paths traced ahead of its pass, `ahead` (their sum and
+/// how many after the pilot's K), one step further: the new sum and count.
+pub fn trace_ahead(
+    world: &World,
+    job: &JobSettings,
+    (x, y): (u32, u32),
+    ahead: Option<([f64; 3], u32)>,
+    stats: &mut PathStats,
+) -> ([f64; 3], u32) {
+    let k = pilot_samples(job.spp());
+    let (sum, c) = ahead.unwrap_or(([0.0; 3], 0));
+    let to = (c + ahead_step(job)).min(ahead_paths(job));
+    (continued_sum(sum, world, job, (x, y), (k + c, k + to), stats), to)
+}
+
 /// The final estimate of pixel (x, y) (tile-local index `local`): its
 /// pilot plus `extra` more paths of its sequence.
 pub fn pixel(
@@ -150,8 +179,19 @@ pub fn pixel(
             sum
         }
     };
-    let more = progressive_sum(world, job, x, y, k, k + extra, stats);
-    cache.ep_traced += extra as u64;
+    let more = match cache.ahead.get_mut(local).and_then(Option::take) {
+        // traced ahead and all wanted: only the rest is traced now
+        Some((ahead, c)) if c <= extra => {
+            cache.ep_traced += (extra - c) as u64;
+            continued_sum(ahead, world, job, (x, y), (k + c, k + extra), stats)
+        }
+        // none traced ahead, or more than the pass wants (their sum cannot
+        // be undone): from the pilot's end
+        _ => {
+            cache.ep_traced += extra as u64;
+            progressive_sum(world, job, x, y, k, k + extra, stats)
+        }
+    };
     let total = k + extra;
     ([0, 1, 2].map(|c| (pilot_sum[c] + more[c]) / total as f64), total)
 }

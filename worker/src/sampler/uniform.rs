@@ -48,7 +48,19 @@ pub fn progressive_sum(
     to: u32,
     stats: &mut PathStats,
 ) -> [f64; 3] {
-    let mut sum = [0.0f64; 3];
+    continued_sum([0.0; 3], world, job, (x, y), (from, to), stats)
+}
+
+/// `sum` (of the paths before `from`) plus paths `from..to`, added one by
+/// one: a sum split anywhere and continued has the bits of one sum.
+pub fn continued_sum(
+    mut sum: [f64; 3],
+    world: &World,
+    job: &JobSettings,
+    (x, y): (u32, u32),
+    (from, to): (u32, u32),
+    stats: &mut PathStats,
+) -> [f64; 3] {
     for_each_progressive(world, job, (x, y), (from, to), stats, |c| add(&mut sum, c));
     sum
 }
