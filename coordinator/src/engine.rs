@@ -144,7 +144,8 @@ impl Progress {
     }
 }
 
-/// The pilot phase's pixels (in image order) and their cost.
+/// The pilot phase's pixels (in image order; adaptive keeps only their
+/// values and statistics) and their cost.
 struct Pilot {
     pixels: Vec<worker::PilotPixel>,
     values: Vec<PixelValue>,
@@ -154,11 +155,14 @@ struct Pilot {
     stats: Option<Vec<PixelStats>>,
 }
 
-/// adaptive's pilot statistics, unpacked into image order as each tile
-/// arrives: while other tiles still render, not in the step between the
-/// phases, where every worker waits (a ninth of that step was this loop).
+/// adaptive's pilot statistics and values, unpacked into image order as
+/// each tile arrives: while other tiles still render, not in the step
+/// between the phases, where every worker waits (a ninth of that step was
+/// this loop); and the tiles' records are dropped at once (≈ 240 B per
+/// pixel, twice that while they were put in image order).
 struct Unpacked {
     stats: Vec<PixelStats>,
+    values: Vec<PixelValue>,
     seen: Vec<bool>,
     score: worker::sampler::allocation::Score,
     k: u32,
@@ -173,6 +177,7 @@ impl Unpacked {
         let pixels = job.width as usize * job.height as usize;
         Some(Self {
             stats: vec![PixelStats::default(); pixels],
+            values: vec![PixelValue { colour: [0.0; 3], g: 0.0, count: 0 }; pixels],
             seen: vec![false; pixels],
             score: worker::sampler::pooled::score_of(job),
             k: worker::sampler::allocation::pilot_samples(job.spp()),
@@ -186,20 +191,22 @@ impl Unpacked {
             let i = p.y as usize * self.width + p.x as usize;
             let s = unpack(&p.stats, self.score, self.k)
                 .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
-            match (self.stats.get_mut(i), self.seen.get_mut(i)) {
-                (Some(slot), Some(seen)) => (*slot, *seen) = (s, true),
+            let v = PixelValue { colour: p.colour, g: p.g, count: p.count };
+            match (self.stats.get_mut(i), self.values.get_mut(i), self.seen.get_mut(i)) {
+                (Some(slot), Some(value), Some(seen)) => (*slot, *value, *seen) = (s, v, true),
                 _ => return Err(EngineError::Executor(format!("pilot pixel ({}, {}) is outside the image", p.x, p.y))),
             }
         }
         Ok(())
     }
 
-    fn finish(self) -> Result<Vec<PixelStats>, EngineError> {
+    /// Every pixel's statistics and value, row-major (the image order).
+    fn finish(self) -> Result<(Vec<PixelStats>, Vec<PixelValue>), EngineError> {
         match self.seen.iter().position(|s| !s) {
             Some(i) => {
                 Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % self.width, i / self.width)))
             }
-            None => Ok(self.stats),
+            None => Ok((self.stats, self.values)),
         }
     }
 }
@@ -220,7 +227,7 @@ fn run_pilot(
             traced = traced.saturating_add(p.traced);
             stats.add(&p.stats);
             if let Some(u) = unpacked.as_mut() {
-                u.add(&p.pixels)?;
+                return u.add(&p.pixels);
             }
             let slot = by_tile.get_mut(p.tile as usize).ok_or(EngineError::WrongOutput { phase: "pilot" })?;
             *slot = p.pixels;
@@ -232,11 +239,18 @@ fn run_pilot(
     progress.traced = progress.traced.saturating_add(traced);
     // image order, not tile order: m and m_g are sums whose rounding must
     // not depend on how the image was cut
-    let pixels = image_order(tiles, by_tile);
-    let values: Vec<PixelValue> =
-        pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
+    let (pixels, values, stats) = match unpacked {
+        Some(u) => {
+            let (stats, values) = u.finish()?;
+            (Vec::new(), values, Some(stats))
+        }
+        None => {
+            let pixels = image_order(tiles, by_tile);
+            let values = pixels.iter().map(|p| PixelValue { colour: p.colour, g: p.g, count: p.count }).collect();
+            (pixels, values, None)
+        }
+    };
     let means = image_means(&values);
-    let stats = unpacked.map(Unpacked::finish).transpose()?;
     Ok(Pilot { pixels, values, means, traced, stats })
 }
 

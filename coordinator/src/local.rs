@@ -51,6 +51,9 @@ impl Executor for LocalExecutor {
         let renderer = &self.renderer;
         let progress = &self.progress;
         let pool = &self.pool;
+        let (count, tail_ahead) = (items.len(), self.trace_ahead);
+        let phase_over = std::sync::atomic::AtomicBool::new(false);
+        let over = &phase_over;
         // a bounded channel: the render threads wait rather than pile up
         // results the sink has not taken yet
         let (tx, rx) = std::sync::mpsc::sync_channel::<WorkOutput>(2 * pool.current_num_threads().max(1));
@@ -60,23 +63,32 @@ impl Executor for LocalExecutor {
                 // (the engine puts expensive items first), so the phase's
                 // end is not one big tile on one core
                 let next = std::sync::atomic::AtomicUsize::new(0);
-                pool.broadcast(|_| loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(item) = items.get(k) else { break };
-                    let o = renderer.run(item);
-                    progress.tile_done(match &o {
-                        WorkOutput::Tile(t) => t.traced,
-                        WorkOutput::Pilot(p) => p.traced,
-                    });
-                    // a send fails only once the sink has stopped taking
-                    // results (an error): the remaining items are skipped
-                    if tx.send(o).is_err() {
-                        next.store(items.len(), std::sync::atomic::Ordering::Relaxed);
-                        break;
+                pool.broadcast(|_| {
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(item) = items.get(k) else { break };
+                        let o = renderer.run(item);
+                        progress.tile_done(match &o {
+                            WorkOutput::Tile(t) => t.traced,
+                            WorkOutput::Pilot(p) => p.traced,
+                        });
+                        // a send fails only once the sink has stopped taking
+                        // results (an error): the remaining items are skipped
+                        if tx.send(o).is_err() {
+                            next.store(items.len(), std::sync::atomic::Ordering::Relaxed);
+                            break;
+                        }
+                    }
+                    // out of items while others render the phase's last
+                    // ones: trace ahead until they are in (nothing to do
+                    // outside adaptive's pilot)
+                    if tail_ahead {
+                        renderer.trace_ahead(over);
                     }
                 });
             });
-            let sunk = rx.iter().try_for_each(sink);
+            let sunk = rx.iter().take(count).try_for_each(sink);
+            phase_over.store(true, std::sync::atomic::Ordering::Relaxed);
             // unblocks a render thread waiting to send after an error
             drop(rx);
             sunk

@@ -3,6 +3,7 @@
 //! A tile rendered without it (another worker, after a fault) gives the
 //! same bits at more cost.
 
+use crate::job::SamplerKind;
 use crate::refine::PixelTree;
 use crate::sampler::variance::VariancePixel;
 use crate::trace::PathStats;
@@ -35,18 +36,23 @@ impl TileCache {
             + self.ep_traced
     }
 
-    pub fn resize(&mut self, pixels: usize) {
-        if self.trees.len() != pixels {
-            self.trees = vec![None; pixels];
+    /// Sizes the state `sampler` keeps for `pixels` pixels (the others
+    /// stay empty: a cache kept for every tile of an image between phases
+    /// holds only what its sampler reads).
+    pub fn resize(&mut self, pixels: usize, sampler: SamplerKind) {
+        fn fit<T: Clone>(v: &mut Vec<Option<T>>, n: usize) {
+            if v.len() != n {
+                *v = vec![None; n];
+            }
         }
-        if self.variance.len() != pixels {
-            self.variance = vec![None; pixels];
-        }
-        if self.pilot.len() != pixels {
-            self.pilot = vec![None; pixels];
-        }
-        if self.ahead.len() != pixels {
-            self.ahead = vec![None; pixels];
+        match sampler {
+            SamplerKind::Tree(_) | SamplerKind::Uniform => fit(&mut self.trees, pixels),
+            SamplerKind::Variance => fit(&mut self.variance, pixels),
+            SamplerKind::EntropyPilot => fit(&mut self.pilot, pixels),
+            SamplerKind::Adaptive => {
+                fit(&mut self.pilot, pixels);
+                fit(&mut self.ahead, pixels);
+            }
         }
     }
 }

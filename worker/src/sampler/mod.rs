@@ -238,7 +238,7 @@ pub fn render_tile(
     let mut samples = Vec::with_capacity(n);
     let mut stats = PathStats::default();
     let traced_before = cache.traced();
-    cache.resize(n);
+    cache.resize(n, job.sampler);
     let mut tile = adaptive::TileContext { world, job, rect };
     let mut halo = adaptive::Halo::new();
     let spp = job.spp();
@@ -305,9 +305,12 @@ pub fn pilot_tile(
     cache: &mut TileCache,
     stats: &mut PathStats,
 ) -> Vec<PilotPixel> {
-    cache.resize(rect.pixels());
-    let mut pixels = Vec::new();
-    for (x, y) in pilot::tile_pilot_pixels(job, pilot_set, rect) {
+    cache.resize(rect.pixels(), job.sampler);
+    let wanted = pilot::tile_pilot_pixels(job, pilot_set, rect);
+    // sized once: grown by doubling, a tile's records were copied and
+    // their pages faulted in again at every step
+    let mut pixels = Vec::with_capacity(wanted.len());
+    for (x, y) in wanted {
         let local = ((y - rect.y0) * rect.width + (x - rect.x0)) as usize;
         let none = PilotPixel::empty(x, y);
         let px = match job.sampler {
