@@ -177,7 +177,11 @@ impl Renderer {
                 let paths = (after.1 - before.map_or(0, |a| a.1)) as u64;
                 traced += paths;
                 more |= after.1 < most;
-                if let Some(cache) = self.caches.lock().ok().as_mut().and_then(|c| c.get_mut(&tile)) {
+                // kept only if the tile still waits for its pass and no one
+                // else moved this pixel on meanwhile
+                if let Some(cache) =
+                    self.caches.lock().ok().as_mut().and_then(|c| c.get_mut(&tile)).filter(|c| c.ahead_open)
+                {
                     if let Some(slot) = cache.ahead.get_mut(local).filter(|s| s.map(|a| a.1) == before.map(|a| a.1)) {
                         *slot = Some(after);
                         cache.ahead_traced += paths;
@@ -258,9 +262,7 @@ impl TracingAhead {
             .collect();
         Self { stop, threads }
     }
-}
 
-impl TracingAhead {
     /// Stops the threads without waiting for them: each leaves at the end
     /// of its pixel (for an async caller that must not block).
     pub fn stop_soon(mut self) {
