@@ -224,6 +224,8 @@ fn start_local_workers(rt: &Runtime, cfg: &RenderConfig, url: &str, state: &Arc<
                 tls_domain: cfg.serve.tls.as_ref().map(|_| "localhost".to_string()),
                 give_up_after: Duration::from_secs(10),
                 trace_ahead: cfg.trace_ahead,
+                // beside the coordinator's allocation: idle priority or not at all
+                trace_ahead_anywhere: false,
             };
             let st = state.clone();
             rt.spawn(async move {

@@ -40,7 +40,7 @@ impl Executor for LocalExecutor {
     fn between_phases(&mut self) {
         self.ahead = None;
         if self.trace_ahead {
-            self.ahead = Some(TracingAhead::start(&self.renderer, self.pool.current_num_threads()));
+            self.ahead = Some(TracingAhead::start(&self.renderer, self.pool.current_num_threads(), false));
         }
     }
 

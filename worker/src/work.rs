@@ -232,16 +232,18 @@ impl Renderer {
 
 /// Threads tracing ahead ([`Renderer::trace_ahead`]) at the lowest
 /// priority the system has (Linux's `SCHED_IDLE`), so that they take only
-/// cycles nothing else wants (the coordinator's allocation runs beside
-/// them on a local render). Dropping it stops them and waits for each to
-/// finish its pixel.
+/// cycles nothing else wants. Where that priority is not to be had they
+/// trace at normal priority only if `anywhere` (a machine of its own);
+/// beside the coordinator's allocation they would slow it (three times
+/// over, measured) by more than their paths give back. Dropping it stops
+/// them and waits for each to finish its pixel.
 pub struct TracingAhead {
     stop: Arc<AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,
 }
 
 impl TracingAhead {
-    pub fn start(renderer: &Arc<Renderer>, threads: usize) -> Self {
+    pub fn start(renderer: &Arc<Renderer>, threads: usize, anywhere: bool) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let threads = (0..threads.max(1))
             .filter_map(|i| {
@@ -249,7 +251,10 @@ impl TracingAhead {
                 std::thread::Builder::new()
                     .name(format!("ahead-{i}"))
                     .spawn(move || {
-                        idle_priority();
+                        if !idle_priority() && !anywhere {
+                            tracing::debug!("no idle priority here: not tracing ahead beside the coordinator");
+                            return;
+                        }
                         let started = std::time::Instant::now();
                         let paths = r.trace_ahead(&stop);
                         if paths > 0 {
@@ -283,13 +288,15 @@ impl Drop for TracingAhead {
 }
 
 /// This thread runs only when a core would otherwise idle.
-fn idle_priority() {
+fn idle_priority() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
         let param = libc::sched_param { sched_priority: 0 };
         // SAFETY: pid 0 is the calling thread; `param` outlives the call
-        if unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } != 0 {
-            tracing::debug!("SCHED_IDLE refused; tracing ahead at normal priority");
-        }
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) == 0 }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
     }
 }

@@ -54,6 +54,9 @@ pub struct SessionConfig {
     /// Trace adaptive's likely pass ahead while no work is leased
     /// ([`crate::TracingAhead`]).
     pub trace_ahead: bool,
+    /// Also at normal priority where idle priority is not to be had (a
+    /// worker on a machine of its own, not one beside the coordinator).
+    pub trace_ahead_anywhere: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -271,7 +274,11 @@ async fn render_job(
                 LeaseStep::RetryAfter(d) => {
                     next_lease = now + d;
                     if cfg.trace_ahead && in_flight.is_empty() && ahead.is_none() {
-                        ahead = Some(crate::TracingAhead::start(renderer, pool.current_num_threads()));
+                        ahead = Some(crate::TracingAhead::start(
+                            renderer,
+                            pool.current_num_threads(),
+                            cfg.trace_ahead_anywhere,
+                        ));
                     }
                 }
                 // nothing in flight is needed any more (and the coordinator
