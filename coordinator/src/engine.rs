@@ -167,6 +167,7 @@ struct Unpacked {
     score: worker::sampler::allocation::Score,
     k: u32,
     width: usize,
+    height: usize,
 }
 
 impl Unpacked {
@@ -182,20 +183,22 @@ impl Unpacked {
             score: worker::sampler::pooled::score_of(job),
             k: worker::sampler::allocation::pilot_samples(job.spp()),
             width: job.width as usize,
+            height: job.height as usize,
         })
     }
 
     fn add(&mut self, pixels: &[worker::PilotPixel]) -> Result<(), EngineError> {
         for p in pixels {
             // validated on arrival; a gap here is a bug, not a worker's fault
-            let i = p.y as usize * self.width + p.x as usize;
+            let (x, y) = (p.x as usize, p.y as usize);
+            if x >= self.width || y >= self.height {
+                return Err(EngineError::Executor(format!("pilot pixel ({x}, {y}) is outside the image")));
+            }
+            let i = y * self.width + x;
             let s = unpack(&p.stats, self.score, self.k)
                 .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
             let v = PixelValue { colour: p.colour, g: p.g, count: p.count };
-            match (self.stats.get_mut(i), self.values.get_mut(i), self.seen.get_mut(i)) {
-                (Some(slot), Some(value), Some(seen)) => (*slot, *value, *seen) = (s, v, true),
-                _ => return Err(EngineError::Executor(format!("pilot pixel ({}, {}) is outside the image", p.x, p.y))),
-            }
+            (self.stats[i], self.values[i], self.seen[i]) = (s, v, true);
         }
         Ok(())
     }
@@ -465,6 +468,49 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// adaptive's pilot, unpacked as tiles arrive in any order: row-major
+    /// statistics and values; a pixel outside the image or one missing is
+    /// an error that names it.
+    #[test]
+    fn adaptive_pilots_are_unpacked_into_image_order_as_they_arrive() {
+        let job = JobSettings {
+            width: 3,
+            height: 2,
+            sampler: SamplerKind::Adaptive,
+            budget: Budget::Spp(32),
+            score: worker::sampler::adaptive::ScoreKind::Variance,
+            ..Default::default()
+        };
+        let pixel = |x: u32, y: u32| {
+            let mut p = worker::PilotPixel::empty(x, y);
+            p.colour = [x as f64, y as f64, 1.0];
+            p.count = 16;
+            p.stats = vec![(y * 3 + x) as f32; worker::sampler::pooled::STATS_VARIANCE];
+            p.stats[12] = 1.0; // vertices per path
+            p
+        };
+        let mut u = Unpacked::for_job(&job).expect("adaptive unpacks");
+        // the right tile first, then the left one
+        u.add(&[pixel(2, 0), pixel(2, 1)]).unwrap();
+        u.add(&[pixel(0, 0), pixel(1, 0), pixel(0, 1), pixel(1, 1)]).unwrap();
+        let (stats, values) = u.finish().unwrap();
+        let order: Vec<f32> = stats.iter().map(|s| s.mean[0][0]).collect();
+        assert_eq!(order, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(values.iter().map(|v| (v.colour[0], v.colour[1])).collect::<Vec<_>>()[4], (1.0, 1.0));
+
+        let mut u = Unpacked::for_job(&job).unwrap();
+        let e = u.add(&[pixel(3, 0)]).unwrap_err().to_string();
+        assert!(e.contains("(3, 0)") && e.contains("outside"), "{e}");
+        let mut u = Unpacked::for_job(&job).unwrap();
+        u.add(&[pixel(0, 0), pixel(1, 0), pixel(2, 0), pixel(0, 1), pixel(2, 1)]).unwrap();
+        let e = u.finish().unwrap_err().to_string();
+        assert!(e.contains("(1, 1)") && e.contains("no pilot"), "{e}");
+        let mut bad = pixel(0, 0);
+        bad.stats.pop();
+        assert!(Unpacked::for_job(&job).unwrap().add(&[bad]).is_err(), "malformed statistics");
+        assert!(Unpacked::for_job(&JobSettings { sampler: SamplerKind::Uniform, ..job }).is_none());
+    }
 
     #[test]
     fn pilot_pixels_come_out_in_image_order_whatever_the_cut() {
