@@ -18,6 +18,8 @@ fn three_worker_processes_match_the_embedded_render() {
         &["--sampler", "uniform", "--spp", "16"][..],
         &["--sampler", "entropy", "--spp", "24"][..],
         &["--sampler", "entropy-pilot", "--spp", "24"][..],
+        // its workers trace ahead while the coordinator allocates
+        &["--sampler", "adaptive", "--spp", "32"][..],
     ] {
         let args: Vec<&str> = SMALL.iter().chain(sampler).copied().collect();
         let reference = embedded_image(&dir, sampler[1], &scene, &args);
@@ -101,38 +103,42 @@ fn a_closed_stderr_neither_hangs_nor_loses_the_image() {
 fn a_killed_worker_does_not_change_the_image() {
     let dir = temp_dir("kill-worker");
     let scene = scene("cornell-box.gltf");
-    let args = [
-        "--width",
-        "64",
-        "--height",
-        "64",
-        "--tile-size",
-        "8",
-        "--max-depth",
-        "8",
-        "--sampler",
-        "uniform",
-        "--spp",
-        "1024",
-    ];
-    let reference = embedded_image(&dir, "ref", &scene, &args);
-    let out = dir.join("killed.exr");
-    let report = dir.join("report.json");
-    let mut cargs = args.to_vec();
-    cargs.extend(["--local-workers", "0", "--lease-timeout", "1", "--report", report.to_str().unwrap()]);
-    let (mut c, url) = served_coordinator(&scene, &out, &cargs);
-    let mut victim = worker(&url, &["--threads", "1"]);
-    let mut survivor = worker(&url, &["--threads", "1"]);
-    std::thread::sleep(Duration::from_millis(400));
-    victim.child.kill().expect("SIGKILL the worker");
-    let _ = victim.child.wait();
-    let st = c.wait(LIMIT);
-    assert!(st.success(), "coordinator failed:\n{}", c.log());
-    assert!(survivor.wait(Duration::from_secs(30)).success());
-    assert!(image(&out) == reference, "the image changed after a worker was killed");
-    // the victim died holding leases, which expired and were rendered again
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
-    assert!(r["leases"]["expired"].as_u64().unwrap() > 0, "the worker was not killed mid-job: {r}");
+    // adaptive: the victim dies in the pilot with paths traced ahead or
+    // not; the survivor renders its tiles' passes without their caches
+    for sampler in ["uniform", "adaptive"] {
+        let args = [
+            "--width",
+            "64",
+            "--height",
+            "64",
+            "--tile-size",
+            "8",
+            "--max-depth",
+            "8",
+            "--sampler",
+            sampler,
+            "--spp",
+            "1024",
+        ];
+        let reference = embedded_image(&dir, &format!("ref-{sampler}"), &scene, &args);
+        let out = dir.join(format!("killed-{sampler}.exr"));
+        let report = dir.join(format!("report-{sampler}.json"));
+        let mut cargs = args.to_vec();
+        cargs.extend(["--local-workers", "0", "--lease-timeout", "1", "--report", report.to_str().unwrap()]);
+        let (mut c, url) = served_coordinator(&scene, &out, &cargs);
+        let mut victim = worker(&url, &["--threads", "1"]);
+        let mut survivor = worker(&url, &["--threads", "1"]);
+        std::thread::sleep(Duration::from_millis(400));
+        victim.child.kill().expect("SIGKILL the worker");
+        let _ = victim.child.wait();
+        let st = c.wait(LIMIT);
+        assert!(st.success(), "coordinator failed:\n{}", c.log());
+        assert!(survivor.wait(Duration::from_secs(30)).success());
+        assert!(image(&out) == reference, "{sampler}: the image changed after a worker was killed");
+        // the victim died holding leases, which expired and were rendered again
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        assert!(r["leases"]["expired"].as_u64().unwrap() > 0, "{sampler}: the worker was not killed mid-job: {r}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
