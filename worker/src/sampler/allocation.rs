@@ -35,7 +35,7 @@ use rayon::prelude::*;
 
 use super::adaptive::spread_variance;
 use super::shrinkage::choose_beta;
-use super::water_filling::{count, descending, extra, solve_continuous, solve_integer, Blend};
+use super::water_filling::{count, extra, solve_continuous, solve_integer, Blend};
 use crate::rng::{hash_words, SampleRng};
 
 /// ε of the relative error (the relMSE ε).
@@ -222,6 +222,37 @@ fn gaussian_sum_excluding_centre(x: &[f64], w: usize, h: usize) -> Vec<f64> {
     out
 }
 
+/// Σ_{q≠p} g(q − p), each pixel's total neighbour weight: the pooling of a
+/// field of ones. Its terms and their order at p depend only on how far p
+/// is from each border, up to [`RADIUS`], so a (2R + 1)² field has every
+/// value there is; the image's are copied from it, the same bits as
+/// pooling the image's own field of ones (tested), at 441 pixels' cost.
+fn window_weights(w: usize, h: usize) -> Vec<f64> {
+    let n = 2 * RADIUS + 1;
+    if w < n || h < n {
+        return gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h);
+    }
+    let small = gaussian_sum_excluding_centre(&vec![1.0; n * n], n, n);
+    // the small field's pixel as far from its borders as p is from the
+    // image's (the middle one for p far from both)
+    let class = |p: usize, size: usize| {
+        if p < RADIUS {
+            p
+        } else if p + RADIUS >= size {
+            n - (size - p)
+        } else {
+            RADIUS
+        }
+    };
+    let columns: Vec<usize> = (0..w).map(|x| class(x, w)).collect();
+    let mut den = Vec::with_capacity(w * h);
+    for y in 0..h {
+        let row = &small[class(y, h) * n..][..n];
+        den.extend(columns.iter().map(|&c| row[c]));
+    }
+    den
+}
+
 /// The pooling window over a w×h image: each pixel's total neighbour
 /// weight depends only on the image size, so it is computed once per
 /// allocation however many fields are pooled.
@@ -233,7 +264,7 @@ pub struct Pooling {
 
 impl Pooling {
     pub fn new(w: usize, h: usize) -> Self {
-        Self { w, h, den: gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h) }
+        Self { w, h, den: window_weights(w, h) }
     }
 
     pub fn size(&self) -> (usize, usize) {
@@ -249,9 +280,10 @@ impl Pooling {
     /// The Gaussian-weighted mean of x over each pixel's neighbours (the
     /// pixel excluded); `lonely` where a pixel has none (1×1).
     pub fn means(&self, x: &[f64], lonely: f64) -> Vec<f64> {
-        let num = gaussian_sum_excluding_centre(x, self.w, self.h);
-        let den = &self.den;
-        (0..self.w * self.h).map(|p| if den[p] > 1e-12 { num[p] / den[p] } else { lonely }).collect()
+        let mut num = gaussian_sum_excluding_centre(x, self.w, self.h);
+        // in place: a new pixel-sized vector is new pages to fault in
+        num.iter_mut().zip(&self.den).for_each(|(n, &d)| *n = if d > 1e-12 { *n / d } else { lonely });
+        num
     }
 }
 
@@ -333,7 +365,8 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
         })
         .collect();
     let pool = Pooling::new(w, h);
-    let costs = path_costs(stats, &pool, req.cost);
+    // DESIGN's rule reads no costs (weights and β's judgement ignore them)
+    let costs = if req.cost == PathCost::Equal { Vec::new() } else { path_costs(stats, &pool, req.cost) };
     let s = weights(&pool, &v, req.cost, &costs);
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
@@ -342,11 +375,10 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     let targets: Vec<f64> =
         if mean_s > 0.0 { s.iter().map(|&sp| Blend::of(mean_s, beta).target(sp)).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p
-    let (order, u) = rayon::join(
-        || descending(&targets),
+    let (l0, u) = rayon::join(
+        || solve_continuous(&targets, k, cap, want),
         || (0..w * h).into_par_iter().map(|p| rounding(req.seed, p, w)).collect::<Vec<f64>>(),
     );
-    let l0 = solve_continuous(&targets, &order, k, cap, want);
     let goal = (want * pixels).round() as u64;
     let lambda = solve_integer(&targets, &u, k, cap, goal, l0);
     let extra: Vec<u32> = (0..w * h).into_par_iter().map(|p| count(lambda, targets[p], u[p], k, cap)).collect();
@@ -379,7 +411,7 @@ pub fn headroom(guide: &[f64], errors: &[f64], (w, h): (usize, usize), spp: u32,
     let field = if pooled { Pooling::new(w, h).means(guide, 0.0) } else { guide.to_vec() };
     let targets: Vec<f64> = field.iter().map(|e| e.max(0.0).powf(exponent)).collect();
     let want = (spp as f64 - k).max(0.0);
-    let lambda = solve_continuous(&targets, &descending(&targets), k, cap, want);
+    let lambda = solve_continuous(&targets, k, cap, want);
     let error: f64 =
         errors.iter().zip(&targets).map(|(&e, &t)| e * (spp as f64 / (k + extra(lambda, t, k, cap))).powf(rate)).sum();
     error / total

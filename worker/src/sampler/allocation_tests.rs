@@ -59,6 +59,16 @@ fn pooling_excludes_the_pixel_itself() {
 }
 
 #[test]
+fn window_weights_are_the_pooled_field_of_ones_bit_for_bit() {
+    // below, at and above the (2R + 1)² field; odd and even; wide and tall
+    for (w, h) in [(1, 1), (5, 30), (20, 20), (21, 21), (22, 21), (21, 64), (64, 23), (97, 40), (256, 31)] {
+        let direct = gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&window_weights(w, h)), bits(&direct), "{w}×{h}");
+    }
+}
+
+#[test]
 fn noise_without_spatial_structure_falls_back_to_uniform() {
     let (w, h) = (64u32, 64u32);
     let stats = structure_free(w * h);

@@ -48,13 +48,17 @@ fn mean(xs: &[[f32; 3]]) -> [f64; 3] {
 fn mean_var(xs: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     let n = xs.len().max(1) as f64;
     let m = mean(xs);
-    let mut v = [0.0f64; 3];
+    // the squared deviations summed, then divided once: a division per
+    // sample and channel was most of the pilot's own cost (the f64 sum
+    // differs from the sum of quotients in its last bits at most, which
+    // rounding to f32 keeps from the result all but never)
+    let mut ss = [0.0f64; 3];
     for x in xs {
         for c in 0..3 {
-            v[c] += (x[c] as f64 - m[c]).powi(2) / (n - 1.0).max(1.0);
+            ss[c] += (x[c] as f64 - m[c]).powi(2);
         }
     }
-    (m.map(|c| c as f32), v.map(|c| c as f32))
+    (m.map(|c| c as f32), ss.map(|c| (c / (n - 1.0).max(1.0)) as f32))
 }
 
 fn defects(xs: &[[f32; 3]]) -> [f32; 3] {

@@ -11,7 +11,7 @@
 use rayon::prelude::*;
 
 use super::allocation::{noise, weights, PixelStats, Pooling, Request, BETA_STEPS, EPSILON};
-use super::water_filling::{descending, extra, gather, solve_sorted, Blend};
+use super::water_filling::{descending, extra, solve_sorted, Blend};
 
 /// Pixels per block of per-pixel terms: computed together (vectorised),
 /// then added in order.
@@ -26,20 +26,25 @@ const BLOCK: usize = 4096;
 const SAFETY_Z: f64 = 2.84;
 
 /// μ_p: the 3×3 mean of the pilot means around p (p included, the window
-/// clipped at the borders), row by row in parallel.
+/// clipped at the borders), row by row in parallel, each pixel's terms
+/// added row by row, left to right.
 fn neighbourhood_means(means: &[[f64; 3]], w: usize, h: usize) -> Vec<[f64; 3]> {
     let mut mu = vec![[0.0f64; 3]; w * h];
     mu.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, row)| {
+        let (y0, y1) = (y.saturating_sub(1), (y + 1).min(h - 1));
         for (x, out) in row.iter_mut().enumerate() {
-            let (mut acc, mut cnt) = ([0.0; 3], 0.0);
-            for qy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
-                for qx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
+            let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            let mut acc = [0.0; 3];
+            for qy in y0..=y1 {
+                for q in &means[qy * w + x0..=qy * w + x1] {
                     for c in 0..3 {
-                        acc[c] += means[qy * w + qx][c];
+                        acc[c] += q[c];
                     }
-                    cnt += 1.0;
                 }
             }
+            // the count is exact as a float: the quotient of a count kept
+            // as a float sum, as it was
+            let cnt = ((y1 - y0 + 1) * (x1 - x0 + 1)) as f64;
             *out = acc.map(|a| a / cnt);
         }
     });
@@ -151,7 +156,7 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     let ((s_a, t_a), (s_b, t_b)) = rayon::join(|| half(0), || half(1));
     let fold = |scores: Vec<f64>, terms: Vec<f64>| {
         // sorted once: every β's targets keep the scores' order
-        let sorted = gather(&scores, &descending(&scores));
+        let sorted = descending(&scores);
         let mean = scores.iter().sum::<f64>() / scores.len() as f64;
         Fold { scores, sorted, mean, terms }
     };
@@ -184,16 +189,15 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     // larger than the noise of the estimate ([`SAFETY_Z`] standard errors
     // of the paired per-pixel difference, at equal work); a flat loss
     // curve means "no information".
-    let pixels = w * h;
-    let (mut at_best, mut at_uniform) = (vec![0.0; pixels], vec![0.0; pixels]);
-    at_best.par_chunks_mut(BLOCK).zip(at_uniform.par_chunks_mut(BLOCK)).enumerate().for_each(|(b, (x, y))| {
-        cv.pixel_losses(&evals[best.1].0, b * BLOCK, x);
-        cv.pixel_losses(&evals[0].0, b * BLOCK, y);
+    let mut d = vec![0.0; w * h];
+    d.par_chunks_mut(BLOCK).enumerate().for_each(|(b, d)| {
+        let mut at_uniform = vec![0.0; d.len()];
+        cv.pixel_losses(&evals[best.1].0, b * BLOCK, d);
+        cv.pixel_losses(&evals[0].0, b * BLOCK, &mut at_uniform);
+        // the paired differences, in place of the best β's losses
+        d.iter_mut().zip(&at_uniform).for_each(|(b, u)| *b = r * *b - u);
     });
-    // the paired differences, in place of the best β's losses
-    let d = &mut at_best;
-    d.iter_mut().zip(&at_uniform).for_each(|(b, u)| *b = r * *b - u);
-    if gain_is_significant(d) {
+    if gain_is_significant(&d) {
         beta
     } else {
         0.0

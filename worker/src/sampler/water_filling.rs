@@ -39,41 +39,44 @@ impl Blend {
     }
 }
 
-/// Pixel indices by target, largest first (ties by index): the order in
+/// The values largest first, in `f64::total_cmp`'s order: the order in
 /// which pixels start taking extra paths as λ grows, and (since every
-/// pixel saturates at the same multiple of its start) stop.
-pub(super) fn descending(targets: &[f64]) -> Vec<u32> {
-    // sorted by an integer key, `f64::total_cmp`'s order inverted so that
-    // the largest comes first, with a stable radix sort: pairs start in
-    // index order, so ties stay by index (the order a comparison sort of
-    // (key, index) gives), in O(pixels) where that sort was a fifth of
-    // the allocation
-    let key = |t: f64| {
-        let b = t.to_bits() as i64;
-        let ordered = b ^ ((((b >> 63) as u64) >> 1) as i64);
-        !((ordered as u64) ^ (1 << 63))
-    };
-    let mut pairs: Vec<(u64, u32)> = targets.iter().enumerate().map(|(i, &t)| (key(t), i as u32)).collect();
-    radsort::sort_by_key(&mut pairs, |p| p.0);
-    pairs.into_iter().map(|(_, i)| i).collect()
-}
-
-/// `values` in the order of `order`.
-pub(super) fn gather(values: &[f64], order: &[u32]) -> Vec<f64> {
-    order.iter().map(|&i| values[i as usize]).collect()
+/// pixel saturates at the same multiple of its start) stop. Only the
+/// values are needed, not which pixel holds them (equal values are the
+/// same bits, so their order among themselves changes nothing that is
+/// computed from the sequence), so the sort moves 8-byte keys alone, in
+/// O(pixels) with a radix sort: a comparison sort was a fifth of the
+/// allocation, and a radix sort of (key, index) pairs still a tenth.
+pub(super) fn descending(values: &[f64]) -> Vec<f64> {
+    // total_cmp's order as an unsigned key: negative values have every bit
+    // but the sign flipped, then the sign bit is flipped; inverted (!) so
+    // that ascending keys are descending values. The map is its own
+    // inverse up to the final `!`, so the values come back bit for bit.
+    let flip = |b: u64| b ^ ((((b as i64) >> 63) as u64) >> 1);
+    let first = values.first().map(|v| v.to_bits());
+    if values.iter().all(|v| Some(v.to_bits()) == first) {
+        // one value everywhere (β = 0 gives every pixel mean(s)): sorted
+        return values.to_vec();
+    }
+    let mut keys: Vec<u64> = values.iter().map(|v| !(flip(v.to_bits()) ^ (1 << 63))).collect();
+    radsort::sort(&mut keys);
+    keys.into_iter().map(|k| f64::from_bits(flip(!k ^ (1 << 63)))).collect()
 }
 
 /// λ with mean_p extra(λ, target_p) = `want` (continuous), exactly: the
 /// sum is piecewise linear in λ with breaks where a pixel starts (λ = K/t)
 /// and where it reaches the cap (λ = (K + cap)/t); walking the breaks in
-/// order finds the segment, O(pixels) given `order` (from [`descending`],
-/// valid for every β because the targets are an increasing affine map of
-/// the same scores). When the cap keeps the budget out of reach, the λ at
-/// which every pixel is capped.
-pub(super) fn solve_continuous(targets: &[f64], order: &[u32], k: f64, cap: f64, want: f64) -> f64 {
-    let sorted = gather(targets, order);
+/// order finds the segment, O(pixels) once sorted ([`descending`]). When
+/// the cap keeps the budget out of reach, the λ at which every pixel is
+/// capped.
+pub(super) fn solve_continuous(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
     // β = 1 around a mean of 0 maps every finite target to itself exactly
-    solve_sorted(&sorted, Blend::of(0.0, 1.0), k, cap, want)
+    let identity = Blend::of(0.0, 1.0);
+    match targets.first() {
+        // one target everywhere (β = 0): already sorted, no copy
+        Some(t) if targets.iter().all(|x| x.to_bits() == t.to_bits()) => solve_sorted(targets, identity, k, cap, want),
+        _ => solve_sorted(&descending(targets), identity, k, cap, want),
+    }
 }
 
 /// [`solve_continuous`] over scores already in descending order, mapped to
@@ -234,7 +237,7 @@ mod tests {
         for (salt, want, cap) in [(1u64, 20.0, 100.0), (2, 90.0, 100.0), (3, 5.0, 10.0), (4, 300.0, 200.0)] {
             let targets: Vec<f64> =
                 (0..5000).map(|i| if i % 7 == 0 { 0.0 } else { at(i, salt).powi(3) * 10.0 }).collect();
-            let exact = solve_continuous(&targets, &descending(&targets), 32.0, cap, want);
+            let exact = solve_continuous(&targets, 32.0, cap, want);
             let reference = solve_continuous_bisection(&targets, 32.0, cap, want);
             let mean = |l: f64| targets.iter().map(|&t| extra(l, t, 32.0, cap)).sum::<f64>() / targets.len() as f64;
             let live = targets.iter().filter(|&&t| t > 0.0).count() as f64 / targets.len() as f64;
@@ -246,17 +249,21 @@ mod tests {
                 assert!((mean(exact) - cap * live).abs() <= 1e-9 * cap, "{salt}: {}", mean(exact));
             }
         }
-        assert_eq!(solve_continuous(&[0.0, 0.0], &[0, 1], 16.0, 10.0, 5.0), 0.0, "nothing to weight");
+        assert_eq!(solve_continuous(&[0.0, 0.0], 16.0, 10.0, 5.0), 0.0, "nothing to weight");
     }
 
     #[test]
-    fn the_radix_order_is_the_comparison_order_ties_by_index() {
-        // many ties, zeros of both signs, a huge and a tiny value
+    fn the_radix_order_is_the_comparison_order_bit_for_bit() {
+        // many ties, zeros of both signs, negatives, huge, tiny and
+        // subnormal values, infinities
         let mut targets: Vec<f64> = (0..5000).map(|i| (at(i, 9) * 8.0).floor() * 0.25).collect();
-        targets.extend([0.0, -0.0, 1e300, 1e-300, 0.0]);
-        let mut want: Vec<u32> = (0..targets.len() as u32).collect();
-        want.sort_by(|&a, &b| targets[b as usize].total_cmp(&targets[a as usize]).then(a.cmp(&b)));
-        assert_eq!(descending(&targets), want);
+        targets.extend([0.0, -0.0, 1e300, 1e-300, 0.0, -2.5, -1e-310, 5e-324, f64::INFINITY, f64::NEG_INFINITY]);
+        let mut want = targets.clone();
+        want.sort_by(|a, b| b.total_cmp(a));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&descending(&targets)), bits(&want));
+        assert_eq!(bits(&descending(&[3.0; 7])), bits(&[3.0; 7]), "one value");
+        assert!(descending(&[]).is_empty());
     }
 
     #[test]
