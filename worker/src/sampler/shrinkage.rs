@@ -156,7 +156,7 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     let ((s_a, t_a), (s_b, t_b)) = rayon::join(|| half(0), || half(1));
     let fold = |scores: Vec<f64>, terms: Vec<f64>| {
         // sorted once: every β's targets keep the scores' order
-        let sorted = descending(&scores);
+        let sorted = descending(&scores).into_owned();
         let mean = scores.iter().sum::<f64>() / scores.len() as f64;
         Fold { scores, sorted, mean, terms }
     };

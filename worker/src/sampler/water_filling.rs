@@ -3,6 +3,8 @@
 //! budget, first as a continuous sum, then on the exact integer total of
 //! the stochastically rounded counts. Pure functions on plain slices.
 
+use std::borrow::Cow;
+
 /// Extra paths for weight `target` at λ.
 #[inline]
 pub(super) fn extra(lambda: f64, target: f64, k: f64, cap: f64) -> f64 {
@@ -47,7 +49,7 @@ impl Blend {
 /// computed from the sequence), so the sort moves 8-byte keys alone, in
 /// O(pixels) with a radix sort: a comparison sort was a fifth of the
 /// allocation, and a radix sort of (key, index) pairs still a tenth.
-pub(super) fn descending(values: &[f64]) -> Vec<f64> {
+pub(super) fn descending(values: &[f64]) -> Cow<'_, [f64]> {
     // total_cmp's order as an unsigned key: negative values have every bit
     // but the sign flipped, then the sign bit is flipped; inverted (!) so
     // that ascending keys are descending values. The map is its own
@@ -55,12 +57,13 @@ pub(super) fn descending(values: &[f64]) -> Vec<f64> {
     let flip = |b: u64| b ^ ((((b as i64) >> 63) as u64) >> 1);
     let first = values.first().map(|v| v.to_bits());
     if values.iter().all(|v| Some(v.to_bits()) == first) {
-        // one value everywhere (β = 0 gives every pixel mean(s)): sorted
-        return values.to_vec();
+        // one value everywhere (β = 0 gives every pixel mean(s)): already
+        // sorted, and no copy
+        return Cow::Borrowed(values);
     }
     let mut keys: Vec<u64> = values.iter().map(|v| !(flip(v.to_bits()) ^ (1 << 63))).collect();
     radsort::sort(&mut keys);
-    keys.into_iter().map(|k| f64::from_bits(flip(!k ^ (1 << 63)))).collect()
+    Cow::Owned(keys.into_iter().map(|k| f64::from_bits(flip(!k ^ (1 << 63)))).collect())
 }
 
 /// λ with mean_p extra(λ, target_p) = `want` (continuous), exactly: the
@@ -71,12 +74,7 @@ pub(super) fn descending(values: &[f64]) -> Vec<f64> {
 /// capped.
 pub(super) fn solve_continuous(targets: &[f64], k: f64, cap: f64, want: f64) -> f64 {
     // β = 1 around a mean of 0 maps every finite target to itself exactly
-    let identity = Blend::of(0.0, 1.0);
-    match targets.first() {
-        // one target everywhere (β = 0): already sorted, no copy
-        Some(t) if targets.iter().all(|x| x.to_bits() == t.to_bits()) => solve_sorted(targets, identity, k, cap, want),
-        _ => solve_sorted(&descending(targets), identity, k, cap, want),
-    }
+    solve_sorted(&descending(targets), Blend::of(0.0, 1.0), k, cap, want)
 }
 
 /// [`solve_continuous`] over scores already in descending order, mapped to
