@@ -18,7 +18,9 @@ pub struct TileCache {
     pub ep_traced: u64,
     /// adaptive: paths K…K + c of a pixel traced ahead of its pass, while
     /// the coordinator allocated (their sum and c); the pass continues the
-    /// sum when it asks for at least c, so the bits are the same.
+    /// sum when it asks for at least c, so the bits are the same. Empty
+    /// until the tile's first path traced ahead (most tiles never are: a
+    /// short allocation reaches a few of them).
     pub ahead: Vec<Option<([f64; 3], u32)>>,
     /// The paths traced ahead and their rays, reported with the tile's
     /// pass whether it used them or not.
@@ -51,7 +53,9 @@ impl TileCache {
             SamplerKind::EntropyPilot => fit(&mut self.pilot, pixels),
             SamplerKind::Adaptive => {
                 fit(&mut self.pilot, pixels);
-                fit(&mut self.ahead, pixels);
+                if self.ahead.len() != pixels {
+                    self.ahead = Vec::new();
+                }
             }
         }
     }
