@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use worker::refine::{split_thresholds, ImageMeans, PixelValue};
 use worker::sampler::adaptive::{pooled_score, solve_lambda};
-use worker::sampler::allocation::{allocate, Allocation, PixelStats, Request};
+use worker::sampler::allocation::{allocate, Allocation, Defects, PixelStats, Request};
 use worker::sampler::pilot::{image_means, DeltaCurve};
 use worker::sampler::pooled::unpack;
 use worker::sampler::PassParams;
@@ -151,8 +151,16 @@ struct Pilot {
     values: Vec<PixelValue>,
     means: ImageMeans,
     traced: u64,
-    /// adaptive: every pixel's statistics, row-major.
-    stats: Option<Vec<PixelStats>>,
+    /// adaptive: every pixel's statistics.
+    stats: Option<PilotStats>,
+}
+
+/// adaptive's pilot, row-major: every pixel's statistics and (entropy
+/// score only, else empty) its entropy defects.
+#[derive(Debug)]
+struct PilotStats {
+    stats: Vec<PixelStats>,
+    defects: Vec<Defects>,
 }
 
 /// adaptive's pilot statistics and values, unpacked into image order as
@@ -162,6 +170,8 @@ struct Pilot {
 /// pixel, twice that while they were put in image order).
 struct Unpacked {
     stats: Vec<PixelStats>,
+    /// The entropy score's defects (empty for the other scores).
+    defects: Vec<Defects>,
     values: Vec<PixelValue>,
     seen: Vec<bool>,
     score: worker::sampler::allocation::Score,
@@ -176,11 +186,14 @@ impl Unpacked {
             return None;
         }
         let pixels = job.width as usize * job.height as usize;
+        let score = worker::sampler::pooled::score_of(job);
+        let keeps_defects = score == worker::sampler::allocation::Score::Entropy;
         Some(Self {
             stats: vec![PixelStats::default(); pixels],
+            defects: if keeps_defects { vec![[[0.0; 3]; 3]; pixels] } else { Vec::new() },
             values: vec![PixelValue { colour: [0.0; 3], g: 0.0, count: 0 }; pixels],
             seen: vec![false; pixels],
-            score: worker::sampler::pooled::score_of(job),
+            score,
             k: worker::sampler::allocation::pilot_samples(job.spp()),
             width: job.width as usize,
             height: job.height as usize,
@@ -195,21 +208,24 @@ impl Unpacked {
                 return Err(EngineError::Executor(format!("pilot pixel ({x}, {y}) is outside the image")));
             }
             let i = y * self.width + x;
-            let s = unpack(&p.stats, self.score, self.k)
+            let (s, d) = unpack(&p.stats, self.score, self.k)
                 .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
             let v = PixelValue { colour: p.colour, g: p.g, count: p.count };
             (self.stats[i], self.values[i], self.seen[i]) = (s, v, true);
+            if let Some(slot) = self.defects.get_mut(i) {
+                *slot = d;
+            }
         }
         Ok(())
     }
 
     /// Every pixel's statistics and value, row-major (the image order).
-    fn finish(self) -> Result<(Vec<PixelStats>, Vec<PixelValue>), EngineError> {
+    fn finish(self) -> Result<(PilotStats, Vec<PixelValue>), EngineError> {
         match self.seen.iter().position(|s| !s) {
             Some(i) => {
                 Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % self.width, i / self.width)))
             }
-            None => Ok((self.stats, self.values)),
+            None => Ok((PilotStats { stats: self.stats, defects: self.defects }, self.values)),
         }
     }
 }
@@ -306,11 +322,12 @@ fn plan_lambda(job: &JobSettings, pilot: &Pilot, spp: u32) -> f64 {
 
 /// adaptive's plan: the whole-image allocation from every pixel's pilot.
 fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, EngineError> {
-    let stats = pilot.stats.as_deref().ok_or_else(|| EngineError::Executor("the pilot kept no statistics".into()))?;
+    let PilotStats { stats, defects } =
+        pilot.stats.as_ref().ok_or_else(|| EngineError::Executor("the pilot kept no statistics".into()))?;
     let score = worker::sampler::pooled::score_of(job);
     let req =
         Request { width: job.width, height: job.height, spp: job.spp(), score, cost: job.path_cost, seed: job.seed };
-    let a = allocate(stats, &req);
+    let a = allocate(stats, defects, &req);
     if !(a.lambda.is_finite() && a.beta.is_finite()) {
         return Err(EngineError::Executor(format!("the allocation is not finite (λ {}, β {})", a.lambda, a.beta)));
     }
@@ -495,7 +512,7 @@ mod tests {
         u.add(&[pixel(2, 0), pixel(2, 1)]).unwrap();
         u.add(&[pixel(0, 0), pixel(1, 0), pixel(0, 1), pixel(1, 1)]).unwrap();
         let (stats, values) = u.finish().unwrap();
-        let order: Vec<f32> = stats.iter().map(|s| s.mean[0][0]).collect();
+        let order: Vec<f32> = stats.stats.iter().map(|s| s.mean[0][0]).collect();
         assert_eq!(order, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
         assert_eq!(values.iter().map(|v| (v.colour[0], v.colour[1])).collect::<Vec<_>>()[4], (1.0, 1.0));
 

@@ -35,7 +35,7 @@ fn main() {
             let (ma, mb) = (half(), half());
             let mut var = |m: [f32; 3]| m.map(|c| c * c * 0.5 * hot * (0.5 + r.next_f32()));
             let (va, vb) = (var(ma), var(mb));
-            PixelStats { mean: [ma, mb], var: [va, vb], entropy: [[0.0; 3]; 3], vertices: 1.0 }
+            PixelStats { mean: [ma, mb], var: [va, vb], vertices: 1.0 }
         })
         .collect();
     let req = Request { width: size, height: size, spp, score: Score::Variance, cost: PathCost::Equal, seed: 1 };
@@ -43,7 +43,7 @@ fn main() {
     let mut digest = 0u64;
     for round in 0..rounds {
         let t0 = Instant::now();
-        let a = allocate(&stats, &req);
+        let a = allocate(&stats, &[], &req);
         let t = t0.elapsed().as_secs_f64();
         digest = a.extra.iter().fold(worker::rng::mix64(a.lambda.to_bits()), |h, &e| worker::rng::mix64(h ^ e as u64));
         println!("round {round}: {t:.4} s (beta {:.1}, lambda {:.4})", a.beta, a.lambda);

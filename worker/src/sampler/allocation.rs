@@ -121,6 +121,18 @@ impl PathCost {
     }
 }
 
+/// The entropy defects of one pixel's pilot halves A, B and of the whole
+/// (per channel), kept beside its [`PixelStats`] for the entropy score
+/// alone: the other scores need 52 bytes a pixel, not 88.
+pub type Defects = [[f32; 3]; 3];
+
+/// A pixel's defects for half `i` (2: the whole pilot); none (zeros)
+/// where the score keeps none.
+#[inline]
+pub(super) fn defect(defects: &[Defects], p: usize, i: usize) -> [f32; 3] {
+    defects.get(p).map_or([0.0; 3], |d| d[i])
+}
+
 /// One pixel's pilot, by halves A (paths 0…K/2) and B (K/2…K).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PixelStats {
@@ -129,8 +141,6 @@ pub struct PixelStats {
     /// sample variance (n − 1), or for [`Score::Spread`] the variance the
     /// spread between the means of the half's two quarters implies.
     pub var: [[f32; 3]; 2],
-    /// Entropy defects of halves A, B and of the whole pilot (entropy score only).
-    pub entropy: [[f32; 3]; 3],
     /// Shaded vertices (closest-hit rays that found a surface) per pilot path.
     pub vertices: f32,
 }
@@ -350,18 +360,21 @@ pub struct Request {
 }
 
 /// Allocates the image's extra paths from its pixels' pilot statistics
-/// (row-major, `width × height` of them).
-pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
+/// (row-major, `width × height` of them) and, for the entropy score, their
+/// entropy defects (one per pixel; empty for the other scores).
+pub fn allocate(stats: &[PixelStats], defects: &[Defects], req: &Request) -> Allocation {
     let (w, h) = (req.width as usize, req.height as usize);
     assert_eq!(stats.len(), w * h, "one PixelStats per pixel");
+    assert!(defects.len() == stats.len() || (defects.is_empty() && req.score != Score::Entropy), "defects per pixel");
     let k = pilot_samples(req.spp) as f64;
     let cap = cap(req.spp) as f64;
     let pixels = (w * h).max(1) as f64;
     let v: Vec<f64> = stats
         .par_iter()
-        .map(|s| {
+        .enumerate()
+        .map(|(p, s)| {
             let (m, var) = s.whole_for(req.score, k);
-            noise(m, var, s.entropy[2], req.score)
+            noise(m, var, defect(defects, p, 2), req.score)
         })
         .collect();
     let pool = Pooling::new(w, h);
@@ -371,7 +384,7 @@ pub fn allocate(stats: &[PixelStats], req: &Request) -> Allocation {
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
     // no noise anywhere (a black image): spend the budget uniformly
-    let beta = if mean_s > 0.0 { choose_beta(stats, &pool, &costs, req, k, cap) } else { 0.0 };
+    let beta = if mean_s > 0.0 { choose_beta(stats, defects, &pool, &costs, req, k, cap) } else { 0.0 };
     let targets: Vec<f64> =
         if mean_s > 0.0 { s.iter().map(|&sp| Blend::of(mean_s, beta).target(sp)).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p

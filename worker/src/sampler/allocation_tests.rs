@@ -4,7 +4,7 @@ use super::*;
 
 /// A pilot whose halves both have mean `m` and variance `var` in every channel.
 fn px(m: f32, var: f32) -> PixelStats {
-    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], entropy: [[0.0; 3]; 3], vertices: 1.0 }
+    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], vertices: 1.0 }
 }
 
 /// A deterministic "random" number in [0, 1) per index.
@@ -72,7 +72,7 @@ fn window_weights_are_the_pooled_field_of_ones_bit_for_bit() {
 fn noise_without_spatial_structure_falls_back_to_uniform() {
     let (w, h) = (64u32, 64u32);
     let stats = structure_free(w * h);
-    let a = allocate(&stats, &req(w, h, 64));
+    let a = allocate(&stats, &[], &req(w, h, 64));
     assert_eq!(a.beta, 0.0, "an uninformative score must not be trusted");
     let (lo, hi) = (a.extra.iter().min().unwrap(), a.extra.iter().max().unwrap());
     assert!(hi - lo <= 1, "uniform to within rounding: {lo}..{hi}");
@@ -84,7 +84,7 @@ fn strong_structure_is_trusted() {
     let (w, h) = (48u32, 32u32);
     let stats: Vec<PixelStats> =
         (0..(w * h) as usize).map(|i| if (i % w as usize) < 24 { px(0.5, 2.0) } else { px(0.5, 0.001) }).collect();
-    let a = allocate(&stats, &req(w, h, 64));
+    let a = allocate(&stats, &[], &req(w, h, 64));
     assert!(a.beta >= 0.8, "β = {}", a.beta);
     let left = a.extra[5 * w as usize + 2];
     let right = a.extra[5 * w as usize + 45];
@@ -97,7 +97,7 @@ fn the_budget_is_met_exactly() {
     let stats: Vec<PixelStats> =
         (0..(w * h) as usize).map(|i| px(0.3, 0.05 + (i % 97) as f32 / 50.0 * ((i / 40) % 3) as f32)).collect();
     for spp in [16u32, 17, 33, 64, 200] {
-        let a = allocate(&stats, &req(w, h, spp));
+        let a = allocate(&stats, &[], &req(w, h, spp));
         let k = pilot_samples(spp) as u64;
         let total: u64 = a.extra.iter().map(|&e| k + e as u64).sum();
         assert_eq!(total, spp as u64 * (w * h) as u64, "spp {spp}: β {} λ {}", a.beta, a.lambda);
@@ -106,7 +106,7 @@ fn the_budget_is_met_exactly() {
     }
     // a black image: no noise anywhere, the budget spread evenly
     let black = vec![px(0.0, 0.0); (w * h) as usize];
-    let a = allocate(&black, &req(w, h, 64));
+    let a = allocate(&black, &[], &req(w, h, 64));
     assert!(a.extra.iter().all(|&e| e == 32), "{:?}", &a.extra[..4]);
 }
 
@@ -118,7 +118,7 @@ fn a_pixel_never_steers_its_own_count() {
     let base: Vec<PixelStats> =
         (0..(w * h) as usize).map(|i| px(0.4, 0.02 + 0.5 * ((i % 64) as f32 / 64.0) * noise_at(i, 9))).collect();
     let p = 33 * 64 + 20;
-    let a = allocate(&base, &req(w, h, 64));
+    let a = allocate(&base, &[], &req(w, h, 64));
     let v = |stats: &[PixelStats]| -> Vec<f64> {
         stats
             .iter()
@@ -132,24 +132,24 @@ fn a_pixel_never_steers_its_own_count() {
         assert_eq!(pooled(&v(&base), 64, 64)[p], pooled(&v(&stats), 64, 64)[p]);
         if hot <= 0.3 {
             // and within the typical range its count moves only through λ and β
-            let b = allocate(&stats, &req(w, h, 64));
+            let b = allocate(&stats, &[], &req(w, h, 64));
             assert!(a.extra[p].abs_diff(b.extra[p]) <= 1, "hot {hot}: {} -> {}", a.extra[p], b.extra[p]);
         }
     }
     // while a neighbour's samples do move it
     let mut stats = base.clone();
     stats[p + 1].var = [[1e3; 3]; 2];
-    assert!(allocate(&stats, &req(w, h, 64)).extra[p] > a.extra[p] + 5);
+    assert!(allocate(&stats, &[], &req(w, h, 64)).extra[p] > a.extra[p] + 5);
 }
 
 #[test]
 fn extremes_stay_sound() {
     // 1×1 and thin images, one hot pixel, huge values
-    let a = allocate(&[px(1.0, 1.0)], &req(1, 1, 64));
+    let a = allocate(&[px(1.0, 1.0)], &[], &req(1, 1, 64));
     assert_eq!(a.extra, vec![32]);
     let mut thin = vec![px(0.1, 0.01); 100];
     thin[50] = px(1e30, 1e30);
-    let a = allocate(&thin, &req(100, 1, 32));
+    let a = allocate(&thin, &[], &req(100, 1, 32));
     let total: u64 = a.extra.iter().map(|&e| e as u64 + 16).sum();
     assert_eq!(total, 3200);
     assert!(a.lambda.is_finite() && a.beta.is_finite());
@@ -180,7 +180,7 @@ fn expensive_paths_get_fewer_extra_paths_for_the_same_noise() {
             s
         })
         .collect();
-    let with = |cost| allocate(&stats, &Request { cost, ..req(w, h, 64) });
+    let with = |cost| allocate(&stats, &[], &Request { cost, ..req(w, h, 64) });
     let (costed, equal) = (with(PathCost::Vertices), with(PathCost::Equal));
     let (top, bottom) = (4 * w as usize + 2, 28 * w as usize + 2);
     // equal costs: the two noisy quarters are alike
@@ -204,7 +204,7 @@ fn structure_free_noise_with_uneven_costs_moves_paths_to_the_cheap_side() {
     for (i, s) in stats.iter_mut().enumerate() {
         s.vertices = if (i % 64) < 32 { 10.0 } else { 0.0 };
     }
-    let a = allocate(&stats, &Request { cost: PathCost::Vertices, ..req(w, h, 64) });
+    let a = allocate(&stats, &[], &Request { cost: PathCost::Vertices, ..req(w, h, 64) });
     assert!(a.beta > 0.0, "β = {}", a.beta);
     let side = |left: bool| {
         let px: Vec<u64> = (0..(w * h) as usize)
@@ -215,7 +215,7 @@ fn structure_free_noise_with_uneven_costs_moves_paths_to_the_cheap_side() {
     };
     assert!(side(false) > 2.0 * side(true), "cheap {} vs dear {}", side(false), side(true));
     // with equal costs the same noise stays uniform
-    let e = allocate(&stats, &req(w, h, 64));
+    let e = allocate(&stats, &[], &req(w, h, 64));
     assert_eq!(e.beta, 0.0);
 }
 
@@ -235,7 +235,7 @@ fn the_gate_keeps_beta_only_as_far_as_its_gain_pays_for_the_time() {
             })
             .collect()
     };
-    let with = |stats: &[PixelStats], cost| allocate(stats, &Request { cost, ..req(w, h, 64) });
+    let with = |stats: &[PixelStats], cost| allocate(stats, &[], &Request { cost, ..req(w, h, 64) });
     let dear = field(true);
     let (equal, gate) = (with(&dear, PathCost::Equal), with(&dear, PathCost::Gate));
     assert_eq!(equal.beta, 1.0);
@@ -309,8 +309,8 @@ fn the_spread_score_follows_the_estimators_error_not_the_paths_variance() {
             (0..(w * h) as usize).filter(|&p| (p as u32 % w < w / 2) == left).map(|p| a.extra[p] as f64).collect();
         xs.iter().sum::<f64>() / xs.len() as f64
     };
-    let variance = allocate(&stats(false), &req(w, h, 64));
-    let spread = allocate(&stats(true), &Request { score: Score::Spread, ..req(w, h, 64) });
+    let variance = allocate(&stats(false), &[], &req(w, h, 64));
+    let spread = allocate(&stats(true), &[], &Request { score: Score::Spread, ..req(w, h, 64) });
     assert!(variance.beta > 0.5 && mean_extra(&variance, true) > 2.0 * mean_extra(&variance, false));
     assert!(spread.beta > 0.5 && mean_extra(&spread, false) > 2.0 * mean_extra(&spread, true), "{spread:?}");
     // both meet the budget exactly

@@ -3,7 +3,7 @@
 //! next n_p paths, n_p from the coordinator's whole-image allocation in
 //! [`super::allocation`]). The estimate is the plain mean of all K + n_p.
 
-use super::allocation::{pilot_samples, PixelStats, Score};
+use super::allocation::{pilot_samples, Defects, PixelStats, Score};
 use super::cache::TileCache;
 use super::uniform::{add, continued_sum, for_each_progressive, progressive_sum};
 use crate::job::JobSettings;
@@ -98,11 +98,12 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
     (sum, packed)
 }
 
-/// Reads packed pilot statistics of a K-path pilot back; None if malformed
+/// Reads packed pilot statistics of a K-path pilot back, with the entropy
+/// defects (zeros for the scores other than entropy); None if malformed
 /// (wrong length, non-finite, negative, more vertices per path than a path
 /// can have). For the spread score the halves' variances are the ones
 /// their quarters' means imply (the samples' own are not kept).
-pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<PixelStats> {
+pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<(PixelStats, Defects)> {
     let want = match score {
         Score::Variance => STATS_VARIANCE,
         Score::Entropy => STATS_ENTROPY,
@@ -115,10 +116,11 @@ pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<PixelStats> {
         return None;
     }
     let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
-    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], entropy: [[0.0; 3]; 3], vertices: v[VERTICES_AT] };
+    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], vertices: v[VERTICES_AT] };
+    let mut defects = [[0.0; 3]; 3];
     let extra = VERTICES_AT + 1;
     match score {
-        Score::Entropy => s.entropy = [t(extra), t(extra + 3), t(extra + 6)],
+        Score::Entropy => defects = [t(extra), t(extra + 3), t(extra + 6)],
         Score::Spread => {
             let half = |i: usize| {
                 let (q0, q1) = (t(extra + 6 * i), t(extra + 6 * i + 3));
@@ -128,7 +130,7 @@ pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<PixelStats> {
         }
         Score::Variance => {}
     }
-    Some(s)
+    Some((s, defects))
 }
 
 /// How many paths past the pilot a pixel is traced ahead of its pass at
@@ -223,7 +225,7 @@ mod tests {
     fn packed_statistics_round_trip_and_bad_ones_are_refused() {
         let mut v: Vec<f32> = (0..STATS_VARIANCE).map(|i| i as f32 * 0.5).collect();
         v[12] = 2.5;
-        let s = unpack(&v, Score::Variance, 16).expect("well formed");
+        let (s, _) = unpack(&v, Score::Variance, 16).expect("well formed");
         assert_eq!((s.mean[1], s.var[1], s.vertices), ([3.0, 3.5, 4.0], [4.5, 5.0, 5.5], 2.5));
         assert!(unpack(&v, Score::Entropy, 16).is_none(), "wrong length for the entropy score");
         for bad in [f32::NAN, -1.0, HARD_MAX_DEPTH as f32 + 1.0] {
@@ -235,11 +237,11 @@ mod tests {
         q[24] = 2.0;
         // half B's quarters: means 0.5 and (0.5, 0.5, 2.0); K = 16, so 8
         // paths a half and σ² = 8·(a − b)²/4: 0, 0 and 4.5
-        let s = unpack(&q, Score::Spread, 16).expect("well formed");
+        let (s, _) = unpack(&q, Score::Spread, 16).expect("well formed");
         assert_eq!((s.var[0], s.var[1], s.mean[1]), ([0.0; 3], [0.0, 0.0, 4.5], [0.5; 3]));
         assert!(unpack(&q, Score::Variance, 16).is_none() && unpack(&v, Score::Spread, 16).is_none(), "wrong lengths");
         let mut e: Vec<f32> = vec![0.25; STATS_ENTROPY];
         e[19] = 0.75;
-        assert_eq!(unpack(&e, Score::Entropy, 16).map(|s| s.entropy[2]), Some([0.75, 0.25, 0.25]));
+        assert_eq!(unpack(&e, Score::Entropy, 16).map(|(_, d)| d[2]), Some([0.75, 0.25, 0.25]));
     }
 }

@@ -10,7 +10,7 @@
 
 use rayon::prelude::*;
 
-use super::allocation::{noise, weights, PixelStats, Pooling, Request, BETA_STEPS, EPSILON};
+use super::allocation::{defect, noise, weights, Defects, PixelStats, Pooling, Request, BETA_STEPS, EPSILON};
 use super::water_filling::{descending, extra, solve_sorted, Blend};
 
 /// Pixels per block of per-pixel terms: computed together (vectorised),
@@ -133,7 +133,15 @@ impl CrossValidation {
 
 /// Cross-validated β: scores from half X predict the relMSE of half Y;
 /// with costs, each β is judged by predicted relMSE × predicted work.
-pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], req: &Request, k: f64, cap: f64) -> f64 {
+pub(super) fn choose_beta(
+    stats: &[PixelStats],
+    defects: &[Defects],
+    pool: &Pooling,
+    costs: &[f64],
+    req: &Request,
+    k: f64,
+    cap: f64,
+) -> f64 {
     let (w, h) = pool.size();
     let means: Vec<[f64; 3]> = stats.par_iter().map(PixelStats::whole_mean).collect();
     let mu = neighbourhood_means(&means, w, h);
@@ -141,9 +149,10 @@ pub(super) fn choose_beta(stats: &[PixelStats], pool: &Pooling, costs: &[f64], r
     let half = |i: usize| -> (Vec<f64>, Vec<f64>) {
         let v: Vec<f64> = stats
             .par_iter()
-            .map(|s| {
+            .enumerate()
+            .map(|(p, s)| {
                 let m = s.mean[i].map(|x| x as f64);
-                noise(m, s.var[i].map(|x| x as f64), s.entropy[i], req.score)
+                noise(m, s.var[i].map(|x| x as f64), defect(defects, p, i), req.score)
             })
             .collect();
         let t: Vec<f64> = stats
