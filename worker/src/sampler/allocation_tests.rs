@@ -68,6 +68,15 @@ fn window_weights_are_the_pooled_field_of_ones_bit_for_bit() {
     }
 }
 
+proptest::proptest! {
+    #[test]
+    fn window_weights_match_pooling_ones_at_any_size(w in 1usize..80, h in 1usize..80) {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let direct = gaussian_sum_excluding_centre(&vec![1.0; w * h], w, h);
+        proptest::prop_assert_eq!(bits(&window_weights(w, h)), bits(&direct));
+    }
+}
+
 #[test]
 fn noise_without_spatial_structure_falls_back_to_uniform() {
     let (w, h) = (64u32, 64u32);

@@ -264,6 +264,25 @@ mod tests {
         assert!(descending(&[]).is_empty());
     }
 
+    proptest::proptest! {
+        /// Any bit patterns (NaNs of both signs, infinities, subnormals,
+        /// both zeros, repeats): the radix sort gives the comparison sort's
+        /// sequence bit for bit.
+        #[test]
+        fn the_radix_order_is_the_comparison_order_for_any_bits(
+            bits in proptest::collection::vec(proptest::prelude::any::<u64>(), 0..300),
+            repeat in 0usize..4,
+        ) {
+            let mut values: Vec<f64> = bits.iter().map(|&b| f64::from_bits(b)).collect();
+            let copies: Vec<f64> = values.iter().take(repeat * 20).copied().collect();
+            values.extend(copies);
+            let mut want = values.clone();
+            want.sort_by(|a, b| b.total_cmp(a));
+            let got: Vec<u64> = descending(&values).iter().map(|x| x.to_bits()).collect();
+            proptest::prop_assert_eq!(got, want.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        }
+    }
+
     #[test]
     fn counts_never_fall_as_lambda_grows() {
         for p in 0..2000 {
