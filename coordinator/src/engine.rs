@@ -145,10 +145,14 @@ impl Progress {
 }
 
 /// The pilot phase's pixels (in image order; adaptive keeps only their
-/// values and statistics) and their cost.
+/// statistics) and their cost.
 struct Pilot {
     pixels: Vec<worker::PilotPixel>,
-    values: Vec<PixelValue>,
+    /// How many pixels were piloted.
+    piloted: usize,
+    /// m and m_g of the pilot's values (none kept for adaptive, which
+    /// reads only the statistics: its estimate is the mean of all of a
+    /// pixel's paths, summed by the worker that piloted it).
     means: ImageMeans,
     traced: u64,
     /// adaptive: every pixel's statistics.
@@ -172,7 +176,6 @@ struct Unpacked {
     stats: Vec<PixelStats>,
     /// The entropy score's defects (empty for the other scores).
     defects: Vec<Defects>,
-    values: Vec<PixelValue>,
     seen: Vec<bool>,
     score: worker::sampler::allocation::Score,
     k: u32,
@@ -191,7 +194,6 @@ impl Unpacked {
         Some(Self {
             stats: vec![PixelStats::default(); pixels],
             defects: if keeps_defects { vec![[[0.0; 3]; 3]; pixels] } else { Vec::new() },
-            values: vec![PixelValue { colour: [0.0; 3], g: 0.0, count: 0 }; pixels],
             seen: vec![false; pixels],
             score,
             k: worker::sampler::allocation::pilot_samples(job.spp()),
@@ -210,8 +212,7 @@ impl Unpacked {
             let i = y * self.width + x;
             let (s, d) = unpack(&p.stats, self.score, self.k)
                 .ok_or_else(|| EngineError::Executor(format!("pixel ({}, {}) has no pilot statistics", p.x, p.y)))?;
-            let v = PixelValue { colour: p.colour, g: p.g, count: p.count };
-            (self.stats[i], self.values[i], self.seen[i]) = (s, v, true);
+            (self.stats[i], self.seen[i]) = (s, true);
             if let Some(slot) = self.defects.get_mut(i) {
                 *slot = d;
             }
@@ -220,12 +221,12 @@ impl Unpacked {
     }
 
     /// Every pixel's statistics and value, row-major (the image order).
-    fn finish(self) -> Result<(PilotStats, Vec<PixelValue>), EngineError> {
+    fn finish(self) -> Result<PilotStats, EngineError> {
         match self.seen.iter().position(|s| !s) {
             Some(i) => {
                 Err(EngineError::Executor(format!("pixel ({}, {}) has no pilot", i % self.width, i / self.width)))
             }
-            None => Ok((PilotStats { stats: self.stats, defects: self.defects }, self.values)),
+            None => Ok(PilotStats { stats: self.stats, defects: self.defects }),
         }
     }
 }
@@ -260,8 +261,8 @@ fn run_pilot(
     // not depend on how the image was cut
     let (pixels, values, stats) = match unpacked {
         Some(u) => {
-            let (stats, values) = u.finish()?;
-            (Vec::new(), values, Some(stats))
+            let stats = u.finish()?;
+            (Vec::new(), Vec::new(), Some(stats))
         }
         None => {
             let pixels = image_order(tiles, by_tile);
@@ -270,7 +271,8 @@ fn run_pilot(
         }
     };
     let means = image_means(&values);
-    Ok(Pilot { pixels, values, means, traced, stats })
+    let piloted = stats.as_ref().map_or(values.len(), |s| s.stats.len());
+    Ok(Pilot { pixels, piloted, means, traced, stats })
 }
 
 /// The tiles' pilot pixels (each tile's row-major, as validated on arrival)
@@ -365,7 +367,7 @@ fn pilot_curve(job: &JobSettings, pilot: &Pilot) -> DeltaCurve {
     match job.sampler {
         SamplerKind::Variance => DeltaCurve::from_steps(
             pilot.pixels.iter().flat_map(|p| p.steps.iter().copied()).collect(),
-            pilot.values.len() as u64,
+            pilot.piloted as u64,
             job.variance.min_spp as f64,
         ),
         _ => {
@@ -373,7 +375,7 @@ fn pilot_curve(job: &JobSettings, pilot: &Pilot) -> DeltaCurve {
             for p in &pilot.pixels {
                 split_thresholds(&p.nodes, &job.tree, &pilot.means, &mut thresholds);
             }
-            DeltaCurve::new(thresholds, pilot.values.len() as u64, &job.tree_params())
+            DeltaCurve::new(thresholds, pilot.piloted as u64, &job.tree_params())
         }
     }
 }
@@ -468,11 +470,12 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
     Ok(RenderOutcome {
         image: progress.image,
         delta: Some(value),
-        means: Some(pilot.means),
+        // adaptive keeps no pilot values to take the image's means from
+        means: pilot.stats.is_none().then_some(pilot.means),
         passes,
         traced: progress.traced,
         pilot_traced: pilot.traced,
-        pilot_pixels: pilot.values.len(),
+        pilot_pixels: pilot.piloted,
         stats: progress.stats,
         work_items: progress.work_items,
         elapsed: start.elapsed(),
@@ -487,7 +490,7 @@ mod tests {
     use super::*;
 
     /// adaptive's pilot, unpacked as tiles arrive in any order: row-major
-    /// statistics and values; a pixel outside the image or one missing is
+    /// statistics; a pixel outside the image or one missing is
     /// an error that names it.
     #[test]
     fn adaptive_pilots_are_unpacked_into_image_order_as_they_arrive() {
@@ -511,10 +514,10 @@ mod tests {
         // the right tile first, then the left one
         u.add(&[pixel(2, 0), pixel(2, 1)]).unwrap();
         u.add(&[pixel(0, 0), pixel(1, 0), pixel(0, 1), pixel(1, 1)]).unwrap();
-        let (stats, values) = u.finish().unwrap();
+        let stats = u.finish().unwrap();
         let order: Vec<f32> = stats.stats.iter().map(|s| s.mean[0][0]).collect();
         assert_eq!(order, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
-        assert_eq!(values.iter().map(|v| (v.colour[0], v.colour[1])).collect::<Vec<_>>()[4], (1.0, 1.0));
+        assert_eq!(stats.stats[4].vertices, 1.0);
 
         let mut u = Unpacked::for_job(&job).unwrap();
         let e = u.add(&[pixel(3, 0)]).unwrap_err().to_string();
