@@ -167,8 +167,8 @@ struct PilotStats {
     defects: Vec<Defects>,
 }
 
-/// adaptive's pilot statistics and values, unpacked into image order as
-/// each tile arrives: while other tiles still render, not in the step
+/// adaptive's pilot statistics, unpacked into image order as each tile
+/// arrives: while other tiles still render, not in the step
 /// between the phases, where every worker waits (a ninth of that step was
 /// this loop); and the tiles' records are dropped at once (≈ 240 B per
 /// pixel, twice that while they were put in image order).
@@ -220,7 +220,7 @@ impl Unpacked {
         Ok(())
     }
 
-    /// Every pixel's statistics and value, row-major (the image order).
+    /// Every pixel's statistics, row-major (the image order).
     fn finish(self) -> Result<PilotStats, EngineError> {
         match self.seen.iter().position(|s| !s) {
             Some(i) => {

@@ -182,10 +182,7 @@ impl Renderer {
                 if let Some(cache) =
                     self.caches.lock().ok().as_mut().and_then(|c| c.get_mut(&tile)).filter(|c| c.ahead_open)
                 {
-                    if cache.ahead.is_empty() {
-                        cache.ahead = vec![None; rect.pixels()];
-                    }
-                    if let Some(slot) = cache.ahead.get_mut(local).filter(|s| s.map(|a| a.1) == before.map(|a| a.1)) {
+                    if let Some(slot) = cache.ahead_slot(local).filter(|s| s.map(|a| a.1) == before.map(|a| a.1)) {
                         *slot = Some(after);
                         cache.ahead_traced += paths;
                         cache.ahead_stats.add(&stats);

@@ -20,7 +20,8 @@ pub struct TileCache {
     /// the coordinator allocated (their sum and c); the pass continues the
     /// sum when it asks for at least c, so the bits are the same. Empty
     /// until the tile's first path traced ahead (most tiles never are: a
-    /// short allocation reaches a few of them).
+    /// short allocation reaches a few of them): written through
+    /// [`Self::ahead_slot`].
     pub ahead: Vec<Option<([f64; 3], u32)>>,
     /// The paths traced ahead and their rays, reported with the tile's
     /// pass whether it used them or not.
@@ -36,6 +37,15 @@ impl TileCache {
         self.trees.iter().flatten().map(|t| t.traced()).sum::<u64>()
             + self.variance.iter().flatten().map(|v| v.traced()).sum::<u64>()
             + self.ep_traced
+    }
+
+    /// Pixel `local`'s slot for paths traced ahead, the tile's slots made
+    /// (one per piloted pixel) on the first call.
+    pub fn ahead_slot(&mut self, local: usize) -> Option<&mut Option<([f64; 3], u32)>> {
+        if self.ahead.is_empty() {
+            self.ahead = vec![None; self.pilot.len()];
+        }
+        self.ahead.get_mut(local)
     }
 
     /// Sizes the state `sampler` keeps for `pixels` pixels (the others
