@@ -113,14 +113,14 @@ class Doc:
         self.d["cameras"] = [{"type": "perspective", "perspective": {"yfov": math.radians(yfov_deg), "znear": 0.01, "zfar": 1000.0}}]
         self.node({"name": "Camera", "camera": 0, "translation": list(eye), "rotation": look_rotation(f)})
 
-    def write(self, fname):
+    def write(self, fname, folder=HERE):
         while len(self.blob) % 4:
             self.blob += b"\0"
         self.d["buffers"] = [{"byteLength": len(self.blob), "uri": data_uri("application/octet-stream", bytes(self.blob))}]
         for k in ("textures", "images", "samplers", "extensionsUsed"):
             if not self.d[k]:
                 del self.d[k]
-        with open(os.path.join(HERE, fname), "w") as f:
+        with open(os.path.join(folder, fname), "w") as f:
             json.dump(self.d, f, separators=(",", ":"))
         print("wrote", fname)
 
