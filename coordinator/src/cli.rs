@@ -128,7 +128,7 @@ pub struct RenderArgs {
     /// Variance sampler: the most paths a pixel gets.
     #[arg(long, default_value_t = 1024)]
     pub max_spp: u32,
-    /// adaptive and entropy-pilot: the pilot's noise score: variance (of its paths), spread (between the means of its halves: the estimator's own error, which QMC makes smaller than the paths' variance) or entropy [default: variance for adaptive, entropy for entropy-pilot].
+    /// adaptive and entropy-pilot: the pilot's noise score: variance (of its paths), spread (between the means of its halves: the estimator's own error, which QMC makes smaller than the paths' variance) or entropy [default: spread for adaptive (variance with --sequence random, where it measures the same error with more degrees of freedom), entropy for entropy-pilot].
     #[arg(long)]
     pub score: Option<String>,
     /// Where each path's numbers come from after its pixel position: qmc
@@ -307,6 +307,7 @@ impl RenderArgs {
         if self.unbiased && !matches!(sampler, SamplerKind::Tree(_)) {
             bail!("--unbiased applies to the tree samplers (entropy, binary-entropy, classic), not {}", sampler.name());
         }
+        let sequence = worker::job::Sequence::parse(&self.sequence).map_err(|e| anyhow::anyhow!("--sequence: {e}"))?;
         let job = JobSettings {
             width: self.width,
             height: self.height,
@@ -324,11 +325,12 @@ impl RenderArgs {
             },
             variance: worker::sampler::variance::VarianceParams { min_spp: self.min_spp, max_spp: self.max_spp },
             score: {
-                let default = if sampler == SamplerKind::EntropyPilot { "entropy" } else { "variance" };
-                worker::sampler::adaptive::ScoreKind::parse(self.score.as_deref().unwrap_or(default))
-                    .map_err(anyhow::Error::msg)?
+                worker::sampler::adaptive::ScoreKind::parse(
+                    self.score.as_deref().unwrap_or(default_score(sampler, sequence)),
+                )
+                .map_err(anyhow::Error::msg)?
             },
-            sequence: worker::job::Sequence::parse(&self.sequence).map_err(|e| anyhow::anyhow!("--sequence: {e}"))?,
+            sequence,
             path_cost: worker::sampler::allocation::PathCost::parse(&self.path_cost).map_err(anyhow::Error::msg)?,
         };
         job.validate().map_err(anyhow::Error::msg)?;
@@ -399,5 +401,43 @@ impl RenderArgs {
             status,
             status_linger: Duration::from_secs_f64(self.status_linger),
         })
+    }
+}
+
+/// The pilot's score when `--score` is not given. entropy-pilot scores by
+/// the paper's entropy. adaptive scores each pixel by the error of its
+/// estimate per path: under QMC that is the spread of the pilot's half
+/// means (the paths' variance overstates it by a share that differs by
+/// pixel, so the allocation would misjudge what moving paths buys:
+/// BENCHMARKS.md §20); with independent numbers the paths' variance
+/// measures the same thing with more degrees of freedom.
+pub fn default_score(sampler: SamplerKind, sequence: worker::job::Sequence) -> &'static str {
+    match (sampler, sequence) {
+        (SamplerKind::EntropyPilot, _) => "entropy",
+        (_, worker::job::Sequence::Qmc) => "spread",
+        (_, worker::job::Sequence::Random) => "variance",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use worker::sampler::adaptive::ScoreKind;
+
+    fn score(args: &[&str]) -> ScoreKind {
+        let argv = ["coordinator", "render", "s.gltf"].iter().chain(args);
+        let Command::Render(r) = Cli::try_parse_from(argv).unwrap().command else {
+            unreachable!("the argument list starts with `render`")
+        };
+        r.job().unwrap().score
+    }
+
+    #[test]
+    fn the_score_follows_the_sampler_and_the_sequence_unless_given() {
+        assert_eq!(score(&[]), ScoreKind::Spread, "adaptive under QMC: the estimator's own error");
+        assert_eq!(score(&["--sequence", "random"]), ScoreKind::Variance);
+        assert_eq!(score(&["--sampler", "entropy-pilot"]), ScoreKind::Entropy);
+        assert_eq!(score(&["--score", "variance"]), ScoreKind::Variance);
+        assert_eq!(score(&["--sequence", "random", "--score", "spread"]), ScoreKind::Spread);
     }
 }

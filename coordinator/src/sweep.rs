@@ -85,7 +85,7 @@ pub struct Config {
 fn variants_of(sampler: &str) -> &'static [&'static str] {
     match sampler {
         "entropy-pilot" => &["score-variance"],
-        "adaptive" => &["path-cost-gate", "path-cost-vertices", "score-spread"],
+        "adaptive" => &["path-cost-gate", "path-cost-vertices", "score-spread", "score-spread+path-cost-gate"],
         "entropy" | "binary-entropy" | "classic" => &["unbiased", "ns16"],
         _ => &[],
     }
@@ -164,6 +164,20 @@ pub fn base_args(a: &SweepArgs, scene: &SweepScene, sampler: &str, spp: u32, see
     }
 }
 
+/// A variant's flags on top of `render`'s defaults: `score-X` is `--score
+/// X`, `path-cost-X` is `--path-cost X`, and `+` joins several
+/// (`score-spread+path-cost-gate`).
+fn apply_variant(args: &mut RenderArgs, variant: &str) {
+    for part in variant.split('+') {
+        if let Some(score) = part.strip_prefix("score-") {
+            args.score = Some(score.into());
+        }
+        if let Some(cost) = part.strip_prefix("path-cost-") {
+            args.path_cost = cost.into();
+        }
+    }
+}
+
 /// Renders one configuration in-process; returns the image and its row.
 fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) -> anyhow::Result<(Image, Row)> {
     let job = &cfg.job;
@@ -235,12 +249,7 @@ pub fn sweep_scene(a: &SweepArgs, scene: &SweepScene, plan: &Plan, bar: &Progres
                 let mut args = base_args(a, scene, sampler, spp, seed)?;
                 args.node_samples = *node_samples;
                 args.unbiased = *unbiased;
-                if let Some(score) = variant.strip_prefix("score-") {
-                    args.score = Some(score.into());
-                }
-                if let Some(cost) = variant.strip_prefix("path-cost-") {
-                    args.path_cost = cost.into();
-                }
+                apply_variant(&mut args, variant);
                 let mut row = match args.config() {
                     Err(e) => Row {
                         scene: String::new(),
@@ -447,7 +456,8 @@ mod tests {
                 "adaptive//false/4",
                 "adaptive/path-cost-gate/false/4",
                 "adaptive/path-cost-vertices/false/4",
-                "adaptive/score-spread/false/4"
+                "adaptive/score-spread/false/4",
+                "adaptive/score-spread+path-cost-gate/false/4"
             ]
         );
         assert_eq!(
@@ -457,5 +467,22 @@ mod tests {
         let e = names(&["adaptive/fast"], false).unwrap_err().to_string();
         assert!(e.contains("no variant \"fast\"") && e.contains("path-cost-gate"), "{e}");
         assert!(names(&["uniform/unbiased"], false).unwrap_err().to_string().contains("none"));
+    }
+
+    #[test]
+    fn a_variant_joined_by_plus_sets_each_of_its_flags() {
+        let Command::Sweep(a) =
+            Cli::try_parse_from(["coordinator", "sweep", "--suite", "scenes", "-o", "x.csv"]).unwrap().command
+        else {
+            unreachable!("the argument list starts with `sweep`")
+        };
+        let scene = SweepScene { path: "s.gltf".into(), flags: vec![], reference: "r.exr".into() };
+        let mut args = base_args(&a, &scene, "adaptive", 64, 1).unwrap();
+        let (score, cost) = (args.score.clone(), args.path_cost.clone());
+        apply_variant(&mut args, "score-spread+path-cost-gate");
+        assert_eq!((args.score.as_deref(), args.path_cost.as_str()), (Some("spread"), "gate"));
+        let mut plain = base_args(&a, &scene, "adaptive", 64, 1).unwrap();
+        apply_variant(&mut plain, "");
+        assert_eq!((plain.score, plain.path_cost), (score, cost), "no variant: render's defaults");
     }
 }
