@@ -81,11 +81,15 @@ pub struct Config {
     pub node_samples: u32,
 }
 
-/// The variants `--variants` adds to a sampler.
+/// The variants `--variants` adds to a sampler. adaptive's `score-spread`
+/// is its default under QMC (kept so that `--sequence random` sweeps and
+/// earlier commands can still ask for it).
 fn variants_of(sampler: &str) -> &'static [&'static str] {
     match sampler {
         "entropy-pilot" => &["score-variance"],
-        "adaptive" => &["path-cost-gate", "path-cost-vertices", "score-spread", "score-spread+path-cost-gate"],
+        "adaptive" => {
+            &["path-cost-gate", "path-cost-vertices", "score-variance", "score-variance+path-cost-gate", "score-spread"]
+        }
         "entropy" | "binary-entropy" | "classic" => &["unbiased", "ns16"],
         _ => &[],
     }
@@ -456,8 +460,9 @@ mod tests {
                 "adaptive//false/4",
                 "adaptive/path-cost-gate/false/4",
                 "adaptive/path-cost-vertices/false/4",
-                "adaptive/score-spread/false/4",
-                "adaptive/score-spread+path-cost-gate/false/4"
+                "adaptive/score-variance/false/4",
+                "adaptive/score-variance+path-cost-gate/false/4",
+                "adaptive/score-spread/false/4"
             ]
         );
         assert_eq!(
@@ -479,8 +484,8 @@ mod tests {
         let scene = SweepScene { path: "s.gltf".into(), flags: vec![], reference: "r.exr".into() };
         let mut args = base_args(&a, &scene, "adaptive", 64, 1).unwrap();
         let (score, cost) = (args.score.clone(), args.path_cost.clone());
-        apply_variant(&mut args, "score-spread+path-cost-gate");
-        assert_eq!((args.score.as_deref(), args.path_cost.as_str()), (Some("spread"), "gate"));
+        apply_variant(&mut args, "score-variance+path-cost-gate");
+        assert_eq!((args.score.as_deref(), args.path_cost.as_str()), (Some("variance"), "gate"));
         let mut plain = base_args(&a, &scene, "adaptive", 64, 1).unwrap();
         apply_variant(&mut plain, "");
         assert_eq!((plain.score, plain.path_cost), (score, cost), "no variant: render's defaults");
