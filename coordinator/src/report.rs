@@ -18,6 +18,11 @@ pub struct Report {
     pub width: u32,
     pub height: u32,
     pub sampler: String,
+    /// adaptive and entropy-pilot: the pilot's noise score (`--score`, or
+    /// the default it took: `cli::default_score`).
+    pub score: Option<String>,
+    /// Where the paths' numbers came from (`--sequence`).
+    pub sequence: String,
     pub target_spp: Option<u32>,
     pub threshold: Option<f64>,
     pub delta: Option<f64>,
@@ -72,6 +77,9 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
         width: job.width,
         height: job.height,
         sampler: job.sampler.name().to_string(),
+        score: matches!(job.sampler, SamplerKind::Adaptive | SamplerKind::EntropyPilot)
+            .then(|| job.score.name().to_string()),
+        sequence: job.sequence.name().to_string(),
         target_spp: match job.budget {
             Budget::Spp(n) => Some(n),
             _ => None,

@@ -64,6 +64,9 @@ fn render_writes_exr_with_attributes_png_heatmap_and_report() {
     assert!(out.with_extension("png").exists() && heat.exists());
     let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert!(rep["delta"].as_f64().is_some() && rep["total_samples"].as_u64().unwrap() > 0);
+    // the default score the render took, in both places
+    assert_eq!((rep["score"].as_str(), rep["sequence"].as_str()), (Some("spread"), Some("qmc")), "{rep}");
+    assert_eq!(attrs["score"], "spread");
     let first = rep["first_result_seconds"].as_f64().unwrap();
     assert!(first >= 0.0 && first <= rep["seconds"].as_f64().unwrap(), "{rep}");
     // what a big-scene benchmark reads from an in-process render: the
