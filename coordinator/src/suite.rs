@@ -14,7 +14,7 @@ use anyhow::{bail, Context};
 
 use crate::cli::SweepArgs;
 use crate::progress::Progress;
-use crate::sweep::{base_args, configurations, number_list, sweep_scene, write_csv, Plan, Row, SweepScene};
+use crate::sweep::{base_args, configurations, number_list, sequence, sweep_scene, write_csv, Plan, Row, SweepScene};
 
 /// The seed of references the suite renders itself: far from the sweep's.
 const REFERENCE_SEED: u64 = 1_000_003;
@@ -96,7 +96,7 @@ pub fn run(a: &SweepArgs, dir: &Path) -> anyhow::Result<Vec<Row>> {
         bail!("--suite compares every sampler with uniform: add uniform to --samplers");
     }
     let plan = Plan {
-        configs: configurations(&samplers, a.variants)?,
+        configs: configurations(&samplers, a.variants, sequence(a)?)?,
         budgets: number_list("--spp", a.spp.as_deref(), "64,256")?,
         seeds: number_list("--seeds", a.seeds.as_deref(), "1,2,3,4")?,
     };

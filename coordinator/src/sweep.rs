@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use worker::Renderer;
+use worker::{Renderer, SamplerKind};
 
 use crate::assemble::Image;
 use crate::cli::{Cli, Command, RenderArgs, SweepArgs};
@@ -81,23 +81,44 @@ pub struct Config {
     pub node_samples: u32,
 }
 
-/// The variants `--variants` adds to a sampler. adaptive's `score-spread`
-/// is its default under QMC (kept so that `--sequence random` sweeps and
-/// earlier commands can still ask for it).
+/// The variants a sampler can be asked for as `SAMPLER/VARIANT`.
 fn variants_of(sampler: &str) -> &'static [&'static str] {
     match sampler {
         "entropy-pilot" => &["score-variance"],
-        "adaptive" => {
-            &["path-cost-gate", "path-cost-vertices", "score-variance", "score-variance+path-cost-gate", "score-spread"]
-        }
+        "adaptive" => &[
+            "path-cost-gate",
+            "path-cost-vertices",
+            "score-variance",
+            "score-variance+path-cost-gate",
+            "score-spread",
+            "score-spread+path-cost-gate",
+        ],
         "entropy" | "binary-entropy" | "classic" => &["unbiased", "ns16"],
         _ => &[],
     }
 }
 
+/// The variants `--variants` adds to a sampler: every one but those that
+/// name the score the sampler takes by default with `sequence` (they would
+/// render its default, or its default with the gate, a second time).
+fn swept_variants(sampler: &str, sequence: worker::job::Sequence) -> impl Iterator<Item = &'static str> {
+    let default = SamplerKind::parse(sampler).ok().map(|k| format!("score-{}", crate::cli::default_score(k, sequence)));
+    variants_of(sampler).iter().copied().filter(move |v| !v.split('+').any(|part| Some(part) == default.as_deref()))
+}
+
+/// The sweep's `--sequence`, with `render`'s error for a bad one.
+pub fn sequence(a: &SweepArgs) -> anyhow::Result<worker::job::Sequence> {
+    worker::job::Sequence::parse(&a.sequence).map_err(|e| anyhow::anyhow!("--sequence: {e}"))
+}
+
 /// Every sampler with its defaults (an entry `SAMPLER/VARIANT` asks for
-/// that variant alone); with `variants`, each sampler's variants too.
-pub fn configurations(samplers: &[String], variants: bool) -> anyhow::Result<Vec<Config>> {
+/// that variant alone); with `variants`, each sampler's variants too
+/// ([`swept_variants`] under `sequence`).
+pub fn configurations(
+    samplers: &[String],
+    variants: bool,
+    sequence: worker::job::Sequence,
+) -> anyhow::Result<Vec<Config>> {
     let config = |sampler: &str, variant: &str| Config {
         sampler: sampler.to_string(),
         variant: variant.to_string(),
@@ -119,7 +140,7 @@ pub fn configurations(samplers: &[String], variants: bool) -> anyhow::Result<Vec
         }
         out.push(config(s, ""));
         if variants {
-            out.extend(variants_of(s).iter().map(|v| config(s, v)));
+            out.extend(swept_variants(s, sequence).map(|v| config(s, v)));
         }
     }
     Ok(out)
@@ -320,7 +341,7 @@ pub fn run(a: &SweepArgs) -> anyhow::Result<Vec<Row>> {
         a.samplers.as_deref().unwrap_or("uniform,classic,entropy,binary-entropy,variance,entropy-pilot,adaptive");
     let samplers: Vec<String> = samplers.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
     let plan = Plan {
-        configs: configurations(&samplers, a.variants)?,
+        configs: configurations(&samplers, a.variants, sequence(a)?)?,
         budgets: number_list("--spp", a.spp.as_deref(), "4,8,16,32,60,128,256")?,
         seeds: number_list("--seeds", a.seeds.as_deref(), "0")?,
     };
@@ -441,8 +462,12 @@ mod tests {
     use super::*;
 
     fn names(list: &[&str], variants: bool) -> anyhow::Result<Vec<String>> {
+        names_under(list, variants, worker::job::Sequence::Qmc)
+    }
+
+    fn names_under(list: &[&str], variants: bool, sequence: worker::job::Sequence) -> anyhow::Result<Vec<String>> {
         let samplers: Vec<String> = list.iter().map(|s| s.to_string()).collect();
-        Ok(configurations(&samplers, variants)?
+        Ok(configurations(&samplers, variants, sequence)?
             .into_iter()
             .map(|c| format!("{}/{}/{}/{}", c.sampler, c.variant, c.unbiased, c.node_samples))
             .collect())
@@ -461,9 +486,25 @@ mod tests {
                 "adaptive/path-cost-gate/false/4",
                 "adaptive/path-cost-vertices/false/4",
                 "adaptive/score-variance/false/4",
-                "adaptive/score-variance+path-cost-gate/false/4",
-                "adaptive/score-spread/false/4"
+                "adaptive/score-variance+path-cost-gate/false/4"
             ]
+        );
+        // with random numbers variance is the default score, so spread is the variant
+        assert_eq!(
+            names_under(&["adaptive"], true, worker::job::Sequence::Random).unwrap(),
+            [
+                "adaptive//false/4",
+                "adaptive/path-cost-gate/false/4",
+                "adaptive/path-cost-vertices/false/4",
+                "adaptive/score-spread/false/4",
+                "adaptive/score-spread+path-cost-gate/false/4"
+            ]
+        );
+        // the default's score can still be named alone
+        assert_eq!(names(&["adaptive/score-spread"], false).unwrap(), ["adaptive/score-spread/false/4"]);
+        assert_eq!(
+            names(&["entropy-pilot"], true).unwrap(),
+            ["entropy-pilot//false/4", "entropy-pilot/score-variance/false/4"]
         );
         assert_eq!(
             names(&["classic/ns16", "entropy/unbiased"], false).unwrap(),

@@ -36,7 +36,8 @@ pub struct SweepArgs {
     pub spp: Option<String>,
     /// Also sweep the tree samplers with --unbiased and with --node-samples 16,
     /// entropy-pilot with --score variance and adaptive with --path-cost gate
-    /// and vertices, with --score variance, and with both variance and the gate. (One variant alone: `--samplers adaptive/path-cost-gate`.)
+    /// and vertices and with the score it does not take by default (variance
+    /// under QMC, spread with --sequence random), alone and with the gate. (One variant alone: `--samplers adaptive/path-cost-gate`.)
     #[arg(long)]
     pub variants: bool,
     #[arg(long, default_value_t = 256)]
