@@ -146,6 +146,14 @@ pub struct RenderArgs {
     /// score keeps only as much β as its gain pays for; BENCHMARKS.md §16).
     #[arg(long, default_value = "equal")]
     pub path_cost: String,
+    /// adaptive: how a pixel's share of the pass becomes whole paths: paths
+    /// (to whole paths, up with probability the fraction) or nets (its
+    /// total to K or a power of two above it, where QMC's points form
+    /// complete nets: better on an open scene under a sky, 0.82 → 0.72×
+    /// uniform's error, but worse by 3–7 % on five held-out rooms, so not
+    /// the default; BENCHMARKS.md §21).
+    #[arg(long, default_value = "paths")]
+    pub rounding: String,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]
     pub tile_size: u32,
@@ -332,6 +340,7 @@ impl RenderArgs {
             },
             sequence,
             path_cost: worker::sampler::allocation::PathCost::parse(&self.path_cost).map_err(anyhow::Error::msg)?,
+            rounding: worker::sampler::allocation::Rounding::parse(&self.rounding).map_err(anyhow::Error::msg)?,
         };
         job.validate().map_err(anyhow::Error::msg)?;
         Ok(job)
@@ -424,12 +433,27 @@ mod tests {
     use super::*;
     use worker::sampler::adaptive::ScoreKind;
 
-    fn score(args: &[&str]) -> ScoreKind {
+    fn job(args: &[&str]) -> anyhow::Result<JobSettings> {
         let argv = ["coordinator", "render", "s.gltf"].iter().chain(args);
         let Command::Render(r) = Cli::try_parse_from(argv).unwrap().command else {
             unreachable!("the argument list starts with `render`")
         };
-        r.job().unwrap().score
+        r.job()
+    }
+
+    fn score(args: &[&str]) -> ScoreKind {
+        job(args).unwrap().score
+    }
+
+    #[test]
+    fn the_rounding_is_to_whole_paths_unless_given() {
+        use worker::sampler::allocation::Rounding;
+        let rounding = |args: &[&str]| job(args).unwrap().rounding;
+        assert_eq!(rounding(&[]), Rounding::Paths);
+        assert_eq!(rounding(&["--rounding", "nets"]), Rounding::Nets);
+        assert_eq!(rounding(&["--sequence", "random", "--rounding", "nets"]), Rounding::Nets);
+        let e = job(&["--rounding", "pow2"]).unwrap_err().to_string();
+        assert!(e.contains("\"pow2\"") && e.contains("nets or paths"), "{e}");
     }
 
     #[test]

@@ -129,6 +129,7 @@ fn journal_header(cfg: &RenderConfig, digest: &str) -> BTreeMap<String, String> 
     put("score", job.score.name().to_string());
     put("sequence", job.sequence.name().to_string());
     put("path-cost", job.path_cost.name().to_string());
+    put("rounding", job.rounding.name().to_string());
     put("variance-spp", format!("{}..{}", job.variance.min_spp, job.variance.max_spp));
     put("tile-size", cfg.tile_size.to_string());
     put("camera", cfg.camera.to_string());

@@ -327,8 +327,15 @@ fn plan_allocation(job: &JobSettings, pilot: &Pilot) -> Result<Allocation, Engin
     let PilotStats { stats, defects } =
         pilot.stats.as_ref().ok_or_else(|| EngineError::Executor("the pilot kept no statistics".into()))?;
     let score = worker::sampler::pooled::score_of(job);
-    let req =
-        Request { width: job.width, height: job.height, spp: job.spp(), score, cost: job.path_cost, seed: job.seed };
+    let req = Request {
+        width: job.width,
+        height: job.height,
+        spp: job.spp(),
+        score,
+        cost: job.path_cost,
+        rounding: job.rounding,
+        seed: job.seed,
+    };
     let a = allocate(stats, defects, &req);
     if !(a.lambda.is_finite() && a.beta.is_finite()) {
         return Err(EngineError::Executor(format!("the allocation is not finite (λ {}, β {})", a.lambda, a.beta)));

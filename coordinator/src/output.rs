@@ -155,6 +155,7 @@ pub fn exr_attributes(
         a.insert("shortfall".into(), Attr::F64(al.shortfall));
         a.insert("score".into(), t(job.score.name()));
         a.insert("pathCost".into(), t(job.path_cost.name()));
+        a.insert("rounding".into(), t(job.rounding.name()));
     } else if job.sampler == SamplerKind::EntropyPilot {
         a.insert("lambda".into(), Attr::F64(outcome.delta.unwrap_or(f64::NAN)));
         a.insert("score".into(), t(job.score.name()));

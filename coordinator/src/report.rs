@@ -23,6 +23,8 @@ pub struct Report {
     pub score: Option<String>,
     /// Where the paths' numbers came from (`--sequence`).
     pub sequence: String,
+    /// adaptive: how its counts were rounded (`--rounding`).
+    pub rounding: Option<String>,
     pub target_spp: Option<u32>,
     pub threshold: Option<f64>,
     pub delta: Option<f64>,
@@ -80,6 +82,7 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
         score: matches!(job.sampler, SamplerKind::Adaptive | SamplerKind::EntropyPilot)
             .then(|| job.score.name().to_string()),
         sequence: job.sequence.name().to_string(),
+        rounding: (job.sampler == SamplerKind::Adaptive).then(|| job.rounding.name().to_string()),
         target_spp: match job.budget {
             Budget::Spp(n) => Some(n),
             _ => None,

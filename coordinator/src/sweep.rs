@@ -92,6 +92,7 @@ fn variants_of(sampler: &str) -> &'static [&'static str] {
             "score-variance+path-cost-gate",
             "score-spread",
             "score-spread+path-cost-gate",
+            "rounding-nets",
         ],
         "entropy" | "binary-entropy" | "classic" => &["unbiased", "ns16"],
         _ => &[],
@@ -190,8 +191,8 @@ pub fn base_args(a: &SweepArgs, scene: &SweepScene, sampler: &str, spp: u32, see
 }
 
 /// A variant's flags on top of `render`'s defaults: `score-X` is `--score
-/// X`, `path-cost-X` is `--path-cost X`, and `+` joins several
-/// (`score-spread+path-cost-gate`).
+/// X`, `path-cost-X` is `--path-cost X`, `rounding-X` is `--rounding X`,
+/// and `+` joins several (`score-spread+path-cost-gate`).
 fn apply_variant(args: &mut RenderArgs, variant: &str) {
     for part in variant.split('+') {
         if let Some(score) = part.strip_prefix("score-") {
@@ -199,6 +200,9 @@ fn apply_variant(args: &mut RenderArgs, variant: &str) {
         }
         if let Some(cost) = part.strip_prefix("path-cost-") {
             args.path_cost = cost.into();
+        }
+        if let Some(rounding) = part.strip_prefix("rounding-") {
+            args.rounding = rounding.into();
         }
     }
 }
@@ -486,7 +490,8 @@ mod tests {
                 "adaptive/path-cost-gate/false/4",
                 "adaptive/path-cost-vertices/false/4",
                 "adaptive/score-variance/false/4",
-                "adaptive/score-variance+path-cost-gate/false/4"
+                "adaptive/score-variance+path-cost-gate/false/4",
+                "adaptive/rounding-nets/false/4"
             ]
         );
         // with random numbers variance is the default score, so spread is the variant
@@ -497,7 +502,8 @@ mod tests {
                 "adaptive/path-cost-gate/false/4",
                 "adaptive/path-cost-vertices/false/4",
                 "adaptive/score-spread/false/4",
-                "adaptive/score-spread+path-cost-gate/false/4"
+                "adaptive/score-spread+path-cost-gate/false/4",
+                "adaptive/rounding-nets/false/4"
             ]
         );
         // the default's score can still be named alone
@@ -525,8 +531,11 @@ mod tests {
         let scene = SweepScene { path: "s.gltf".into(), flags: vec![], reference: "r.exr".into() };
         let mut args = base_args(&a, &scene, "adaptive", 64, 1).unwrap();
         let (score, cost) = (args.score.clone(), args.path_cost.clone());
-        apply_variant(&mut args, "score-variance+path-cost-gate");
-        assert_eq!((args.score.as_deref(), args.path_cost.as_str()), (Some("variance"), "gate"));
+        apply_variant(&mut args, "score-variance+path-cost-gate+rounding-nets");
+        assert_eq!(
+            (args.score.as_deref(), args.path_cost.as_str(), args.rounding.as_str()),
+            (Some("variance"), "gate", "nets")
+        );
         let mut plain = base_args(&a, &scene, "adaptive", 64, 1).unwrap();
         apply_variant(&mut plain, "");
         assert_eq!((plain.score, plain.path_cost), (score, cost), "no variant: render's defaults");

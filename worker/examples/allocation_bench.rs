@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use worker::rng::SampleRng;
-use worker::sampler::allocation::{allocate, PathCost, PixelStats, Request, Score};
+use worker::sampler::allocation::{allocate, PathCost, PixelStats, Request, Rounding, Score};
 
 fn main() {
     let args: Vec<u64> = std::env::args().skip(1).map(|a| a.parse().expect("numbers: SIZE SPP ROUNDS")).collect();
@@ -38,7 +38,15 @@ fn main() {
             PixelStats { mean: [ma, mb], var: [va, vb], vertices: 1.0 }
         })
         .collect();
-    let req = Request { width: size, height: size, spp, score: Score::Variance, cost: PathCost::Equal, seed: 1 };
+    let req = Request {
+        width: size,
+        height: size,
+        spp,
+        score: Score::Variance,
+        cost: PathCost::Equal,
+        rounding: Rounding::Paths,
+        seed: 1,
+    };
     let mut times = Vec::new();
     let mut digest = 0u64;
     for round in 0..rounds {

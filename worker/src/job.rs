@@ -38,6 +38,8 @@ pub struct JobSettings {
     pub sequence: Sequence,
     /// adaptive: what the allocation takes a path to cost.
     pub path_cost: crate::sampler::allocation::PathCost,
+    /// adaptive: how a pixel's count becomes whole paths.
+    pub rounding: crate::sampler::allocation::Rounding,
 }
 
 impl Default for JobSettings {
@@ -55,6 +57,7 @@ impl Default for JobSettings {
             score: ScoreKind::Entropy,
             sequence: Sequence::Qmc,
             path_cost: crate::sampler::allocation::PathCost::Equal,
+            rounding: crate::sampler::allocation::Rounding::Paths,
         }
     }
 }

@@ -41,6 +41,7 @@ pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb:
         score: job.score.name().to_string(),
         sequence: job.sequence.name().to_string(),
         path_cost: job.path_cost.name().to_string(),
+        rounding: job.rounding.name().to_string(),
     }
 }
 
@@ -85,6 +86,13 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
             "equal"
         } else {
             &spec.path_cost
+        })
+        .map_err(WireError)?,
+        // empty: a coordinator from before the field, which rounded to paths
+        rounding: crate::sampler::allocation::Rounding::parse(if spec.rounding.is_empty() {
+            "paths"
+        } else {
+            &spec.rounding
         })
         .map_err(WireError)?,
     };

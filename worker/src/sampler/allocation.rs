@@ -15,6 +15,14 @@
 //!    e_p = clip(λ·((1 − β)·mean(w) + β·w_p) − K, 0, cap), λ for the
 //!    budget, then stochastic rounding keyed by the pixel alone.
 //!
+//! Beyond DESIGN §3, an option (`--rounding nets`; the default is whole
+//! paths, DESIGN's rule, because five held-out rooms measured it worse:
+//! BENCHMARKS.md §21) rounds to complete nets ([`Rounding::Nets`]: the
+//! pixel's total to K or a power of two above it, still stochastic, still
+//! keyed by the pixel alone), because between two powers of two QMC's
+//! error can hardly fall; λ is solved on those counts and the last step's
+//! difference is made up path by path, so the budget stays exact.
+//!
 //! Beyond DESIGN §3, an option (`--path-cost vertices`; the default is
 //! `equal`, DESIGN's rule, because the suite measured no net gain at equal
 //! time: BENCHMARKS.md §15), for equal *time* rather than equal paths: w_p =
@@ -35,7 +43,8 @@ use rayon::prelude::*;
 
 use super::adaptive::spread_variance;
 use super::shrinkage::choose_beta;
-use super::water_filling::{count, extra, solve_continuous, solve_integer, Blend};
+pub use super::water_filling::Rounding;
+use super::water_filling::{count, extra, settle, solve_continuous, solve_integer, Blend};
 use crate::rng::{hash_words, SampleRng};
 
 /// ε of the relative error (the relMSE ε).
@@ -356,6 +365,8 @@ pub struct Request {
     pub spp: u32,
     pub score: Score,
     pub cost: PathCost,
+    /// How a pixel's real count becomes whole paths (complete nets under QMC).
+    pub rounding: Rounding,
     pub seed: u64,
 }
 
@@ -393,8 +404,10 @@ pub fn allocate(stats: &[PixelStats], defects: &[Defects], req: &Request) -> All
         || (0..w * h).into_par_iter().map(|p| rounding(req.seed, p, w)).collect::<Vec<f64>>(),
     );
     let goal = (want * pixels).round() as u64;
-    let lambda = solve_integer(&targets, &u, k, cap, goal, l0);
-    let extra: Vec<u32> = (0..w * h).into_par_iter().map(|p| count(lambda, targets[p], u[p], k, cap)).collect();
+    let lambda = solve_integer(&targets, &u, (k, cap, req.rounding), goal, l0);
+    let mut extra: Vec<u32> =
+        (0..w * h).into_par_iter().map(|p| count(lambda, targets[p], u[p], k, cap, req.rounding)).collect();
+    settle(&mut extra, &targets, goal, cap as u32, (k + cap) as u64);
     let spent: u64 = extra.iter().map(|&e| e as u64).sum();
     let shortfall = goal.saturating_sub(spent) as f64 / pixels;
     Allocation { extra, lambda, beta, mean_score: mean_s, shortfall }

@@ -27,7 +27,15 @@ fn structure_free(pixels: u32) -> Vec<PixelStats> {
 }
 
 fn req(w: u32, h: u32, spp: u32) -> Request {
-    Request { width: w, height: h, spp, score: Score::Variance, cost: PathCost::Equal, seed: 7 }
+    Request {
+        width: w,
+        height: h,
+        spp,
+        score: Score::Variance,
+        cost: PathCost::Equal,
+        rounding: Rounding::Paths,
+        seed: 7,
+    }
 }
 
 #[test]
@@ -120,6 +128,30 @@ fn the_budget_is_met_exactly() {
 }
 
 #[test]
+fn nets_meet_the_budget_exactly_on_complete_nets() {
+    let (w, h) = (40u32, 30u32);
+    let stats: Vec<PixelStats> =
+        (0..(w * h) as usize).map(|i| px(0.3, 0.05 + (i % 97) as f32 / 50.0 * ((i / 40) % 3) as f32)).collect();
+    let nets = |spp: u32| Request { rounding: Rounding::Nets, ..req(w, h, spp) };
+    for spp in [16u32, 17, 33, 64, 200, 256] {
+        let a = allocate(&stats, &[], &nets(spp));
+        let k = pilot_samples(spp) as u64;
+        let total: u64 = a.extra.iter().map(|&e| k + e as u64).sum();
+        assert_eq!(total, spp as u64 * (w * h) as u64, "spp {spp}: β {} λ {}", a.beta, a.lambda);
+        assert_eq!(a.shortfall, 0.0);
+        // every total is K, a power of two above it or the cap's K + cap,
+        // but for the few pixels that made up the last step's difference
+        let on_a_net = |n: u64| n == k || n == k + cap(spp) as u64 || (n > k && n.is_power_of_two());
+        let off = a.extra.iter().filter(|&&e| !on_a_net(k + e as u64)).count();
+        assert!(off * 20 <= a.extra.len(), "spp {spp}: {off} pixels off a net");
+    }
+    // no information: uniform, and at a power of two every pixel has N
+    let a = allocate(&structure_free(64 * 64), &[], &Request { rounding: Rounding::Nets, ..req(64, 64, 64) });
+    assert_eq!(a.beta, 0.0);
+    assert!(a.extra.iter().all(|&e| e == 32));
+}
+
+#[test]
 fn a_pixel_never_steers_its_own_count() {
     // perturbing one pixel's pilot moves its count only through the
     // image-wide λ and β, by O(1/pixels)
@@ -140,9 +172,14 @@ fn a_pixel_never_steers_its_own_count() {
         // the pixel's own score is exactly unmoved, however wild its pilot
         assert_eq!(pooled(&v(&base), 64, 64)[p], pooled(&v(&stats), 64, 64)[p]);
         if hot <= 0.3 {
-            // and within the typical range its count moves only through λ and β
+            // and within the typical range its count moves only through λ
+            // and β: by a path at most, or for nets (whose steps are whole
+            // powers of two) not at all here
             let b = allocate(&stats, &[], &req(w, h, 64));
             assert!(a.extra[p].abs_diff(b.extra[p]) <= 1, "hot {hot}: {} -> {}", a.extra[p], b.extra[p]);
+            let nets = |r: Request| Request { rounding: Rounding::Nets, ..r };
+            let (an, bn) = (allocate(&base, &[], &nets(req(w, h, 64))), allocate(&stats, &[], &nets(req(w, h, 64))));
+            assert_eq!(an.extra[p], bn.extra[p], "hot {hot}: nets");
         }
     }
     // while a neighbour's samples do move it

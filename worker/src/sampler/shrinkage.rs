@@ -11,7 +11,7 @@
 use rayon::prelude::*;
 
 use super::allocation::{defect, noise, weights, Defects, PixelStats, Pooling, Request, BETA_STEPS, EPSILON};
-use super::water_filling::{descending, extra, solve_sorted, Blend};
+use super::water_filling::{descending, extra, solve_sorted, Blend, Rounding};
 
 /// Pixels per block of per-pixel terms: computed together (vectorised),
 /// then added in order.
@@ -71,6 +71,8 @@ struct CrossValidation {
     cap: f64,
     /// Extra paths per pixel the budget leaves after the pilot.
     want: f64,
+    /// How the counts will be rounded: the loss of a count is its E[1/n].
+    rounding: Rounding,
 }
 
 impl CrossValidation {
@@ -86,17 +88,17 @@ impl CrossValidation {
     /// both folds, fold A's term first (the order the sum has always had).
     fn pixel_losses(&self, at: &Solved, from: usize, out: &mut [f64]) {
         out.fill(0.0);
-        let (k, cap, want) = (self.k, self.cap, self.want);
+        let (k, cap, want, rounding) = (self.k, self.cap, self.want, self.rounding);
         for (fold, &(blend, l)) in self.folds.iter().zip(at) {
             let range = from..from + out.len();
             let (s, t) = (&fold.scores[range.clone()], &fold.terms[range]);
             if fold.mean > 0.0 {
                 for ((o, &sp), &tp) in out.iter_mut().zip(s).zip(t) {
-                    *o += tp / (k + extra(l, blend.target(sp), k, cap));
+                    *o += tp / rounding.harmonic_count(extra(l, blend.target(sp), k, cap), k, cap);
                 }
             } else {
                 for (o, &tp) in out.iter_mut().zip(t) {
-                    *o += tp / (k + want);
+                    *o += tp / rounding.harmonic_count(want, k, cap);
                 }
             }
         }
@@ -170,7 +172,7 @@ pub(super) fn choose_beta(
         Fold { scores, sorted, mean, terms }
     };
     let (fold_a, fold_b) = rayon::join(|| fold(s_a, t_b), || fold(s_b, t_a));
-    let cv = CrossValidation { folds: [fold_a, fold_b], k, cap, want: req.spp as f64 - k };
+    let cv = CrossValidation { folds: [fold_a, fold_b], k, cap, want: req.spp as f64 - k, rounding: req.rounding };
     let costed = req.cost.judges();
     // per β: its solution, predicted relMSE and (with costs) work; nothing
     // per pixel is kept
@@ -194,6 +196,8 @@ pub(super) fn choose_beta(
     }
     let beta = best.1 as f64 / BETA_STEPS as f64;
     let r = relative_cost(best.1);
+    // what the choice expects, for comparing with what the image gives
+    tracing::debug!(beta, relmse = evals[best.1].1 / evals[0].1, work = r, "cross-validation's best β");
     // The safety net: trust the score only if its gain over uniform is
     // larger than the noise of the estimate ([`SAFETY_Z`] standard errors
     // of the paired per-pixel difference, at equal work); a flat loss
