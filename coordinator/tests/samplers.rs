@@ -59,6 +59,19 @@ fn adaptive_meets_the_budget_exactly_and_records_its_allocation() {
         assert_eq!(bits(&ahead), bits(&o), "adaptive --spp {n}: tracing ahead changed the image");
         assert!(ahead.traced >= o.traced);
     }
+    // rounded to complete nets: the same exact budget, the same bits for
+    // any tile size or thread count, and (but for the pixels that made up
+    // the last step's difference) every total K or a power of two
+    for n in [16u32, 60, 256] {
+        let mut j = job(SamplerKind::Adaptive, 64, 64, Budget::Spp(n));
+        j.rounding = worker::sampler::allocation::Rounding::Nets;
+        let o = render_with(&world, &j, 32, 0, false);
+        assert_eq!(o.image.total_samples(), n as u64 * 64 * 64, "nets --spp {n}");
+        assert_eq!(bits(&render(&world, &j, 7, 1)), bits(&o), "nets --spp {n}: tile 7/1 thread vs 32/all");
+        let k = worker::sampler::allocation::pilot_samples(n);
+        let off = o.image.samples.iter().filter(|&&s| s != k && !s.is_power_of_two() && s != k + 16 * n).count();
+        assert!(off * 20 <= o.image.samples.len(), "nets --spp {n}: {off} pixels off a net");
+    }
     // a black image: no noise to steer by, the budget is spread evenly
     let json = scene_json("cornell-box.gltf").replace("\"emissiveStrength\": 17.0", "\"emissiveStrength\": 0.0");
     let black = world_from_json(&json);
