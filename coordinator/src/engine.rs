@@ -82,6 +82,10 @@ pub struct AllocationRecord {
     pub mean_score: f64,
     /// Paths per pixel the cap kept the image from spending.
     pub shortfall: f64,
+    /// The cross-validation's predicted relMSE and work at β, each over
+    /// uniform's at the same budget.
+    pub predicted_relmse: f64,
+    pub predicted_work: f64,
 }
 
 impl RenderOutcome {
@@ -456,6 +460,8 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
             tracing::info!(
                 lambda = a.lambda,
                 beta = a.beta,
+                predicted_relmse = a.predicted_relmse,
+                predicted_work = a.predicted_work,
                 seconds = t0.elapsed().as_secs_f64(),
                 "allocation planned"
             );
@@ -463,8 +469,14 @@ pub fn render_job(job: &JobSettings, tiles: &[Rect], exec: &mut dyn Executor) ->
             let t = progress.pass_items(exec, tiles, "pass", allocated_items(job, tiles, &a))?;
             tracing::info!(seconds = t1.elapsed().as_secs_f64(), "pass done");
             let lambda = a.lambda;
-            allocation =
-                Some(AllocationRecord { beta: a.beta, lambda, mean_score: a.mean_score, shortfall: a.shortfall });
+            allocation = Some(AllocationRecord {
+                beta: a.beta,
+                lambda,
+                mean_score: a.mean_score,
+                shortfall: a.shortfall,
+                predicted_relmse: a.predicted_relmse,
+                predicted_work: a.predicted_work,
+            });
             (lambda, vec![PassRecord { delta: lambda, spp: progress.image.mean_spp(), traced: t }])
         }
         (SamplerKind::EntropyPilot, Budget::Spp(n)) => {

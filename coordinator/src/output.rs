@@ -153,6 +153,8 @@ pub fn exr_attributes(
         a.insert("poolingSigma".into(), Attr::F64(alloc::SIGMA));
         a.insert("meanScore".into(), Attr::F64(al.mean_score));
         a.insert("shortfall".into(), Attr::F64(al.shortfall));
+        a.insert("predictedRelmseRatio".into(), Attr::F64(al.predicted_relmse));
+        a.insert("predictedWorkRatio".into(), Attr::F64(al.predicted_work));
         a.insert("score".into(), t(job.score.name()));
         a.insert("pathCost".into(), t(job.path_cost.name()));
         a.insert("rounding".into(), t(job.rounding.name()));

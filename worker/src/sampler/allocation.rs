@@ -42,7 +42,7 @@
 use rayon::prelude::*;
 
 use super::adaptive::spread_variance;
-use super::shrinkage::choose_beta;
+use super::shrinkage::{choose_beta, Choice};
 pub use super::water_filling::Rounding;
 use super::water_filling::{count, extra, settle, solve_continuous, solve_integer, Blend};
 use crate::rng::{hash_words, SampleRng};
@@ -354,6 +354,11 @@ pub struct Allocation {
     pub mean_score: f64,
     /// Paths per pixel the cap kept the image from spending (0 when met).
     pub shortfall: f64,
+    /// What the cross-validation expects at β, over uniform at the same
+    /// budget: relMSE and (with `--path-cost gate` or `vertices`) work;
+    /// 1 at β = 0. For comparing with what the image gives.
+    pub predicted_relmse: f64,
+    pub predicted_work: f64,
 }
 
 /// Everything allocation needs besides the statistics.
@@ -395,7 +400,8 @@ pub fn allocate(stats: &[PixelStats], defects: &[Defects], req: &Request) -> All
     let mean_s = s.iter().sum::<f64>() / pixels;
     let want = (req.spp as f64 - k).max(0.0);
     // no noise anywhere (a black image): spend the budget uniformly
-    let beta = if mean_s > 0.0 { choose_beta(stats, defects, &pool, &costs, req, k, cap) } else { 0.0 };
+    let choice = if mean_s > 0.0 { choose_beta(stats, defects, &pool, &costs, req, k, cap) } else { Choice::UNIFORM };
+    let beta = choice.beta;
     let targets: Vec<f64> =
         if mean_s > 0.0 { s.iter().map(|&sp| Blend::of(mean_s, beta).target(sp)).collect() } else { vec![1.0; w * h] };
     // λ on the exact integer total: continuous first, then bisection on Σ n_p
@@ -410,7 +416,15 @@ pub fn allocate(stats: &[PixelStats], defects: &[Defects], req: &Request) -> All
     settle(&mut extra, &targets, goal, cap as u32, (k + cap) as u64);
     let spent: u64 = extra.iter().map(|&e| e as u64).sum();
     let shortfall = goal.saturating_sub(spent) as f64 / pixels;
-    Allocation { extra, lambda, beta, mean_score: mean_s, shortfall }
+    Allocation {
+        extra,
+        lambda,
+        beta,
+        mean_score: mean_s,
+        shortfall,
+        predicted_relmse: choice.relmse,
+        predicted_work: choice.work,
+    }
 }
 
 /// The equal-spp relMSE ratio to uniform this allocation's form reaches

@@ -91,6 +91,7 @@ fn noise_without_spatial_structure_falls_back_to_uniform() {
     let stats = structure_free(w * h);
     let a = allocate(&stats, &[], &req(w, h, 64));
     assert_eq!(a.beta, 0.0, "an uninformative score must not be trusted");
+    assert_eq!((a.predicted_relmse, a.predicted_work), (1.0, 1.0), "uniform expects uniform's error");
     let (lo, hi) = (a.extra.iter().min().unwrap(), a.extra.iter().max().unwrap());
     assert!(hi - lo <= 1, "uniform to within rounding: {lo}..{hi}");
 }
@@ -103,6 +104,11 @@ fn strong_structure_is_trusted() {
         (0..(w * h) as usize).map(|i| if (i % w as usize) < 24 { px(0.5, 2.0) } else { px(0.5, 0.001) }).collect();
     let a = allocate(&stats, &[], &req(w, h, 64));
     assert!(a.beta >= 0.8, "β = {}", a.beta);
+    // half the image nearly noiseless: its paths move to the noisy half,
+    // which the cross-validation expects to cut the error well below
+    // uniform's, at the same work (paths cost the same without costs)
+    assert!(a.predicted_relmse > 0.0 && a.predicted_relmse < 0.8, "{}", a.predicted_relmse);
+    assert_eq!(a.predicted_work, 1.0);
     let left = a.extra[5 * w as usize + 2];
     let right = a.extra[5 * w as usize + 45];
     assert!(left > 4 * right.max(1), "noisy side gets more: {left} vs {right}");

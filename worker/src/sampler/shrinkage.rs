@@ -133,6 +133,20 @@ impl CrossValidation {
     }
 }
 
+/// The cross-validation's choice and what it expects of it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Choice {
+    pub beta: f64,
+    /// The predicted relMSE at β over uniform's (1 at β = 0).
+    pub relmse: f64,
+    /// The predicted work at β over uniform's (1 without costs).
+    pub work: f64,
+}
+
+impl Choice {
+    pub const UNIFORM: Choice = Choice { beta: 0.0, relmse: 1.0, work: 1.0 };
+}
+
 /// Cross-validated β: scores from half X predict the relMSE of half Y;
 /// with costs, each β is judged by predicted relMSE × predicted work.
 pub(super) fn choose_beta(
@@ -143,7 +157,7 @@ pub(super) fn choose_beta(
     req: &Request,
     k: f64,
     cap: f64,
-) -> f64 {
+) -> Choice {
     let (w, h) = pool.size();
     let means: Vec<[f64; 3]> = stats.par_iter().map(PixelStats::whole_mean).collect();
     let mu = neighbourhood_means(&means, w, h);
@@ -196,8 +210,6 @@ pub(super) fn choose_beta(
     }
     let beta = best.1 as f64 / BETA_STEPS as f64;
     let r = relative_cost(best.1);
-    // what the choice expects, for comparing with what the image gives
-    tracing::debug!(beta, relmse = evals[best.1].1 / evals[0].1, work = r, "cross-validation's best β");
     // The safety net: trust the score only if its gain over uniform is
     // larger than the noise of the estimate ([`SAFETY_Z`] standard errors
     // of the paired per-pixel difference, at equal work); a flat loss
@@ -211,9 +223,9 @@ pub(super) fn choose_beta(
         d.iter_mut().zip(&at_uniform).for_each(|(b, u)| *b = r * *b - u);
     });
     if gain_is_significant(&d) {
-        beta
+        Choice { beta, relmse: evals[best.1].1 / evals[0].1, work: r }
     } else {
-        0.0
+        Choice::UNIFORM
     }
 }
 
