@@ -370,7 +370,7 @@ pub struct Request {
     pub spp: u32,
     pub score: Score,
     pub cost: PathCost,
-    /// How a pixel's real count becomes whole paths (complete nets under QMC).
+    /// How a pixel's real count becomes whole paths (`--rounding`).
     pub rounding: Rounding,
     pub seed: u64,
 }
@@ -413,8 +413,7 @@ pub fn allocate(stats: &[PixelStats], defects: &[Defects], req: &Request) -> All
     let lambda = solve_integer(&targets, &u, (k, cap, req.rounding), goal, l0);
     let mut extra: Vec<u32> =
         (0..w * h).into_par_iter().map(|p| count(lambda, targets[p], u[p], k, cap, req.rounding)).collect();
-    settle(&mut extra, &targets, goal, cap as u32, (k + cap) as u64);
-    let spent: u64 = extra.iter().map(|&e| e as u64).sum();
+    let spent = settle(&mut extra, &targets, goal, cap as u32, (k + cap) as u64);
     let shortfall = goal.saturating_sub(spent) as f64 / pixels;
     Allocation {
         extra,

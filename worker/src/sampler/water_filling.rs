@@ -252,23 +252,24 @@ pub(super) fn solve_integer(
 
 /// Makes the counts sum to `goal` when the λ nearest it missed by less
 /// than one pixel's largest step (`step`: net totals jump by up to a power
-/// of two, so the nearest λ can miss by that much; whole paths miss by
-/// nothing): one path more (or less) for as many pixels, spread evenly
-/// over the image, only where the pixel can take (give) one. A larger
-/// miss is the cap's, and is left for the caller to report. Which pixels
-/// move depends on the image's totals alone, not on any pixel's own paths.
-pub(super) fn settle(extra: &mut [u32], targets: &[f64], goal: u64, cap: u32, step: u64) {
+/// of two, so the nearest λ can miss by that much; whole paths miss only
+/// where the cap binds): one path more (or less) for as many pixels,
+/// spread evenly over the image, only where the pixel can take (give) one.
+/// A larger miss is the cap's, and is left for the caller to report.
+/// Which pixels move depends on the image's totals alone, not on any
+/// pixel's own paths. Returns the total the counts then spend.
+pub(super) fn settle(extra: &mut [u32], targets: &[f64], goal: u64, cap: u32, step: u64) -> u64 {
     let spent: u64 = extra.iter().map(|&e| e as u64).sum();
     let (mut left, up) = (spent.abs_diff(goal), spent < goal);
     if left == 0 || left > step {
-        return;
+        return spent;
     }
     let stride = (extra.len() as u64 / left).max(1) as usize;
     // evenly first; a second sweep, pixel by pixel, takes what it could not
     for every in [stride, 1] {
         for (e, &t) in extra.iter_mut().zip(targets).step_by(every) {
             if left == 0 {
-                return;
+                return goal;
             }
             if up && t > 0.0 && *e < cap {
                 *e += 1;
@@ -278,6 +279,12 @@ pub(super) fn settle(extra: &mut [u32], targets: &[f64], goal: u64, cap: u32, st
                 left -= 1;
             }
         }
+    }
+    // what neither sweep could place (no pixel could take or give one)
+    if up {
+        goal - left
+    } else {
+        goal + left
     }
 }
 
@@ -463,19 +470,19 @@ mod tests {
     fn settling_meets_the_goal_only_for_a_rounding_miss() {
         let targets = vec![1.0; 100];
         let mut extra = vec![64u32; 100];
-        settle(&mut extra, &targets, 6400 + 7, 1024, 1056);
+        assert_eq!(settle(&mut extra, &targets, 6400 + 7, 1024, 1056), 6407);
         assert_eq!(extra.iter().map(|&e| e as u64).sum::<u64>(), 6407);
         assert_eq!(extra.iter().filter(|&&e| e == 65).count(), 7, "one path each, for seven pixels");
         assert!(extra[0] == 65 && extra[14] == 65 && extra[1] == 64, "spread at a stride of 100 / 7");
-        settle(&mut extra, &targets, 6400 - 3, 1024, 1056);
+        assert_eq!(settle(&mut extra, &targets, 6400 - 3, 1024, 1056), 6397);
         assert_eq!(extra.iter().map(|&e| e as u64).sum::<u64>(), 6397);
         // a miss larger than a step is the cap's: left alone
         let mut capped = vec![1024u32; 100];
-        settle(&mut capped, &targets, 200_000, 1024, 1056);
+        assert_eq!(settle(&mut capped, &targets, 200_000, 1024, 1056), 102_400, "the capped total");
         assert!(capped.iter().all(|&e| e == 1024));
         // no pixel that takes no paths (target 0) is given one
         let mut some = vec![0u32, 10, 0, 10];
-        settle(&mut some, &[0.0, 1.0, 0.0, 1.0], 23, 1024, 1056);
+        assert_eq!(settle(&mut some, &[0.0, 1.0, 0.0, 1.0], 23, 1024, 1056), 23);
         assert_eq!(some, [0, 12, 0, 11]);
     }
 
