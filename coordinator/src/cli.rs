@@ -137,11 +137,12 @@ pub struct RenderArgs {
     #[arg(long, default_value = "qmc")]
     pub sequence: String,
     /// adaptive: what a path costs when the pass's paths are shared out:
-    /// equal (the least error for the paths, DESIGN §3's rule); vertices
-    /// (the surfaces its neighbours' pilot paths shaded, plus a quarter for
-    /// its setup, both in where paths go and in how β is chosen: aims at the
-    /// least error for the time, but on the suite it wins on four scenes and
-    /// loses on four; BENCHMARKS.md §15); or gate (paths go where equal
+    /// equal (the least error for the paths, DESIGN §3's rule); work (the
+    /// BVH tests its neighbours' pilot paths made, plus one for its setup,
+    /// both in where paths go and in how β is chosen: aims at the least
+    /// error for the time; priced by shaded vertices, as sessions 6–14 did,
+    /// it won on four suite scenes and lost on four, BENCHMARKS.md §15, §22);
+    /// or gate (paths go where equal
     /// sends them, β is chosen by predicted error × predicted time, so the
     /// score keeps only as much β as its gain pays for; BENCHMARKS.md §16).
     #[arg(long, default_value = "equal")]

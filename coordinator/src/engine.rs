@@ -526,7 +526,7 @@ mod tests {
             p.colour = [x as f64, y as f64, 1.0];
             p.count = 16;
             p.stats = vec![(y * 3 + x) as f32; worker::sampler::pooled::STATS_VARIANCE];
-            p.stats[12] = 1.0; // vertices per path
+            p.stats[12] = 1.0; // BVH tests per path
             p
         };
         let mut u = Unpacked::for_job(&job).expect("adaptive unpacks");
@@ -536,7 +536,7 @@ mod tests {
         let stats = u.finish().unwrap();
         let order: Vec<f32> = stats.stats.iter().map(|s| s.mean[0][0]).collect();
         assert_eq!(order, [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
-        assert_eq!(stats.stats[4].vertices, 1.0);
+        assert_eq!(stats.stats[4].work, 1.0);
 
         let mut u = Unpacked::for_job(&job).unwrap();
         let e = u.add(&[pixel(3, 0)]).unwrap_err().to_string();

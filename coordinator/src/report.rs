@@ -42,6 +42,10 @@ pub struct Report {
     pub shadow_rays: u64,
     /// Closest-hit rays that found a surface (path vertices shaded).
     pub surface_hits: u64,
+    /// The BVH walks' work over all rays: wide nodes tested and groups of
+    /// up to four triangles tested (a scene's cost per ray, deterministic).
+    pub bvh_node_tests: u64,
+    pub bvh_group_tests: u64,
     pub work_items: u64,
     pub passes: Vec<PassRecord>,
     /// Render time, from the first lease to the end.
@@ -103,6 +107,8 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
         closest_rays: o.stats.closest_rays,
         shadow_rays: o.stats.shadow_rays,
         surface_hits: o.stats.hits,
+        bvh_node_tests: o.stats.bvh.node_tests,
+        bvh_group_tests: o.stats.bvh.group_tests,
         work_items: o.work_items,
         passes: o.passes.clone(),
         seconds: secs,

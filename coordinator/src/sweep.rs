@@ -87,7 +87,7 @@ fn variants_of(sampler: &str) -> &'static [&'static str] {
         "entropy-pilot" => &["score-variance"],
         "adaptive" => &[
             "path-cost-gate",
-            "path-cost-vertices",
+            "path-cost-work",
             "score-variance",
             "score-variance+path-cost-gate",
             "score-spread",
@@ -488,7 +488,7 @@ mod tests {
             [
                 "adaptive//false/4",
                 "adaptive/path-cost-gate/false/4",
-                "adaptive/path-cost-vertices/false/4",
+                "adaptive/path-cost-work/false/4",
                 "adaptive/score-variance/false/4",
                 "adaptive/score-variance+path-cost-gate/false/4",
                 "adaptive/rounding-nets/false/4"
@@ -500,7 +500,7 @@ mod tests {
             [
                 "adaptive//false/4",
                 "adaptive/path-cost-gate/false/4",
-                "adaptive/path-cost-vertices/false/4",
+                "adaptive/path-cost-work/false/4",
                 "adaptive/score-spread/false/4",
                 "adaptive/score-spread+path-cost-gate/false/4",
                 "adaptive/rounding-nets/false/4"

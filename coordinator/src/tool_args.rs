@@ -36,7 +36,7 @@ pub struct SweepArgs {
     pub spp: Option<String>,
     /// Also sweep the tree samplers with --unbiased and with --node-samples 16,
     /// entropy-pilot with --score variance and adaptive with --path-cost gate
-    /// and vertices and with the score it does not take by default (variance
+    /// and work and with the score it does not take by default (variance
     /// under QMC, spread with --sequence random), alone and with the gate. (One variant alone: `--samplers adaptive/path-cost-gate`.)
     #[arg(long)]
     pub variants: bool,

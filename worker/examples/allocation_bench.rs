@@ -35,7 +35,7 @@ fn main() {
             let (ma, mb) = (half(), half());
             let mut var = |m: [f32; 3]| m.map(|c| c * c * 0.5 * hot * (0.5 + r.next_f32()));
             let (va, vb) = (var(ma), var(mb));
-            PixelStats { mean: [ma, mb], var: [va, vb], vertices: 1.0 }
+            PixelStats { mean: [ma, mb], var: [va, vb], work: 1.0 }
         })
         .collect();
     let req = Request {

@@ -205,6 +205,26 @@ fn environment_furnace_on_a_lambert_plane() {
 }
 
 #[test]
+fn the_bvh_tally_counts_every_walk() {
+    // one quad: a single group under the root, so every ray, closest-hit
+    // or shadow, tests the root once, and a ray can only hit after it has
+    // tested the group
+    let mut s = load(&doc(&floor(0.5)), CameraChoice::First).unwrap();
+    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let w = World::new(s);
+    let r = render(&w, &uniform(4, 16, 3), Rect { x0: 0, y0: 0, width: 4, height: 4 });
+    let st = r.stats;
+    let rays = st.closest_rays + st.shadow_rays;
+    assert!(st.shadow_rays > 0 && st.hits > 0, "{st:?}");
+    assert_eq!(st.bvh.node_tests, rays, "{st:?}");
+    assert!(st.bvh.group_tests >= st.hits && st.bvh.group_tests <= rays, "{st:?}");
+    // the same tally for the same paths, however the image is tiled
+    let mut halves = render(&w, &uniform(4, 16, 3), Rect { x0: 0, y0: 0, width: 4, height: 2 }).stats;
+    halves.add(&render(&w, &uniform(4, 16, 3), Rect { x0: 0, y0: 2, width: 4, height: 2 }).stats);
+    assert_eq!(halves, st);
+}
+
+#[test]
 fn alpha_mask_lets_camera_and_shadow_rays_through() {
     // a masked quad (alpha 0.2 < cutoff 0.5) between the camera and the floor
     let mut b = floor(0.5);

@@ -10,6 +10,7 @@ use crate::job::{Budget, JobSettings, SamplerKind};
 use crate::refine::{ContrastParts, NodeSummary};
 use crate::sampler::TileResult;
 use crate::trace::integrator::{PathStats, HARD_MAX_DEPTH};
+use crate::trace::Tally;
 use crate::work::{PilotPixel, PilotResult, Work, WorkItem, WorkOutput};
 
 use super::wire::WireError;
@@ -25,7 +26,9 @@ pub const MAX_VALUE: f64 = 1e30;
 
 /// Path counters, bounded by the work leased: at most twice the pixels'
 /// largest counts (a worker that lost its cache traces a pilot again), and
-/// per path at most [`HARD_MAX_DEPTH`] closest-hit and shadow rays.
+/// per path at most [`HARD_MAX_DEPTH`] closest-hit and shadow rays. The BVH
+/// tallies are diagnostics (reported, never used to place or weight
+/// anything) and a worker's own: taken as sent, summed saturating.
 fn stats_from_wire(
     s: Option<&pb::PathStats>,
     item: &WorkItem,
@@ -47,7 +50,13 @@ fn stats_from_wire(
     }
     Ok((
         s.traced,
-        PathStats { closest_rays: s.closest_rays, shadow_rays: s.shadow_rays, hits: s.hits, discarded: s.discarded },
+        PathStats {
+            closest_rays: s.closest_rays,
+            shadow_rays: s.shadow_rays,
+            hits: s.hits,
+            discarded: s.discarded,
+            bvh: Tally { node_tests: s.node_tests, group_tests: s.group_tests },
+        },
     ))
 }
 

@@ -223,6 +223,8 @@ fn stats_to_wire(traced: u64, s: &PathStats) -> pb::PathStats {
         shadow_rays: s.shadow_rays,
         discarded: s.discarded,
         hits: s.hits,
+        node_tests: s.bvh.node_tests,
+        group_tests: s.bvh.group_tests,
     }
 }
 

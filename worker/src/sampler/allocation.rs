@@ -23,7 +23,7 @@
 //! error can hardly fall; λ is solved on those counts and the last step's
 //! difference is made up path by path, so the budget stays exact.
 //!
-//! Beyond DESIGN §3, an option (`--path-cost vertices`; the default is
+//! Beyond DESIGN §3, an option (`--path-cost work`; the default is
 //! `equal`, DESIGN's rule, because the suite measured no net gain at equal
 //! time: BENCHMARKS.md §15), for equal *time* rather than equal paths: w_p =
 //! s_p / √c_p, c_p the pooled cost of a path around p (same window, p
@@ -31,9 +31,13 @@
 //! √(v_p / c_p), so a path goes where it buys the most error per unit of
 //! work, not per path; the cross-validation scores each β by its
 //! predicted relMSE × predicted work, so β = 0 (uniform) wins unless the
-//! score pays for its paths' cost. A path's cost is its shaded vertices
-//! (each one a closest-hit ray, a BSDF, a light sample and its shadow ray)
-//! plus [`PATH_SETUP_COST`]. `PathCost::Equal` is DESIGN's rule exactly
+//! score pays for its paths' cost. A path's cost is its BVH tests (wide
+//! nodes and triangle groups, over its closest-hit and shadow rays: what
+//! the walks did, counted, so the same on every machine) plus
+//! [`PATH_SETUP_COST`]. Session 15 measured that on ten scenes against the
+//! shaded vertices it replaced (BENCHMARKS.md §22): adaptive's time over
+//! uniform's predicted within 4 % on average (worst 11 %) against 6 %
+//! (worst 16 %), the vertices missing most where rays cross many boxes. `PathCost::Equal` is DESIGN's rule exactly
 //! (every path costs the same). `PathCost::Gate` keeps `Equal`'s weights
 //! (w = s) and takes only the judgement: β by predicted relMSE × predicted
 //! work, so where the noisy pixels are the expensive ones the score keeps
@@ -82,23 +86,24 @@ pub enum Score {
     Spread,
 }
 
-/// A path's work apart from its shaded vertices (its camera ray, its
-/// numbers, its escape), in shaded vertices. Measured on this renderer
-/// (BENCHMARKS.md §15: a view of nothing but sky against the scene, per
-/// path): 0.13 (materials under sky.hdr), 0.15 (textured), 0.32 (the
-/// Cornell box) of a vertex.
-pub const PATH_SETUP_COST: f64 = 0.25;
+/// A path's work apart from its BVH walks (its camera ray, its numbers,
+/// its shading), in BVH tests: one, so that a path that tests nothing (an
+/// empty scene) still costs something. Not a fitted weight: 0, 1 and 2
+/// predict the ten scenes of BENCHMARKS.md §22 equally well (mean error
+/// 4.1–4.6 %); the shading a vertex costs comes with the two walks every
+/// vertex starts (its shadow ray, the next segment).
+pub const PATH_SETUP_COST: f64 = 1.0;
 
 /// What the allocation takes a path's cost to be.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum PathCost {
-    /// Its shaded vertices plus [`PATH_SETUP_COST`], as the pilot counted
-    /// them around the pixel, both in where paths go (n ∝ √(v/c)) and in
-    /// how β is judged: the best error for the time, if the costs are right.
-    Vertices,
+    /// Its BVH tests plus [`PATH_SETUP_COST`], as the pilot counted them
+    /// around the pixel, both in where paths go (n ∝ √(v/c)) and in how β
+    /// is judged: the best error for the time, if the costs are right.
+    Work,
     /// The same for every path: the best error for the paths (DESIGN §3).
     Equal,
-    /// Paths go where `Equal` sends them, but β is judged as `Vertices`
+    /// Paths go where `Equal` sends them, but β is judged as `Work`
     /// judges it, by predicted relMSE × predicted work: the score keeps
     /// its β only as far as its gain pays for the time its paths take.
     Gate,
@@ -107,22 +112,26 @@ pub enum PathCost {
 impl PathCost {
     pub fn name(self) -> &'static str {
         match self {
-            PathCost::Vertices => "vertices",
+            PathCost::Work => "work",
             PathCost::Equal => "equal",
             PathCost::Gate => "gate",
         }
     }
     pub fn parse(s: &str) -> Result<Self, String> {
         match s {
-            "vertices" => Ok(PathCost::Vertices),
+            "work" => Ok(PathCost::Work),
+            "vertices" => {
+                Err("--path-cost vertices is now `work`: a path is priced by its BVH tests, not its shaded vertices"
+                    .into())
+            }
             "equal" => Ok(PathCost::Equal),
             "gate" => Ok(PathCost::Gate),
-            o => Err(format!("unknown --path-cost {o:?}; choose equal, gate or vertices")),
+            o => Err(format!("unknown --path-cost {o:?}; choose equal, gate or work")),
         }
     }
     /// Whether the costs weight where paths go.
     pub(super) fn shapes(self) -> bool {
-        self == PathCost::Vertices
+        self == PathCost::Work
     }
     /// Whether the cross-validation judges β by error × work.
     pub(super) fn judges(self) -> bool {
@@ -150,8 +159,8 @@ pub struct PixelStats {
     /// sample variance (n − 1), or for [`Score::Spread`] the variance the
     /// spread between the means of the half's two quarters implies.
     pub var: [[f32; 3]; 2],
-    /// Shaded vertices (closest-hit rays that found a surface) per pilot path.
-    pub vertices: f32,
+    /// BVH tests (wide nodes and triangle groups, all rays) per pilot path.
+    pub work: f32,
 }
 
 impl PixelStats {
@@ -306,16 +315,16 @@ impl Pooling {
     }
 }
 
-/// c_p: a path's cost around each pixel, the mean shaded vertices per
+/// c_p: a path's cost around each pixel, the mean BVH tests per
 /// path of its neighbours (p excluded, so that its count still does not
 /// depend on its own samples) plus [`PATH_SETUP_COST`]; all 1 for
 /// `PathCost::Equal`.
 pub fn path_costs(stats: &[PixelStats], pool: &Pooling, cost: PathCost) -> Vec<f64> {
     match cost {
         PathCost::Equal => vec![1.0; stats.len()],
-        PathCost::Vertices | PathCost::Gate => {
-            let vertices: Vec<f64> = stats.iter().map(|s| s.vertices as f64).collect();
-            pool.means(&vertices, 1.0).into_iter().map(|c| c.max(0.0) + PATH_SETUP_COST).collect()
+        PathCost::Work | PathCost::Gate => {
+            let work: Vec<f64> = stats.iter().map(|s| s.work as f64).collect();
+            pool.means(&work, 1.0).into_iter().map(|c| c.max(0.0) + PATH_SETUP_COST).collect()
         }
     }
 }
@@ -350,12 +359,12 @@ pub struct Allocation {
     pub extra: Vec<u32>,
     pub lambda: f64,
     pub beta: f64,
-    /// mean(w) over the image (w = s / √c for `PathCost::Vertices`, s itself otherwise).
+    /// mean(w) over the image (w = s / √c for `PathCost::Work`, s itself otherwise).
     pub mean_score: f64,
     /// Paths per pixel the cap kept the image from spending (0 when met).
     pub shortfall: f64,
     /// What the cross-validation expects at β, over uniform at the same
-    /// budget: relMSE and (with `--path-cost gate` or `vertices`) work;
+    /// budget: relMSE and (with `--path-cost gate` or `work`) work;
     /// 1 at β = 0. For comparing with what the image gives.
     pub predicted_relmse: f64,
     pub predicted_work: f64,

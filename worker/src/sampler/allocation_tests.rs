@@ -4,7 +4,7 @@ use super::*;
 
 /// A pilot whose halves both have mean `m` and variance `var` in every channel.
 fn px(m: f32, var: f32) -> PixelStats {
-    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], vertices: 1.0 }
+    PixelStats { mean: [[m; 3]; 2], var: [[var; 3]; 2], work: 1.0 }
 }
 
 /// A deterministic "random" number in [0, 1) per index.
@@ -208,36 +208,36 @@ fn extremes_stay_sound() {
 }
 
 #[test]
-fn a_path_costs_its_neighbours_vertices_not_its_own() {
+fn a_path_costs_its_neighbours_work_not_its_own() {
     let pool = Pooling::new(3, 3);
     let mut stats = vec![px(0.5, 0.1); 9];
-    stats[4].vertices = 1e6; // a wild centre: only its neighbours pay for it
-    let c = path_costs(&stats, &pool, PathCost::Vertices);
+    stats[4].work = 1e6; // a wild centre: only its neighbours pay for it
+    let c = path_costs(&stats, &pool, PathCost::Work);
     assert!((c[4] - (1.0 + PATH_SETUP_COST)).abs() < 1e-12, "{}", c[4]);
     assert!(c[0] > 1e4, "the corner sees the centre: {}", c[0]);
     assert_eq!(path_costs(&stats, &pool, PathCost::Equal), vec![1.0; 9]);
-    // a 1×1 image has no neighbours: one vertex a path, plus the setup
-    assert_eq!(path_costs(&[px(0.5, 0.1)], &Pooling::new(1, 1), PathCost::Vertices), vec![1.0 + PATH_SETUP_COST]);
+    // a 1×1 image has no neighbours: one test a path, plus the setup
+    assert_eq!(path_costs(&[px(0.5, 0.1)], &Pooling::new(1, 1), PathCost::Work), vec![1.0 + PATH_SETUP_COST]);
 }
 
 #[test]
 fn expensive_paths_get_fewer_extra_paths_for_the_same_noise() {
     // the same noise everywhere in structure (left noisy, right clean), but
-    // the top half's paths shade 8 vertices and the bottom's 1
+    // the top half's paths make 8 BVH tests and the bottom's 1
     let (w, h) = (48u32, 32u32);
     let stats: Vec<PixelStats> = (0..(w * h) as usize)
         .map(|i| {
             let mut s = if (i % w as usize) < 24 { px(0.5, 2.0) } else { px(0.5, 0.001) };
-            s.vertices = if i / (w as usize) < 16 { 8.0 } else { 1.0 };
+            s.work = if i / (w as usize) < 16 { 8.0 } else { 1.0 };
             s
         })
         .collect();
     let with = |cost| allocate(&stats, &[], &Request { cost, ..req(w, h, 64) });
-    let (costed, equal) = (with(PathCost::Vertices), with(PathCost::Equal));
+    let (costed, equal) = (with(PathCost::Work), with(PathCost::Equal));
     let (top, bottom) = (4 * w as usize + 2, 28 * w as usize + 2);
     // equal costs: the two noisy quarters are alike
     assert!(equal.extra[top].abs_diff(equal.extra[bottom]) <= 1, "{} vs {}", equal.extra[top], equal.extra[bottom]);
-    // costed: n ∝ 1/√c, so the cheap quarter's total is √(8.25/1.25) ≈ 2.6× the dear one's
+    // costed: n ∝ 1/√c, so the cheap quarter's total is √(9/2) ≈ 2.1× the dear one's
     let ratio = (32 + costed.extra[bottom]) as f64 / (32 + costed.extra[top]) as f64;
     assert!(ratio > 2.0 && ratio < 3.0, "{ratio}");
     assert!(costed.beta > 0.0);
@@ -248,15 +248,15 @@ fn expensive_paths_get_fewer_extra_paths_for_the_same_noise() {
 
 #[test]
 fn structure_free_noise_with_uneven_costs_moves_paths_to_the_cheap_side() {
-    // the noise says nothing, but the left half's paths shade 10 vertices
+    // the noise says nothing, but the left half's paths make 10 BVH tests
     // and the right's none: at equal work the cheap side should take more
     // (n ∝ 1/√c), and the cross-validation should see that
     let (w, h) = (64u32, 64u32);
     let mut stats = structure_free(w * h);
     for (i, s) in stats.iter_mut().enumerate() {
-        s.vertices = if (i % 64) < 32 { 10.0 } else { 0.0 };
+        s.work = if (i % 64) < 32 { 10.0 } else { 0.0 };
     }
-    let a = allocate(&stats, &[], &Request { cost: PathCost::Vertices, ..req(w, h, 64) });
+    let a = allocate(&stats, &[], &Request { cost: PathCost::Work, ..req(w, h, 64) });
     assert!(a.beta > 0.0, "β = {}", a.beta);
     let side = |left: bool| {
         let px: Vec<u64> = (0..(w * h) as usize)
@@ -273,16 +273,16 @@ fn structure_free_noise_with_uneven_costs_moves_paths_to_the_cheap_side() {
 
 #[test]
 fn the_gate_keeps_beta_only_as_far_as_its_gain_pays_for_the_time() {
-    // the left half twice as noisy as the right, and its paths shade 8
-    // vertices to the right's 1: n ∝ s moves paths left for a 3 % lower
-    // relMSE at equal paths, but 13 % more work
+    // the left half twice as noisy as the right, and its paths make 8
+    // BVH tests to the right's 1: n ∝ s moves paths left for a 3 % lower
+    // relMSE at equal paths, but 11 % more work
     let (w, h) = (48u32, 32u32);
     let field = |dear_noise: bool| -> Vec<PixelStats> {
         (0..(w * h) as usize)
             .map(|i| {
                 let noisy = (i % w as usize) < 24;
                 let mut s = if noisy { px(0.5, 2.0) } else { px(0.5, 1.0) };
-                s.vertices = if noisy == dear_noise { 8.0 } else { 1.0 };
+                s.work = if noisy == dear_noise { 8.0 } else { 1.0 };
                 s
             })
             .collect()
@@ -299,7 +299,7 @@ fn the_gate_keeps_beta_only_as_far_as_its_gain_pays_for_the_time() {
     assert_eq!(with(&cheap, PathCost::Gate).beta, with(&cheap, PathCost::Equal).beta);
     // no information: uniform, whatever the costs
     let mut flat = structure_free(w * h);
-    flat.iter_mut().enumerate().for_each(|(i, s)| s.vertices = (i % 5) as f32);
+    flat.iter_mut().enumerate().for_each(|(i, s)| s.work = (i % 5) as f32);
     assert_eq!(with(&flat, PathCost::Gate).beta, 0.0);
 }
 
@@ -370,4 +370,15 @@ fn the_spread_score_follows_the_estimators_error_not_the_paths_variance() {
         let total: u64 = a.extra.iter().map(|&e| e as u64).sum();
         assert_eq!(total, 32 * (w * h) as u64);
     }
+}
+
+#[test]
+fn path_cost_names_parse_and_the_old_one_says_what_replaced_it() {
+    for c in [PathCost::Equal, PathCost::Gate, PathCost::Work] {
+        assert_eq!(PathCost::parse(c.name()), Ok(c));
+    }
+    let e = PathCost::parse("vertices").unwrap_err();
+    assert!(e.contains("`work`") && e.contains("BVH tests"), "{e}");
+    let e = PathCost::parse("time").unwrap_err();
+    assert!(e.contains("equal, gate or work"), "{e}");
 }

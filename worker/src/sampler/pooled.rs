@@ -12,14 +12,14 @@ use crate::sampler::adaptive::{spread_variance, ScoreKind};
 use crate::trace::{PathStats, World};
 
 /// Floats per pixel in a pilot result: means and variances of both halves,
-/// the shaded vertices per path, then (entropy score only) the entropy
+/// the BVH tests per path, then (entropy score only) the entropy
 /// defects of A, B and the whole, or (spread score only) the means of the
 /// four quarters.
 pub const STATS_VARIANCE: usize = 13;
 pub const STATS_ENTROPY: usize = 22;
 pub const STATS_SPREAD: usize = 25;
-/// Where the vertices per path sit in a pilot result.
-const VERTICES_AT: usize = 12;
+/// Where the BVH tests per path sit in a pilot result.
+const WORK_AT: usize = 12;
 
 /// The allocation's score for the job's `--score`.
 pub fn score_of(job: &JobSettings) -> Score {
@@ -70,16 +70,16 @@ fn defects(xs: &[[f32; 3]]) -> [f32; 3] {
 pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], Vec<f32>) {
     let k = pilot_samples(job.spp());
     let mut values = Vec::with_capacity(k as usize);
-    let before = stats.hits;
+    let before = stats.bvh.node_tests.saturating_add(stats.bvh.group_tests);
     for_each_progressive(world, job, (x, y), (0, k), stats, |c| values.push(c));
-    let vertices = stats.hits.saturating_sub(before);
+    let work = stats.bvh.node_tests.saturating_add(stats.bvh.group_tests).saturating_sub(before);
     let mut sum = [0.0f64; 3];
     values.iter().for_each(|&c| add(&mut sum, c));
     let (a, b) = values.split_at(values.len() / 2);
     let ((ma, va), (mb, vb)) = (mean_var(a), mean_var(b));
     let mut packed: Vec<f32> = [ma, va, mb, vb].iter().flatten().copied().collect();
-    debug_assert_eq!(packed.len(), VERTICES_AT);
-    packed.push((vertices as f64 / k.max(1) as f64) as f32);
+    debug_assert_eq!(packed.len(), WORK_AT);
+    packed.push((work as f64 / k.max(1) as f64) as f32);
     match score_of(job) {
         Score::Entropy => {
             packed.extend(defects(a));
@@ -100,8 +100,9 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
 
 /// Reads packed pilot statistics of a K-path pilot back, with the entropy
 /// defects (zeros for the scores other than entropy); None if malformed
-/// (wrong length, non-finite, negative, more vertices per path than a path
-/// can have). For the spread score the halves' variances are the ones
+/// (wrong length, non-finite, negative; the BVH tests per path are the
+/// worker's own count, like its radiance: how many a ray may make depends
+/// on a BVH the coordinator never builds). For the spread score the halves' variances are the ones
 /// their quarters' means imply (the samples' own are not kept).
 pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<(PixelStats, Defects)> {
     let want = match score {
@@ -112,13 +113,10 @@ pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<(PixelStats, Defects)> 
     if v.len() != want || !v.iter().all(|x| x.is_finite() && *x >= 0.0) {
         return None;
     }
-    if v[VERTICES_AT] > crate::trace::integrator::HARD_MAX_DEPTH as f32 {
-        return None;
-    }
     let t = |i: usize| [v[i], v[i + 1], v[i + 2]];
-    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], vertices: v[VERTICES_AT] };
+    let mut s = PixelStats { mean: [t(0), t(6)], var: [t(3), t(9)], work: v[WORK_AT] };
     let mut defects = [[0.0; 3]; 3];
-    let extra = VERTICES_AT + 1;
+    let extra = WORK_AT + 1;
     match score {
         Score::Entropy => defects = [t(extra), t(extra + 3), t(extra + 6)],
         Score::Spread => {
@@ -205,7 +203,6 @@ pub fn pixel(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::trace::integrator::HARD_MAX_DEPTH;
 
     #[test]
     fn halves_of_a_power_of_two_give_the_bits_of_dividing() {
@@ -226,9 +223,9 @@ mod tests {
         let mut v: Vec<f32> = (0..STATS_VARIANCE).map(|i| i as f32 * 0.5).collect();
         v[12] = 2.5;
         let (s, _) = unpack(&v, Score::Variance, 16).expect("well formed");
-        assert_eq!((s.mean[1], s.var[1], s.vertices), ([3.0, 3.5, 4.0], [4.5, 5.0, 5.5], 2.5));
+        assert_eq!((s.mean[1], s.var[1], s.work), ([3.0, 3.5, 4.0], [4.5, 5.0, 5.5], 2.5));
         assert!(unpack(&v, Score::Entropy, 16).is_none(), "wrong length for the entropy score");
-        for bad in [f32::NAN, -1.0, HARD_MAX_DEPTH as f32 + 1.0] {
+        for bad in [f32::NAN, -1.0, f32::INFINITY] {
             let mut w = v.clone();
             w[12] = bad;
             assert!(unpack(&w, Score::Variance, 16).is_none(), "{bad}");

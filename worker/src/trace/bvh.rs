@@ -17,7 +17,7 @@ use obvhs::{
 };
 
 use super::bvh_build::{self, Bounds, Partition};
-use super::traversal;
+use super::traversal::{self, Tally};
 use crate::scene::Triangle;
 
 /// A closest hit: distance along the ray, the scene's triangle index and
@@ -175,19 +175,27 @@ impl Bvh {
     /// Closest hit with t in [tmin, tmax].
     #[inline(always)]
     pub fn intersect(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
-        self.intersect_at::<0>(origin, dir, tmin, tmax)
+        self.intersect_at::<0>(origin, dir, tmin, tmax, &mut Tally::default())
     }
 
     /// [`Bvh::intersect`], one monomorphic copy per `SITE`. LLVM inlines
     /// obvhs's generic traversal only into a copy with a single caller, so
     /// the hot loop's call site (`SITE` 0) gets its own copy and the rare
-    /// callers (pass-through, the glTF BSDF) use another.
+    /// callers (pass-through, the glTF BSDF) use another. The walk's work
+    /// is added to `tally`.
     #[inline(always)]
-    pub fn intersect_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> Option<Hit> {
+    pub fn intersect_at<const SITE: u8>(
+        &self,
+        origin: Vec3A,
+        dir: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> Option<Hit> {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
         let mut best: Option<(usize, usize)> = None;
-        traversal::closest(&self.cwbvh, ray, |r, id| {
+        traversal::closest(&self.cwbvh, ray, tally, |r, id| {
             let _site = SITE;
             let g = &groups[id];
             let t = g.intersect(r.origin, r.direction, r.tmin, r.tmax);
@@ -209,15 +217,22 @@ impl Bvh {
     /// True if anything lies on the ray with t in [tmin, tmax] (stops at the first).
     #[inline(always)]
     pub fn occluded(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
-        self.occluded_at::<0>(origin, dir, tmin, tmax)
+        self.occluded_at::<0>(origin, dir, tmin, tmax, &mut Tally::default())
     }
 
     /// [`Bvh::occluded`], one copy per `SITE` (see [`Bvh::intersect_at`]).
     #[inline(always)]
-    pub fn occluded_at<const SITE: u8>(&self, origin: Vec3A, dir: Vec3A, tmin: f32, tmax: f32) -> bool {
+    pub fn occluded_at<const SITE: u8>(
+        &self,
+        origin: Vec3A,
+        dir: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
-        traversal::any(&self.cwbvh, ray, |r, id| {
+        traversal::any(&self.cwbvh, ray, tally, |r, id| {
             let _site = SITE;
             groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element()
         })

@@ -20,6 +20,7 @@ use crate::trace::bsdf::Bsdf;
 use crate::trace::bvh::Hit;
 use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
 use crate::trace::surface::{passes_through, shade, Surface, MAX_PASS_THROUGH};
+use crate::trace::Tally;
 
 /// Paths never have more segments than this, whatever `max_depth` says.
 pub const HARD_MAX_DEPTH: u32 = 1024;
@@ -56,6 +57,8 @@ pub struct PathStats {
     pub hits: u64,
     /// Paths whose radiance came out non-finite or negative and was zeroed.
     pub discarded: u64,
+    /// The BVH walks' work over all these rays (closest-hit and shadow).
+    pub bvh: Tally,
 }
 
 impl PathStats {
@@ -66,25 +69,40 @@ impl PathStats {
         self.shadow_rays = self.shadow_rays.saturating_add(o.shadow_rays);
         self.hits = self.hits.saturating_add(o.hits);
         self.discarded = self.discarded.saturating_add(o.discarded);
+        self.bvh.add(&o.bvh);
     }
 }
 
 /// The closest hit that stops the ray (alpha cut-outs and, for rays other
 /// than camera rays, unlit surfaces let it through).
 #[inline(always)]
-fn intersect(world: &World, ray: &Ray, camera: bool, segment: u32, rng: &mut SampleRng) -> Option<Hit> {
+fn intersect(
+    world: &World,
+    ray: &Ray,
+    camera: bool,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> Option<Hit> {
     if !world.pass_through {
-        return world.bvh.intersect(ray.origin, ray.dir, ray.tmin, ray.tmax);
+        return world.bvh.intersect_at::<0>(ray.origin, ray.dir, ray.tmin, ray.tmax, tally);
     }
-    intersect_passing(world, ray, camera, segment, rng)
+    intersect_passing(world, ray, camera, segment, rng, tally)
 }
 
 /// [`intersect`] in a scene where some surfaces let rays through.
 #[inline(never)]
-fn intersect_passing(world: &World, ray: &Ray, camera: bool, segment: u32, rng: &mut SampleRng) -> Option<Hit> {
+fn intersect_passing(
+    world: &World,
+    ray: &Ray,
+    camera: bool,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> Option<Hit> {
     let mut tmin = ray.tmin;
     for k in 0..MAX_PASS_THROUGH {
-        let hit = world.bvh.intersect_at::<1>(ray.origin, ray.dir, tmin, ray.tmax)?;
+        let hit = world.bvh.intersect_at::<1>(ray.origin, ray.dir, tmin, ray.tmax, tally)?;
         let p = ray.origin + ray.dir * hit.t;
         if !passes_through(world, &hit, p, camera, (segment, 0, k), rng) {
             return Some(hit);
@@ -96,8 +114,16 @@ fn intersect_passing(world: &World, ray: &Ray, camera: bool, segment: u32, rng: 
 
 /// True if something that stops light lies on the ray within `tmax`.
 #[inline(always)]
-fn occluded(world: &World, origin: Vec3A, dir: Vec3A, tmax: f32, segment: u32, rng: &mut SampleRng) -> bool {
-    occluded_at::<0>(world, origin, dir, tmax, segment, rng)
+fn occluded(
+    world: &World,
+    origin: Vec3A,
+    dir: Vec3A,
+    tmax: f32,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> bool {
+    occluded_at::<0>(world, origin, dir, tmax, segment, rng, tally)
 }
 
 /// [`occluded`] through the BVH's copy `SITE` (see `Bvh::intersect_at`).
@@ -109,19 +135,28 @@ fn occluded_at<const SITE: u8>(
     tmax: f32,
     segment: u32,
     rng: &mut SampleRng,
+    tally: &mut Tally,
 ) -> bool {
     if !world.pass_through {
-        return world.bvh.occluded_at::<SITE>(origin, dir, 0.0, tmax);
+        return world.bvh.occluded_at::<SITE>(origin, dir, 0.0, tmax, tally);
     }
-    occluded_passing(world, origin, dir, tmax, segment, rng)
+    occluded_passing(world, origin, dir, tmax, segment, rng, tally)
 }
 
 /// [`occluded`] in a scene where some surfaces let light through.
 #[inline(never)]
-fn occluded_passing(world: &World, origin: Vec3A, dir: Vec3A, tmax: f32, segment: u32, rng: &mut SampleRng) -> bool {
+fn occluded_passing(
+    world: &World,
+    origin: Vec3A,
+    dir: Vec3A,
+    tmax: f32,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> bool {
     let mut tmin = 0.0;
     for k in 0..MAX_PASS_THROUGH {
-        let Some(hit) = world.bvh.intersect_at::<2>(origin, dir, tmin, tmax) else { return false };
+        let Some(hit) = world.bvh.intersect_at::<2>(origin, dir, tmin, tmax, tally) else { return false };
         if !passes_through(world, &hit, origin + dir * hit.t, false, (segment, 1, k), rng) {
             return true;
         }
@@ -177,7 +212,7 @@ fn scatter_diffuse(
         let cos_surf = ls.wi.dot(ns);
         if cos_surf > 0.0 && (!shading_differs || ls.wi.dot(s.ng) > 0.0) {
             stats.shadow_rays += 1;
-            if !occluded(world, origin, ls.wi, ls.distance * (1.0 - 1e-4), st.segments, rng) {
+            if !occluded(world, origin, ls.wi, ls.distance * (1.0 - 1e-4), st.segments, rng, &mut stats.bvh) {
                 let bsdf_pdf = cosine_hemisphere_pdf(cos_surf);
                 let f_cos = s.base * std::f32::consts::FRAC_1_PI * cos_surf;
                 if ls.delta {
@@ -240,7 +275,8 @@ fn scatter_pbr(
             let (f_cos, pdf) = bsdf.eval(to_local(ls.wi));
             if (through == (to_local(ls.wi).z < 0.0)) && f_cos.max_element() > 0.0 {
                 stats.shadow_rays += 1;
-                if !occluded_at::<1>(world, offset(through), ls.wi, ls.distance * (1.0 - 1e-4), st.segments, rng) {
+                let tmax = ls.distance * (1.0 - 1e-4);
+                if !occluded_at::<1>(world, offset(through), ls.wi, tmax, st.segments, rng, &mut stats.bvh) {
                     st.radiance += st.beta * light_term(&ls, f_cos, pdf);
                 }
             }
@@ -333,7 +369,7 @@ pub fn trace_path(
     loop {
         // intersect next vertex
         stats.closest_rays += 1;
-        let Some(hit) = intersect(world, &ray, st.segments == 1, st.segments, &mut dims.rng) else {
+        let Some(hit) = intersect(world, &ray, st.segments == 1, st.segments, &mut dims.rng, &mut stats.bvh) else {
             escape(world, settings, ray.dir, &mut st);
             break;
         };

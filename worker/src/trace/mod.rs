@@ -10,6 +10,7 @@ pub mod sampling;
 pub mod simd;
 pub mod surface;
 mod traversal;
+pub use traversal::Tally;
 pub mod world;
 
 pub use integrator::{trace_path, PathSample, PathStats, TraceSettings, World};

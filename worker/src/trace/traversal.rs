@@ -20,6 +20,24 @@ use obvhs::cwbvh::{node::CwBvhNode, CwBvh};
 use obvhs::faststack::FastStack;
 use obvhs::ray::Ray;
 
+/// What a walk did: wide nodes tested and primitives (groups of ≤ 4
+/// triangles) tested. Deterministic for a given ray and BVH, so it can
+/// price a path where time cannot (DESIGN §4: counts never depend on
+/// timing).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Tally {
+    pub node_tests: u64,
+    pub group_tests: u64,
+}
+
+impl Tally {
+    /// Saturating, like every counter that may arrive from the network.
+    pub fn add(&mut self, o: &Tally) {
+        self.node_tests = self.node_tests.saturating_add(o.node_tests);
+        self.group_tests = self.group_tests.saturating_add(o.group_tests);
+    }
+}
+
 /// obvhs's traversal stack depth (its builder keeps trees shallower).
 const STACK_SIZE: usize = 32;
 
@@ -107,38 +125,70 @@ impl<'a> Walk<'a> {
 /// found. Returns the distance and the primitive's position in the BVH's
 /// primitive order, or None.
 #[inline(always)]
-pub(super) fn closest(bvh: &CwBvh, mut ray: Ray, mut test: impl FnMut(&Ray, usize) -> f32) -> Option<(f32, u32)> {
+pub(super) fn closest(
+    bvh: &CwBvh,
+    mut ray: Ray,
+    tally: &mut Tally,
+    mut test: impl FnMut(&Ray, usize) -> f32,
+) -> Option<(f32, u32)> {
     let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
     let mut walk = Walk::new(bvh, ray.direction, &mut slots);
     let mut best = None;
     let wide = super::simd::avx2();
     let mut node: &CwBvhNode;
-    obvhs::traverse!(bvh, node, walk, node_test(wide, node, &ray, walk.oct_inv4), {
-        let t = test(&ray, walk.primitive_id as usize);
-        if t < ray.tmax {
-            best = Some((t, walk.primitive_id));
-            ray.tmax = t;
+    // counted in locals: the walk's state stays in registers
+    let (mut nodes, mut groups) = (0u64, 0u64);
+    obvhs::traverse!(
+        bvh,
+        node,
+        walk,
+        {
+            nodes += 1;
+            node_test(wide, node, &ray, walk.oct_inv4)
+        },
+        {
+            groups += 1;
+            let t = test(&ray, walk.primitive_id as usize);
+            if t < ray.tmax {
+                best = Some((t, walk.primitive_id));
+                ray.tmax = t;
+            }
         }
-    });
+    );
+    tally.node_tests += nodes;
+    tally.group_tests += groups;
     best
 }
 
 /// True if `test` finds any hit closer than `ray.tmax` (stops at the first).
 #[inline(always)]
-pub(super) fn any(bvh: &CwBvh, ray: Ray, mut test: impl FnMut(&Ray, usize) -> f32) -> bool {
+pub(super) fn any(bvh: &CwBvh, ray: Ray, tally: &mut Tally, mut test: impl FnMut(&Ray, usize) -> f32) -> bool {
     let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
     let mut walk = Walk::new(bvh, ray.direction, &mut slots);
     let mut hit = false;
     let wide = super::simd::avx2();
     let mut node: &CwBvhNode;
+    let (mut nodes, mut groups) = (0u64, 0u64);
     'walk: {
-        obvhs::traverse!(bvh, node, walk, node_test(wide, node, &ray, walk.oct_inv4), {
-            if test(&ray, walk.primitive_id as usize) < ray.tmax {
-                hit = true;
-                break 'walk;
+        obvhs::traverse!(
+            bvh,
+            node,
+            walk,
+            {
+                nodes += 1;
+                node_test(wide, node, &ray, walk.oct_inv4)
+            },
+            {
+                groups += 1;
+                if test(&ray, walk.primitive_id as usize) < ray.tmax {
+                    hit = true;
+                    break 'walk;
+                }
             }
-        });
+        );
     }
+    tally.node_tests += nodes;
+    tally.group_tests += groups;
     hit
 }
 
@@ -326,9 +376,29 @@ mod tests {
             let test = |ray: &Ray, id: usize| tris[bvh.primitive_indices[id] as usize].intersect(ray);
             let mut theirs = obvhs::ray::RayHit::none();
             let found = bvh.ray_traverse(ray, &mut theirs, test);
-            let ours = closest(&bvh, ray, test);
+            // the tally counts exactly the primitives the walk tested, and
+            // each node at most once
+            let (mut tally, mut calls) = (Tally::default(), 0u64);
+            let ours = closest(&bvh, ray, &mut tally, |r, id| {
+                calls += 1;
+                test(r, id)
+            });
             assert_eq!(ours.map(|h| (h.0.to_bits(), h.1)), found.then_some((theirs.t.to_bits(), theirs.primitive_id)));
-            assert_eq!(any(&bvh, ray, test), !bvh.ray_traverse_miss(ray, test));
+            assert_eq!(tally.group_tests, calls);
+            assert!(tally.node_tests >= 1 && tally.node_tests <= bvh.nodes.len() as u64, "{tally:?}");
+            let (mut any_tally, mut any_calls) = (Tally::default(), 0u64);
+            let occluded = any(&bvh, ray, &mut any_tally, |r, id| {
+                any_calls += 1;
+                test(r, id)
+            });
+            assert_eq!(occluded, !bvh.ray_traverse_miss(ray, test));
+            assert_eq!(any_tally.group_tests, any_calls);
+            // until the first hit both walks are the same walk; the shadow
+            // query stops there
+            assert!(any_tally.group_tests <= tally.group_tests, "{any_tally:?} {tally:?}");
+            if !found {
+                assert_eq!(any_tally, tally);
+            }
             hits += found as usize;
         }
         assert!(hits > 500 && nodes_tested > 100_000, "{hits} hits");
