@@ -26,9 +26,11 @@ pub const MAX_VALUE: f64 = 1e30;
 
 /// Path counters, bounded by the work leased: at most twice the pixels'
 /// largest counts (a worker that lost its cache traces a pilot again), and
-/// per path at most [`HARD_MAX_DEPTH`] closest-hit and shadow rays. The BVH
-/// tallies are diagnostics (reported, never used to place or weight
-/// anything) and a worker's own: taken as sent, summed saturating.
+/// per path at most [`HARD_MAX_DEPTH`] closest-hit and shadow rays. A
+/// result's BVH tallies are diagnostics (reported, never used to place or
+/// weight anything; the pilot's per-pixel BVH tests that the cost options
+/// read are its statistics, checked by `pooled::unpack`) and a worker's
+/// own: taken as sent, summed saturating.
 fn stats_from_wire(
     s: Option<&pb::PathStats>,
     item: &WorkItem,

@@ -37,8 +37,8 @@
 //! [`PATH_SETUP_COST`]. Session 15 measured that on ten scenes against the
 //! shaded vertices it replaced (BENCHMARKS.md §22): adaptive's time over
 //! uniform's predicted within 4 % on average (worst 11 %) against 6 %
-//! (worst 16 %), the vertices missing most where rays cross many boxes. `PathCost::Equal` is DESIGN's rule exactly
-//! (every path costs the same). `PathCost::Gate` keeps `Equal`'s weights
+//! (worst 16 %), the vertices missing most where rays cross many boxes.
+//! `PathCost::Equal` is DESIGN's rule exactly (every path costs the same). `PathCost::Gate` keeps `Equal`'s weights
 //! (w = s) and takes only the judgement: β by predicted relMSE × predicted
 //! work, so where the noisy pixels are the expensive ones the score keeps
 //! only the β whose gain pays for its paths' time.

@@ -70,9 +70,9 @@ fn defects(xs: &[[f32; 3]]) -> [f32; 3] {
 pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathStats) -> ([f64; 3], Vec<f32>) {
     let k = pilot_samples(job.spp());
     let mut values = Vec::with_capacity(k as usize);
-    let before = stats.bvh.node_tests.saturating_add(stats.bvh.group_tests);
+    let before = stats.bvh.tests();
     for_each_progressive(world, job, (x, y), (0, k), stats, |c| values.push(c));
-    let work = stats.bvh.node_tests.saturating_add(stats.bvh.group_tests).saturating_sub(before);
+    let work = stats.bvh.tests().saturating_sub(before);
     let mut sum = [0.0f64; 3];
     values.iter().for_each(|&c| add(&mut sum, c));
     let (a, b) = values.split_at(values.len() / 2);
@@ -102,8 +102,9 @@ pub fn pilot(world: &World, job: &JobSettings, x: u32, y: u32, stats: &mut PathS
 /// defects (zeros for the scores other than entropy); None if malformed
 /// (wrong length, non-finite, negative; the BVH tests per path are the
 /// worker's own count, like its radiance: how many a ray may make depends
-/// on a BVH the coordinator never builds). For the spread score the halves' variances are the ones
-/// their quarters' means imply (the samples' own are not kept).
+/// on a BVH the coordinator never builds). For the spread score the
+/// halves' variances are the ones their quarters' means imply (the
+/// samples' own are not kept).
 pub fn unpack(v: &[f32], score: Score, k: u32) -> Option<(PixelStats, Defects)> {
     let want = match score {
         Score::Variance => STATS_VARIANCE,

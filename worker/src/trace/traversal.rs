@@ -36,6 +36,11 @@ impl Tally {
         self.node_tests = self.node_tests.saturating_add(o.node_tests);
         self.group_tests = self.group_tests.saturating_add(o.group_tests);
     }
+
+    /// Node and group tests together: the unit a path's work is priced in.
+    pub fn tests(&self) -> u64 {
+        self.node_tests.saturating_add(self.group_tests)
+    }
 }
 
 /// obvhs's traversal stack depth (its builder keeps trees shallower).
