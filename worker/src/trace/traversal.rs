@@ -1,17 +1,24 @@
 //! The walk over obvhs's compressed wide BVH, with our own traversal state
 //! and node test in place of `CwBvh::ray_traverse`'s.
 //!
-//! The order of the walk is obvhs's own `traverse!` macro, so hits, ties
-//! and images are bit-for-bit what obvhs's traversal gives. What differs is
-//! cost (the profile of the Cornell box put 3 % of instructions in zeroing
-//! obvhs's 256-byte stack for every ray and most of its node test in
-//! converting child bounds one byte at a time):
+//! The order of the walk is obvhs's own `traverse!` macro (the shadow walk
+//! runs the macro itself; the closest-hit walk is the same loop written
+//! out), so hits, ties and images are what obvhs's traversal gives. What
+//! differs is cost (the profile of the Cornell box put 3 % of instructions
+//! in zeroing obvhs's 256-byte stack for every ray and most of its node
+//! test in converting child bounds one byte at a time; on a 2.4 M-triangle
+//! scene a ray visited 11.6 nodes, 3.3 of which it entered no child of):
 //!
 //! - the stack is left uninitialised until pushed (a ray that never
 //!   descends past the root, every ray in a small scene, never touches it);
 //! - a node's quantised child bounds are widened to floats eight at a
 //!   time with SSE2 unpacks (u8 → f32 is exact, so the same floats come
-//!   out as obvhs's per-byte conversion gives).
+//!   out as obvhs's per-byte conversion gives);
+//! - the closest-hit walk keeps the entry distance its node test computed
+//!   for each child, and skips a child whose entry lies beyond the closest
+//!   hit found since (obvhs would load the child and test its children only
+//!   to find none closer): see [`beyond`] for why that skips nothing obvhs
+//!   would have hit.
 
 use std::mem::MaybeUninit;
 
@@ -48,34 +55,34 @@ const STACK_SIZE: usize = 32;
 
 /// Storage for a traversal stack. Its own local, not a field beside the
 /// walk's zeroed fields: LLVM merged the two into one 268-byte memset.
-type Slots = [MaybeUninit<UVec2>; STACK_SIZE];
+type Slots<T = UVec2> = [MaybeUninit<T>; STACK_SIZE];
 
 /// A traversal stack whose slots are written before they are read.
-struct Stack<'a> {
-    data: &'a mut Slots,
+struct Stack<'a, T = UVec2> {
+    data: &'a mut Slots<T>,
     len: usize,
 }
 
-impl<'a> Stack<'a> {
+impl<'a, T> Stack<'a, T> {
     #[inline(always)]
-    fn new(data: &'a mut Slots) -> Self {
+    fn new(data: &'a mut Slots<T>) -> Self {
         Self { data, len: 0 }
     }
 }
 
-impl FastStack<UVec2> for Stack<'_> {
+impl<T: Copy + Default> FastStack<T> for Stack<'_, T> {
     /// Full, it overwrites its top slot, as obvhs's stack does.
     #[inline(always)]
-    fn push(&mut self, v: UVec2) {
+    fn push(&mut self, v: T) {
         self.data[self.len] = MaybeUninit::new(v);
         self.len = (self.len + 1).min(STACK_SIZE - 1);
     }
     #[inline(always)]
-    fn pop_fast(&mut self) -> UVec2 {
-        self.pop().unwrap_or(UVec2::ZERO)
+    fn pop_fast(&mut self) -> T {
+        self.pop().unwrap_or_default()
     }
     #[inline(always)]
-    fn pop(&mut self) -> Option<UVec2> {
+    fn pop(&mut self) -> Option<T> {
         if self.len == 0 {
             return None;
         }
@@ -110,9 +117,7 @@ struct Walk<'a> {
 impl<'a> Walk<'a> {
     #[inline(always)]
     fn new(bvh: &CwBvh, dir: Vec3A, slots: &'a mut Slots) -> Self {
-        let oct_inv4 = if dir.x < 0.0 { 0 } else { 0x0404_0404 }
-            | if dir.y < 0.0 { 0 } else { 0x0202_0202 }
-            | if dir.z < 0.0 { 0 } else { 0x0101_0101 };
+        let oct_inv4 = octant(dir);
         let current_group = if bvh.nodes.is_empty() { UVec2::ZERO } else { UVec2::new(0, 0x8000_0000) };
         Self {
             stack: Stack::new(slots),
@@ -125,10 +130,41 @@ impl<'a> Walk<'a> {
     }
 }
 
+/// Entry distances of a node's eight children along the ray, by child
+/// slot, as the node's test computed them (−∞ where nothing is known).
+type Entries = [f32; 8];
+
+/// A node group waiting on the closest-hit walk's stack: the children
+/// still to visit (obvhs's group) and their entry distances.
+#[derive(Clone, Copy, Default)]
+struct Pending {
+    group: UVec2,
+    entries: Entries,
+}
+
+/// Whether a child entered at `entry` can hold no hit closer than `tmax`.
+///
+/// A child's primitives lie inside its quantised box (the quantisation
+/// rounds outward), so in exact arithmetic every hit in it is at or beyond
+/// the box's entry and obvhs's walk, visiting it, would accept none. The
+/// slack covers what rounding does to the two computed distances (the
+/// entry is `q·scale + offset`, whose terms can be far larger than the
+/// distance itself near a big node's corner): a child is skipped only
+/// when its entry is beyond the hit by 2^−12 of the hit's distance plus
+/// [`NODE_EPSILON`], far above the error of either.
+#[inline(always)]
+fn beyond(entry: f32, tmax: f32) -> bool {
+    entry > tmax + tmax * (1.0 / 4096.0) + NODE_EPSILON
+}
+
 /// The closest primitive: `test(ray, primitive)` returns the distance of
 /// its hit (≥ `ray.tmax` for none); the ray's `tmax` shrinks as hits are
 /// found. Returns the distance and the primitive's position in the BVH's
 /// primitive order, or None.
+///
+/// obvhs's `traverse!` loop, step for step, but for [`beyond`]: a child
+/// popped from its group is skipped, unloaded, when the closest hit found
+/// since its parent's test lies before its entry.
 #[inline(always)]
 pub(super) fn closest(
     bvh: &CwBvh,
@@ -136,33 +172,78 @@ pub(super) fn closest(
     tally: &mut Tally,
     mut test: impl FnMut(&Ray, usize) -> f32,
 ) -> Option<(f32, u32)> {
-    let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
-    let mut walk = Walk::new(bvh, ray.direction, &mut slots);
+    let mut slots: Slots<Pending> = [MaybeUninit::uninit(); STACK_SIZE];
+    let mut stack = Stack::new(&mut slots);
+    let oct_inv4 = octant(ray.direction);
+    let oct = oct_inv4 & 0xff;
     let mut best = None;
+    if bvh.nodes.is_empty() {
+        return best;
+    }
     let wide = super::simd::avx2();
-    let mut node: &CwBvhNode;
+    // the root, entered whatever the distances say
+    let mut current = UVec2::new(0, 0x8000_0000);
+    let mut entries: Entries = [f32::NEG_INFINITY; 8];
+    let mut primitives = UVec2::ZERO;
     // counted in locals: the walk's state stays in registers
     let (mut nodes, mut groups) = (0u64, 0u64);
-    obvhs::traverse!(
-        bvh,
-        node,
-        walk,
-        {
-            nodes += 1;
-            node_test(wide, node, &ray, walk.oct_inv4)
-        },
-        {
+    loop {
+        while primitives.y != 0 {
+            let local = obvhs::cwbvh::firstbithigh(primitives.y);
+            primitives.y &= !(1u32 << local);
+            let id = primitives.x + local;
             groups += 1;
-            let t = test(&ray, walk.primitive_id as usize);
+            let t = test(&ray, id as usize);
             if t < ray.tmax {
-                best = Some((t, walk.primitive_id));
+                best = Some((t, id));
                 ray.tmax = t;
             }
         }
-    );
+        // the next child of the current group that may still hold a
+        // closer hit, nearest first as obvhs orders them
+        let mut next = None;
+        while current.y & 0xff00_0000 != 0 {
+            let hits = current.y;
+            let offset = obvhs::cwbvh::firstbithigh(hits);
+            current.y &= !(1u32 << offset);
+            let slot = (offset - 24) ^ oct;
+            if beyond(entries[slot as usize], ray.tmax) {
+                continue;
+            }
+            if current.y & 0xff00_0000 != 0 {
+                stack.push(Pending { group: current, entries });
+            }
+            next = Some(current.x + (hits & !(u32::MAX << slot)).count_ones());
+            break;
+        }
+        match next {
+            Some(index) => {
+                let node = &bvh.nodes[index as usize];
+                nodes += 1;
+                let hitmask = node_test(wide, node, &ray, oct_inv4, &mut entries);
+                current = UVec2::new(node.child_base_idx, (hitmask & 0xff00_0000) | node.imask as u32);
+                primitives = UVec2::new(node.primitive_base_idx, hitmask & 0x00ff_ffff);
+            }
+            None => current = UVec2::ZERO,
+        }
+        if primitives.y == 0 && current.y & 0xff00_0000 == 0 {
+            match stack.pop() {
+                Some(p) => (current, entries) = (p.group, p.entries),
+                None => break,
+            }
+        }
+    }
     tally.node_tests += nodes;
     tally.group_tests += groups;
     best
+}
+
+/// obvhs's octant bits of a ray direction (which children come first).
+#[inline(always)]
+fn octant(dir: Vec3A) -> u32 {
+    (if dir.x < 0.0 { 0 } else { 0x0404_0404 })
+        | (if dir.y < 0.0 { 0 } else { 0x0202_0202 })
+        | (if dir.z < 0.0 { 0 } else { 0x0101_0101 })
 }
 
 /// True if `test` finds any hit closer than `ray.tmax` (stops at the first).
@@ -173,6 +254,9 @@ pub(super) fn any(bvh: &CwBvh, ray: Ray, tally: &mut Tally, mut test: impl FnMut
     let mut hit = false;
     let wide = super::simd::avx2();
     let mut node: &CwBvhNode;
+    // a shadow walk stops at its first hit, so its distance never shrinks
+    // and the entries are not read
+    let mut entries: Entries = [0.0; 8];
     let (mut nodes, mut groups) = (0u64, 0u64);
     'walk: {
         obvhs::traverse!(
@@ -181,7 +265,7 @@ pub(super) fn any(bvh: &CwBvh, ray: Ray, tally: &mut Tally, mut test: impl FnMut
             walk,
             {
                 nodes += 1;
-                node_test(wide, node, &ray, walk.oct_inv4)
+                node_test(wide, node, &ray, walk.oct_inv4, &mut entries)
             },
             {
                 groups += 1;
@@ -198,26 +282,28 @@ pub(super) fn any(bvh: &CwBvh, ray: Ray, tally: &mut Tally, mut test: impl FnMut
 }
 
 /// The node test this CPU runs best: `wide` is [`super::simd::avx2`],
-/// read once per ray (both tests give the same mask).
+/// read once per ray (both tests give the same mask and entries). Writes
+/// each child's entry distance to `entries`.
 #[inline(always)]
-fn node_test(wide: bool, node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+fn node_test(wide: bool, node: &CwBvhNode, ray: &Ray, oct_inv4: u32, entries: &mut Entries) -> u32 {
     #[cfg(target_arch = "x86_64")]
     if wide {
         // SAFETY: `wide` is true only when the CPU has AVX2
-        return unsafe { intersect_node_avx2(node, ray, oct_inv4) };
+        return unsafe { intersect_node_avx2(node, ray, oct_inv4, entries) };
     }
     let _ = wide;
-    intersect_node(node, ray, oct_inv4)
+    intersect_node(node, ray, oct_inv4, entries)
 }
 
 /// obvhs's nearest-entry clamp of a child's slab interval.
 const NODE_EPSILON: f32 = 0.0001;
 
 /// The children of `node` the ray enters: `CwBvhNode::intersect_ray_simd`'s
-/// arithmetic in its order (the same bits), with the bytes widened in bulk.
+/// arithmetic in its order (the same bits), with the bytes widened in bulk;
+/// each child's entry distance (its interval's start) goes to `entries`.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32, entries: &mut Entries) -> u32 {
     use std::arch::x86_64::*;
     let adj_dir_inv = node.compute_extent() * ray.inv_direction;
     let adj_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
@@ -245,13 +331,15 @@ fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
         let (z_near, z_far) =
             slabs(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0, adj_dir_inv.z, adj_origin.z);
         let (eps, tmax) = (_mm_set1_ps(NODE_EPSILON), _mm_set1_ps(ray.tmax));
-        let entered = |xn: __m128, xf: __m128, yn: __m128, yf: __m128, zn: __m128, zf: __m128| {
+        let entered = |xn: __m128, xf: __m128, yn: __m128, yf: __m128, zn: __m128, zf: __m128, out: *mut f32| {
             let t0 = _mm_max_ps(_mm_max_ps(xn, _mm_max_ps(yn, zn)), eps);
             let t1 = _mm_min_ps(_mm_min_ps(xf, _mm_min_ps(yf, zf)), tmax);
+            _mm_storeu_ps(out, t0);
             _mm_movemask_ps(_mm_cmple_ps(t0, t1)) as u32
         };
-        let mask = entered(x_near.0, x_far.0, y_near.0, y_far.0, z_near.0, z_far.0)
-            | entered(x_near.1, x_far.1, y_near.1, y_far.1, z_near.1, z_far.1) << 4;
+        let out = entries.as_mut_ptr();
+        let mask = entered(x_near.0, x_far.0, y_near.0, y_far.0, z_near.0, z_far.0, out)
+            | entered(x_near.1, x_far.1, y_near.1, y_far.1, z_near.1, z_far.1, out.add(4)) << 4;
         child_hits(mask, child_bits8, bit_index8)
     }
 }
@@ -269,7 +357,7 @@ fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn intersect_node_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+unsafe fn intersect_node_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32, entries: &mut Entries) -> u32 {
     use std::arch::x86_64::*;
     let adj_dir_inv = node.compute_extent() * ray.inv_direction;
     let adj_origin = (Vec3A::from(node.p) - ray.origin) * ray.inv_direction;
@@ -291,6 +379,7 @@ unsafe fn intersect_node_avx2(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32
     let (zn, zf) = slabs(&node.child_min_z, &node.child_max_z, ray.direction.z < 0.0, adj_dir_inv.z, adj_origin.z);
     let t0 = _mm256_max_ps(_mm256_max_ps(xn, _mm256_max_ps(yn, zn)), _mm256_set1_ps(NODE_EPSILON));
     let t1 = _mm256_min_ps(_mm256_min_ps(xf, _mm256_min_ps(yf, zf)), _mm256_set1_ps(ray.tmax));
+    _mm256_storeu_ps(entries.as_mut_ptr(), t0);
     let entered = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(t0, t1));
     // `child_hits` without its loop: each lane's bits shifted to its index
     // (every index is below 32, where a variable shift equals `<<`), the
@@ -320,10 +409,12 @@ fn child_hits(mask: u32, child_bits8: u64, bit_index8: u64) -> u32 {
     hit_mask
 }
 
-/// Elsewhere obvhs's own node test.
+/// Elsewhere obvhs's own node test, which keeps no distances: nothing is
+/// skipped.
 #[cfg(not(target_arch = "x86_64"))]
 #[inline(always)]
-fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32) -> u32 {
+fn intersect_node(node: &CwBvhNode, ray: &Ray, oct_inv4: u32, entries: &mut Entries) -> u32 {
+    *entries = [f32::NEG_INFINITY; 8];
     node.intersect_ray(ray, oct_inv4)
 }
 
@@ -357,7 +448,7 @@ mod tests {
         let (tris, mut r) = scene(3000, 11);
         let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Default::default());
         assert!(bvh.nodes.len() > 50, "a tree with depth: {} nodes", bvh.nodes.len());
-        let (mut hits, mut nodes_tested) = (0, 0);
+        let (mut hits, mut nodes_tested, mut skipped, mut walked) = (0, 0, 0u64, 0u64);
         for i in 0..4000 {
             let o = Vec3A::new(r.next_f32() - 0.5, r.next_f32() - 0.5, r.next_f32() - 0.5) * 12.0;
             let mut d = Vec3A::new(r.next_f32() - 0.5, r.next_f32() - 0.5, r.next_f32() - 0.5).normalize_or_zero();
@@ -370,17 +461,22 @@ mod tests {
                 let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
                 let walk = Walk::new(&bvh, d, &mut slots);
                 let theirs = node.intersect_ray(&ray, walk.oct_inv4);
-                assert_eq!(intersect_node(node, &ray, walk.oct_inv4), theirs);
+                let mut entries = [0.0; 8];
+                assert_eq!(intersect_node(node, &ray, walk.oct_inv4, &mut entries), theirs);
                 #[cfg(target_arch = "x86_64")]
                 if crate::trace::simd::detected() {
+                    let mut wide = [0.0; 8];
                     // SAFETY: the CPU has AVX2
-                    assert_eq!(unsafe { intersect_node_avx2(node, &ray, walk.oct_inv4) }, theirs);
+                    assert_eq!(unsafe { intersect_node_avx2(node, &ray, walk.oct_inv4, &mut wide) }, theirs);
+                    assert_eq!(wide.map(f32::to_bits), entries.map(f32::to_bits));
                 }
                 nodes_tested += 1;
             }
             let test = |ray: &Ray, id: usize| tris[bvh.primitive_indices[id] as usize].intersect(ray);
             let mut theirs = obvhs::ray::RayHit::none();
             let found = bvh.ray_traverse(ray, &mut theirs, test);
+            let (mut full, mut full_tally) = (None, Tally::default());
+            unskipped(&bvh, ray, &mut full_tally, &mut full, test);
             // the tally counts exactly the primitives the walk tested, and
             // each node at most once
             let (mut tally, mut calls) = (Tally::default(), 0u64);
@@ -391,6 +487,12 @@ mod tests {
             assert_eq!(ours.map(|h| (h.0.to_bits(), h.1)), found.then_some((theirs.t.to_bits(), theirs.primitive_id)));
             assert_eq!(tally.group_tests, calls);
             assert!(tally.node_tests >= 1 && tally.node_tests <= bvh.nodes.len() as u64, "{tally:?}");
+            // skipping children entered beyond the hit finds the same hit
+            // with no more tests than obvhs's walk makes
+            assert_eq!(ours, full);
+            assert!(tally.node_tests <= full_tally.node_tests && tally.group_tests <= full_tally.group_tests);
+            skipped += full_tally.tests() - tally.tests();
+            walked += full_tally.tests();
             let (mut any_tally, mut any_calls) = (Tally::default(), 0u64);
             let occluded = any(&bvh, ray, &mut any_tally, |r, id| {
                 any_calls += 1;
@@ -407,6 +509,40 @@ mod tests {
             hits += found as usize;
         }
         assert!(hits > 500 && nodes_tested > 100_000, "{hits} hits");
+        // and skips some: this cloud of small triangles has many children
+        // behind each hit
+        assert!(skipped * 40 > walked, "{skipped} of {walked} tests skipped");
+    }
+
+    /// The closest hit by obvhs's `traverse!` loop itself, nothing skipped.
+    fn unskipped(
+        bvh: &CwBvh,
+        mut ray: Ray,
+        tally: &mut Tally,
+        best: &mut Option<(f32, u32)>,
+        test: impl Fn(&Ray, usize) -> f32,
+    ) {
+        let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
+        let mut walk = Walk::new(bvh, ray.direction, &mut slots);
+        let mut entries = [0.0; 8];
+        let mut node: &CwBvhNode;
+        obvhs::traverse!(
+            bvh,
+            node,
+            walk,
+            {
+                tally.node_tests += 1;
+                node_test(crate::trace::simd::avx2(), node, &ray, walk.oct_inv4, &mut entries)
+            },
+            {
+                tally.group_tests += 1;
+                let t = test(&ray, walk.primitive_id as usize);
+                if t < ray.tmax {
+                    *best = Some((t, walk.primitive_id));
+                    ray.tmax = t;
+                }
+            }
+        );
     }
 
     #[test]
