@@ -10,6 +10,7 @@ pub mod assemble;
 pub mod budget;
 pub mod cli;
 pub mod config;
+pub mod cpu_time;
 pub mod distributed;
 pub mod engine;
 pub mod environment_file;

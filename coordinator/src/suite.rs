@@ -122,12 +122,15 @@ pub fn run(a: &SweepArgs, dir: &Path) -> anyhow::Result<Vec<Row>> {
 /// Per scene, budget and sampler: the means over seeds and the ratios to
 /// uniform. Equal time is relMSE × seconds (the error of an unbiased
 /// estimator falls as 1/time), so a ratio below 1 means the sampler reaches
-/// uniform's error sooner.
+/// uniform's error sooner; in wall seconds (what a user waits) and in the
+/// process's CPU seconds (its work, whatever else holds the machine's
+/// cores: [`crate::cpu_time`]).
 pub fn summary(rows: &[Row]) -> String {
     #[derive(Default)]
     struct Acc {
         relmse: Vec<f64>,
         seconds: Vec<f64>,
+        cpu_seconds: Vec<Option<f64>>,
         mean_ratio: Vec<f64>,
         by_seed: BTreeMap<u64, f64>,
         beta: Vec<f64>,
@@ -139,6 +142,7 @@ pub fn summary(rows: &[Row]) -> String {
         let e = acc.entry((r.scene.clone(), r.target_spp, label)).or_default();
         e.relmse.push(m.relmse);
         e.seconds.push(r.seconds);
+        e.cpu_seconds.push(r.cpu_seconds);
         e.mean_ratio.extend(m.mean_ratio);
         e.by_seed.insert(r.seed, m.relmse);
         e.beta.extend(r.beta);
@@ -156,8 +160,8 @@ pub fn summary(rows: &[Row]) -> String {
         }
     };
     let mut out = String::from(
-        "| scene | spp | sampler | relMSE | ratio to uniform (equal spp) | seeds' range | ratio (equal time) | seconds | mean ratio | β |\n\
-         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| scene | spp | sampler | relMSE | ratio to uniform (equal spp) | seeds' range | ratio (equal time) | ratio (equal CPU time) | seconds | mean ratio | β |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     for ((scene, spp, label), e) in &acc {
         if label == "uniform" {
@@ -167,6 +171,12 @@ pub fn summary(rows: &[Row]) -> String {
         let (rel, urel) = (mean(&e.relmse), mean(&u.relmse));
         let equal_spp = rel / urel;
         let equal_time = rel * mean(&e.seconds) / (urel * mean(&u.seconds));
+        // only where every render of both has its CPU seconds
+        let cpu = |a: &Acc| a.cpu_seconds.iter().copied().collect::<Option<Vec<f64>>>().map(|v| mean(&v));
+        let equal_cpu = match (cpu(e), cpu(u)) {
+            (Some(c), Some(uc)) if uc > 0.0 => format!("{:.3}", rel * c / (urel * uc)),
+            _ => "–".to_string(),
+        };
         let mut per_seed = e.by_seed.iter().filter_map(|(s, v)| u.by_seed.get(s).map(|w| v / w));
         let mean_ratios = format!(
             "{:.4}–{:.4}",
@@ -174,7 +184,7 @@ pub fn summary(rows: &[Row]) -> String {
             e.mean_ratio.iter().copied().fold(0.0, f64::max)
         );
         out += &format!(
-            "| {scene} | {spp} | {label} | {rel:.3e} (uniform {urel:.3e}) | {equal_spp:.3} | {} | {equal_time:.3} | {:.2} (uniform {:.2}) | {mean_ratios} | {} |\n",
+            "| {scene} | {spp} | {label} | {rel:.3e} (uniform {urel:.3e}) | {equal_spp:.3} | {} | {equal_time:.3} | {equal_cpu} | {:.2} (uniform {:.2}) | {mean_ratios} | {} |\n",
             range(&mut per_seed, 3),
             mean(&e.seconds),
             mean(&u.seconds),
@@ -201,7 +211,7 @@ mod tests {
         );
     }
 
-    fn row(scene: &str, sampler: &str, seed: u64, relmse: f64, seconds: f64) -> Row {
+    fn row(scene: &str, sampler: &str, seed: u64, relmse: f64, seconds: f64, cpu_seconds: Option<f64>) -> Row {
         Row {
             scene: scene.into(),
             seed,
@@ -212,6 +222,7 @@ mod tests {
             delta: None,
             beta: (sampler == "adaptive").then_some(0.1 * seed as f64),
             seconds,
+            cpu_seconds,
             paths: 0,
             metrics: Some(Metrics { relmse, rmse: 0.0, mae: 0.0, mean_ratio: [1.0, 0.999, 1.001], stuck_black: 0 }),
             note: String::new(),
@@ -221,10 +232,13 @@ mod tests {
     #[test]
     fn the_summary_has_both_ratios_and_the_seeds_range() {
         let rows = [
-            row("a.gltf", "uniform", 1, 2.0, 1.0),
-            row("a.gltf", "adaptive", 1, 1.0, 1.5),
-            row("a.gltf", "uniform", 2, 2.0, 1.0),
-            row("a.gltf", "adaptive", 2, 1.6, 1.5),
+            row("a.gltf", "uniform", 1, 2.0, 1.0, Some(2.0)),
+            row("a.gltf", "adaptive", 1, 1.0, 1.5, Some(2.2)),
+            row("a.gltf", "uniform", 2, 2.0, 1.0, Some(2.0)),
+            row("a.gltf", "adaptive", 2, 1.6, 1.5, Some(2.6)),
+            // a render without CPU seconds leaves that column empty
+            row("b.gltf", "uniform", 1, 2.0, 1.0, None),
+            row("b.gltf", "adaptive", 1, 1.0, 1.0, Some(1.0)),
         ];
         let t = summary(&rows);
         let line = t.lines().find(|l| l.contains("adaptive")).unwrap();
@@ -232,6 +246,10 @@ mod tests {
         assert!(line.contains("| 0.650 |"), "{line}");
         assert!(line.contains("| 0.500–0.800 |"), "{line}");
         assert!(line.contains("| 0.975 |"), "{line}");
+        // and × 2.4 / 2.0 CPU seconds = 0.780 at equal CPU time
+        assert!(line.contains("| 0.975 | 0.780 |"), "{line}");
+        let b = t.lines().find(|l| l.starts_with("| b.gltf")).unwrap();
+        assert!(b.contains("| 0.500 | – |"), "{b}");
         assert!(line.contains("0.9990–1.0010"), "{line}");
         assert!(line.ends_with("| 0.1–0.2 |"), "β over the seeds: {line}");
         assert!(!t.lines().any(|l| l.contains("| uniform |")), "uniform is the baseline, not a row:\n{t}");

@@ -36,19 +36,21 @@ pub struct Row {
     /// adaptive: the shrinkage β its allocation chose.
     pub beta: Option<f64>,
     pub seconds: f64,
+    /// The process's CPU seconds over the render ([`crate::cpu_time`]).
+    pub cpu_seconds: Option<f64>,
     pub paths: u64,
     pub metrics: Option<Metrics>,
     pub note: String,
 }
 
-pub const CSV_HEADER: &str = "scene,seed,sampler,variant,target_spp,achieved_spp,delta,beta,seconds,paths,relmse,rmse,mae,mean_ratio_r,mean_ratio_g,mean_ratio_b,stuck_black,note";
+pub const CSV_HEADER: &str = "scene,seed,sampler,variant,target_spp,achieved_spp,delta,beta,seconds,cpu_seconds,paths,relmse,rmse,mae,mean_ratio_r,mean_ratio_g,mean_ratio_b,stuck_black,note";
 
 impl Row {
     pub fn csv(&self) -> String {
         let f = |x: Option<f64>| x.map(|v| format!("{v:.6e}")).unwrap_or_default();
         let m = self.metrics;
         format!(
-            "{},{},{},{},{},{:.4},{},{},{:.3},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{:.4},{},{},{:.3},{},{},{},{},{},{},{},{},{},{}",
             self.scene.replace(',', ";"),
             self.seed,
             self.sampler,
@@ -58,6 +60,7 @@ impl Row {
             f(self.delta),
             self.beta.map(|b| format!("{b:.1}")).unwrap_or_default(),
             self.seconds,
+            self.cpu_seconds.map(|c| format!("{c:.3}")).unwrap_or_default(),
             self.paths,
             f(m.map(|m| m.relmse)),
             f(m.map(|m| m.rmse)),
@@ -212,7 +215,9 @@ fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) 
     let job = &cfg.job;
     let renderer = Arc::new(Renderer::new(world, job.clone()));
     let mut exec = LocalExecutor::new(renderer, cfg.threads, Progress::hidden())?;
+    let cpu_before = crate::cpu_time::process_cpu_seconds();
     let o = render_job(job, &tiles(job.width, job.height, cfg.tile_size), &mut exec)?;
+    let cpu_seconds = crate::cpu_time::process_cpu_seconds().zip(cpu_before).map(|(after, before)| after - before);
     let metrics = compare(&o.image, reference).map_err(anyhow::Error::msg)?;
     let row = Row {
         scene: String::new(),
@@ -224,6 +229,7 @@ fn render_one(cfg: &RenderConfig, world: Arc<worker::World>, reference: &Image) 
         delta: o.delta,
         beta: o.allocation.map(|a| a.beta),
         seconds: o.elapsed.as_secs_f64(),
+        cpu_seconds,
         paths: o.traced,
         metrics: Some(metrics),
         note: String::new(),
@@ -290,6 +296,7 @@ pub fn sweep_scene(a: &SweepArgs, scene: &SweepScene, plan: &Plan, bar: &Progres
                         delta: None,
                         beta: None,
                         seconds: 0.0,
+                        cpu_seconds: None,
                         paths: 0,
                         metrics: None,
                         note: format!("skipped: {e}"),
