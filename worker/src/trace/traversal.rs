@@ -147,11 +147,13 @@ struct Pending {
 /// A child's primitives lie inside its quantised box (the quantisation
 /// rounds outward), so in exact arithmetic every hit in it is at or beyond
 /// the box's entry and obvhs's walk, visiting it, would accept none. The
-/// slack covers what rounding does to the two computed distances (the
-/// entry is `q·scale + offset`, whose terms can be far larger than the
-/// distance itself near a big node's corner): a child is skipped only
-/// when its entry is beyond the hit by 2^−12 of the hit's distance plus
-/// [`NODE_EPSILON`], far above the error of either.
+/// slack covers what rounding does to the two computed distances: a child
+/// is skipped only when its entry is beyond the hit by 2^−12 of the hit's
+/// distance plus [`NODE_EPSILON`]. The entry is `q·scale + offset` in the
+/// parent's frame, whose terms grow with the parent's size, so for a
+/// parent more than ~10^3 times larger than the hit's distance (in scene
+/// units) its rounding can exceed that slack; it is then the same rounding
+/// with which the walk decided to enter the child at all.
 #[inline(always)]
 fn beyond(entry: f32, tmax: f32) -> bool {
     entry > tmax + tmax * (1.0 / 4096.0) + NODE_EPSILON
@@ -200,7 +202,8 @@ pub(super) fn closest(
             }
         }
         // the next child of the current group that may still hold a
-        // closer hit, nearest first as obvhs orders them
+        // closer hit, in obvhs's order (its guess at near to far from the
+        // ray's octant)
         let mut next = None;
         while current.y & 0xff00_0000 != 0 {
             let hits = current.y;
