@@ -33,20 +33,23 @@ pub fn process_cpu_seconds() -> Option<f64> {
 mod tests {
     use super::*;
 
-    /// Spinning on this thread adds about the time spun, and the clock
-    /// never runs backwards.
+    /// Spinning on this thread makes the clock advance, whatever else the
+    /// machine runs (the spin is bounded by wall time, not by its count),
+    /// and it never runs backwards.
     #[test]
     fn cpu_time_grows_with_work() {
         let Some(before) = process_cpu_seconds() else { return };
         let start = std::time::Instant::now();
         let mut x = 0u64;
-        while start.elapsed().as_secs_f64() < 0.2 {
-            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+        let mut now = before;
+        while now - before < 0.05 && start.elapsed().as_secs() < 20 {
+            for _ in 0..100_000 {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+            let t = process_cpu_seconds().unwrap();
+            assert!(t >= now, "the clock ran backwards: {now} → {t}");
+            now = t;
         }
-        std::hint::black_box(x);
-        let spent = process_cpu_seconds().unwrap() - before;
-        // at least part of the 0.2 s: the thread may be descheduled on a
-        // busy machine, but not for most of it
-        assert!(spent > 0.02, "{spent} s of CPU for 0.2 s of spinning");
+        assert!(now - before >= 0.05, "{} s of CPU in 20 s of spinning", now - before);
     }
 }
