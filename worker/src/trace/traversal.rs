@@ -517,6 +517,61 @@ mod tests {
         assert!(skipped * 40 > walked, "{skipped} of {walked} tests skipped");
     }
 
+    /// A grid of coplanar quads (edges shared, so rays through an edge hit
+    /// two triangles at the same distance) beside a cloud of small
+    /// triangles, everything scaled by `scale`.
+    fn tiles_and_cloud(seed: u64, scale: f32) -> Vec<Triangle> {
+        let (mut tris, _) = scene(400, seed);
+        for i in 0..8 {
+            for j in 0..8 {
+                let (x, z) = (i as f32 - 4.0, j as f32 - 4.0);
+                let c = |dx: f32, dz: f32| Vec3A::new(x + dx, -1.0, z + dz);
+                tris.push(Triangle { v0: c(0.0, 0.0), v1: c(1.0, 0.0), v2: c(1.0, 1.0) });
+                tris.push(Triangle { v0: c(0.0, 0.0), v1: c(1.0, 1.0), v2: c(0.0, 1.0) });
+            }
+        }
+        for t in &mut tris {
+            (t.v0, t.v1, t.v2) = (t.v0 * scale, t.v1 * scale, t.v2 * scale);
+        }
+        tris
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Whatever the scene's scale, skipping children behind the hit
+        /// finds the hit obvhs's walk finds (the same distance bits and
+        /// the same triangle, ties included) with no more tests.
+        #[test]
+        fn skipping_finds_the_unskipped_hit_at_every_scale(
+            seed in 0u64..1000,
+            exponent in -3i32..=4,
+            lattice in proptest::bool::ANY,
+        ) {
+            let scale = 10f32.powi(exponent);
+            let tris = tiles_and_cloud(seed, scale);
+            let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Default::default());
+            let mut r = SampleRng::from_hash(seed ^ 0x5eed);
+            for _ in 0..200 {
+                let o = Vec3A::new(r.next_f32() - 0.5, r.next_f32() * 0.5, r.next_f32() - 0.5) * 10.0 * scale;
+                // rays at lattice points aim at the tiles' shared edges
+                let target = if lattice {
+                    Vec3A::new((r.next_f32() * 8.0 - 4.0).round(), -1.0, r.next_f32() * 8.0 - 4.0) * scale
+                } else {
+                    Vec3A::new(r.next_f32() - 0.5, r.next_f32() - 0.5, r.next_f32() - 0.5) * 8.0 * scale
+                };
+                let d = (target - o).normalize_or_zero();
+                let ray = Ray::new(o, d, 0.0, f32::INFINITY);
+                let test = |ray: &Ray, id: usize| tris[bvh.primitive_indices[id] as usize].intersect(ray);
+                let (mut tally, mut full_tally, mut full) = (Tally::default(), Tally::default(), None);
+                let ours = closest(&bvh, ray, &mut tally, test);
+                unskipped(&bvh, ray, &mut full_tally, &mut full, test);
+                proptest::prop_assert_eq!(ours.map(|h| (h.0.to_bits(), h.1)), full.map(|h| (h.0.to_bits(), h.1)));
+                proptest::prop_assert!(tally.tests() <= full_tally.tests());
+            }
+        }
+    }
+
     /// The closest hit by obvhs's `traverse!` loop itself, nothing skipped.
     fn unskipped(
         bvh: &CwBvh,
