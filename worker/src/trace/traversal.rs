@@ -18,7 +18,8 @@
 //!   for each child, and skips a child whose entry lies beyond the closest
 //!   hit found since (obvhs would load the child and test its children only
 //!   to find none closer): see [`beyond`] for why that skips nothing obvhs
-//!   would have hit.
+//!   would have hit, short of a parent ~10^3 times larger than the hit's
+//!   distance, where the entry's own rounding can exceed the skip's slack.
 
 use std::mem::MaybeUninit;
 
