@@ -155,6 +155,13 @@ pub struct RenderArgs {
     /// the default; BENCHMARKS.md §21).
     #[arg(long, default_value = "paths")]
     pub rounding: String,
+    /// How meshes used many times load: auto (kept instanced, one copy and
+    /// a transform per instance traced through a two-level BVH, when
+    /// flattening would add 2^24 triangles (~2 GiB) or more; flattened otherwise:
+    /// one BVH walk is faster), flatten (a world-space copy per instance)
+    /// or keep (every non-emissive mesh used twice or more stays instanced).
+    #[arg(long, default_value = "auto")]
+    pub instances: String,
     /// Tile side in pixels.
     #[arg(long, default_value_t = 32)]
     pub tile_size: u32,
@@ -342,6 +349,7 @@ impl RenderArgs {
             sequence,
             path_cost: worker::sampler::allocation::PathCost::parse(&self.path_cost).map_err(anyhow::Error::msg)?,
             rounding: worker::sampler::allocation::Rounding::parse(&self.rounding).map_err(anyhow::Error::msg)?,
+            instances: worker::scene::Instancing::parse(&self.instances).map_err(anyhow::Error::msg)?,
         };
         job.validate().map_err(anyhow::Error::msg)?;
         Ok(job)

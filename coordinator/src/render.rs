@@ -36,7 +36,7 @@ pub fn load_scene(cfg: &RenderConfig) -> anyhow::Result<LoadedScene> {
         base = None;
     }
     let digest = worker::digest::digest(&bytes);
-    let opts = LoadOptions { camera: cfg.camera.clone(), aspect: (job.width, job.height) };
+    let opts = LoadOptions { camera: cfg.camera.clone(), aspect: (job.width, job.height), instances: job.instances };
     let scene = worker::scene::load_with(&bytes, base, path, &opts)?;
     for w in &scene.warnings {
         tracing::warn!("{}: {w}", path.display());

@@ -40,6 +40,9 @@ pub struct JobSettings {
     pub path_cost: crate::sampler::allocation::PathCost,
     /// adaptive: how a pixel's count becomes whole paths.
     pub rounding: crate::sampler::allocation::Rounding,
+    /// Which instanced meshes stay instanced (a load option: the image is
+    /// the same up to rounding whichever is chosen).
+    pub instances: crate::scene::Instancing,
 }
 
 impl Default for JobSettings {
@@ -58,6 +61,7 @@ impl Default for JobSettings {
             sequence: Sequence::Qmc,
             path_cost: crate::sampler::allocation::PathCost::Equal,
             rounding: crate::sampler::allocation::Rounding::Paths,
+            instances: crate::scene::Instancing::Auto,
         }
     }
 }

@@ -17,7 +17,7 @@ fn doc(b: &GltfBuilder) -> Value {
 
 fn load(v: &Value, camera: CameraChoice) -> Result<Scene, SceneError> {
     let bytes = serde_json::to_vec(v).unwrap();
-    load_with(&bytes, None, Path::new("t.gltf"), &LoadOptions { camera, aspect: (16, 16) })
+    load_with(&bytes, None, Path::new("t.gltf"), &LoadOptions { camera, aspect: (16, 16), ..LoadOptions::default() })
 }
 
 /// A unit Lambert floor quad at y = 0 of albedo `albedo`, camera 1 up looking down.
@@ -312,7 +312,13 @@ fn sparse_accessors_load_and_bad_ones_are_named() {
 fn shipped(name: &str) -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(name);
     let bytes = std::fs::read(&path).unwrap();
-    load_with(&bytes, path.parent(), &path, &LoadOptions { camera: CameraChoice::First, aspect: (24, 24) }).unwrap()
+    load_with(
+        &bytes,
+        path.parent(),
+        &path,
+        &LoadOptions { camera: CameraChoice::First, aspect: (24, 24), ..LoadOptions::default() },
+    )
+    .unwrap()
 }
 
 #[test]

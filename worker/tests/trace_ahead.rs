@@ -12,7 +12,7 @@ use worker::{Budget, JobSettings, Rect, Renderer, SamplerKind, Work, WorkItem, W
 fn cornell_box(size: u32) -> Arc<World> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/cornell-box.gltf");
     let bytes = std::fs::read(&path).expect("shipped scene");
-    let opts = LoadOptions { camera: CameraChoice::First, aspect: (size, size) };
+    let opts = LoadOptions { camera: CameraChoice::First, aspect: (size, size), ..LoadOptions::default() };
     Arc::new(World::new(load_with(&bytes, path.parent(), &path, &opts).expect("shipped scene loads")))
 }
 

@@ -43,7 +43,8 @@ pub(super) fn kept_world(
     cache: &SceneCache,
 ) -> Result<Option<Arc<World>>, SessionError> {
     let Some((d, w)) = &cache.world else { return Ok(None) };
-    if d != digest {
+    // another scene, or the same loaded another way
+    if d != digest || w.scene.instancing != job.instances {
         return Ok(None);
     }
     let name = format!("scene {digest}");
@@ -96,7 +97,8 @@ pub(super) async fn world(
     summary.world_builds += 1;
     tracing::info!(
         scene = digest,
-        triangles = w.scene.faces.len(),
+        triangles = w.scene.drawn_triangles(),
+        instances = w.scene.instances.len(),
         seconds = t0.elapsed().as_secs_f64(),
         "parsed the scene and built its BVH"
     );
@@ -108,7 +110,11 @@ pub(super) async fn world(
 /// not hold the runtime's threads); the bytes go once parsed, before the
 /// BVH's build.
 async fn load_world(bytes: Vec<u8>, camera: &str, job: &JobSettings, digest: &str) -> Result<World, SessionError> {
-    let opts = crate::scene::LoadOptions { camera: camera_choice(camera)?, aspect: (job.width, job.height) };
+    let opts = crate::scene::LoadOptions {
+        camera: camera_choice(camera)?,
+        aspect: (job.width, job.height),
+        instances: job.instances,
+    };
     let name = format!("scene {digest}");
     tokio::task::spawn_blocking(move || {
         let scene = crate::scene::load_with(&bytes, None, Path::new(&name), &opts);

@@ -42,6 +42,7 @@ pub fn job_to_wire(job: &JobSettings, job_id: &str, camera: Option<&str>) -> pb:
         sequence: job.sequence.name().to_string(),
         path_cost: job.path_cost.name().to_string(),
         rounding: job.rounding.name().to_string(),
+        instances: job.instances.name().to_string(),
     }
 }
 
@@ -95,6 +96,8 @@ pub fn job_from_wire(spec: &pb::JobSpec) -> Result<JobSettings, WireError> {
             &spec.rounding
         })
         .map_err(WireError)?,
+        instances: crate::scene::Instancing::parse(if spec.instances.is_empty() { "auto" } else { &spec.instances })
+            .map_err(WireError)?,
     };
     job.validate().map_err(WireError)?;
     Ok(job)

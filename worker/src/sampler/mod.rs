@@ -366,7 +366,7 @@ mod tests {
         for name in ["cornell-box", "cornell-mirror", "glass", "materials", "textured", "features"] {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenes/{name}.gltf"));
             let bytes = std::fs::read(&path).unwrap();
-            let opts = LoadOptions { camera: CameraChoice::First, aspect: (16, 16) };
+            let opts = LoadOptions { camera: CameraChoice::First, aspect: (16, 16), ..LoadOptions::default() };
             let world = World::new(load_with(&bytes, path.parent(), &path, &opts).unwrap());
             for sequence in [crate::dimensions::Sequence::Qmc, crate::dimensions::Sequence::Random] {
                 let job = JobSettings { width: 16, height: 16, max_depth: -1, sequence, ..Default::default() };

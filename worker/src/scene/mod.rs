@@ -21,6 +21,7 @@ pub mod camera;
 mod camera_choice;
 pub mod document;
 pub mod environment;
+pub mod instancing;
 pub mod light;
 pub mod material;
 pub mod mesh;
@@ -34,6 +35,7 @@ pub use camera_choice::CameraNode;
 use camera_choice::{pick_camera, Projection};
 use environment::Environment;
 pub use environment::ENVIRONMENT_EXTRA;
+pub use instancing::{Instance, Instancing, Prototype};
 use light::{PunctualKind, PunctualLight};
 use material::Material;
 pub use mesh::{TriangleShading, VertexData};
@@ -82,9 +84,19 @@ impl Triangle {
 /// Everything the renderer needs from a scene file.
 #[derive(Clone, Debug)]
 pub struct Scene {
-    /// World-space vertex positions, shared by the faces of a primitive.
+    /// Vertex positions, shared by the faces of a primitive: world space
+    /// for the first [`Scene::flat_faces`] faces, object space for the
+    /// prototypes' faces after them.
     pub positions: Vec<Vec3>,
     pub faces: Vec<Face>,
+    /// Faces `0..flat_faces` are in world space (the BVH's own triangles
+    /// and the light table's); the rest belong to [`Scene::prototypes`].
+    pub flat_faces: usize,
+    /// Meshes kept instanced ([`instancing`]): empty unless some mesh is.
+    pub prototypes: Vec<Prototype>,
+    pub instances: Vec<Instance>,
+    /// The policy the scene was loaded with.
+    pub instancing: Instancing,
     /// Per face: its vertices' attributes (flags 0 = flat, nothing to
     /// interpolate); empty while no face has any ([`Scene::shading_of`]).
     pub shading: Vec<TriangleShading>,
@@ -111,9 +123,17 @@ impl Scene {
         self.faces[i].triangle(&self.positions)
     }
 
-    /// Every face's corners, in face order.
+    /// Every world-space face's corners, in face order (the prototypes'
+    /// object-space faces are not among them).
     pub fn triangles(&self) -> impl ExactSizeIterator<Item = Triangle> + '_ {
-        (0..self.faces.len()).map(|i| self.triangle(i))
+        (0..self.flat_faces).map(|i| self.triangle(i))
+    }
+
+    /// Triangles the scene draws: its world-space faces and every
+    /// instance's copy of its prototype's.
+    pub fn drawn_triangles(&self) -> u64 {
+        let proto = |i: &Instance| self.prototypes[i.prototype as usize].faces.len() as u64;
+        self.flat_faces as u64 + self.instances.iter().map(proto).sum::<u64>()
     }
 
     /// Face `i`'s attribute record (flat if the scene has none).
@@ -145,11 +165,13 @@ pub struct LoadOptions {
     pub camera: CameraChoice,
     /// width / height of the image, for the default camera's framing.
     pub aspect: (u32, u32),
+    /// Which instanced meshes stay instanced.
+    pub instances: Instancing,
 }
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        Self { camera: CameraChoice::First, aspect: (1, 1) }
+        Self { camera: CameraChoice::First, aspect: (1, 1), instances: Instancing::Auto }
     }
 }
 
@@ -190,6 +212,11 @@ pub(crate) struct Loader<'a> {
     punctual: Vec<PunctualLight>,
     /// Nodes on the current path of the walk (cycle detection).
     on_path: Vec<bool>,
+    /// Per glTF mesh: its slot in `kept` if it stays instanced.
+    keep: Vec<Option<usize>>,
+    /// The meshes that stay instanced and their instances' transforms, in
+    /// the order the walk met them.
+    kept: Vec<(usize, Vec<DMat4>)>,
 }
 
 /// Deepest node hierarchy accepted (beyond it, a file is hostile or broken).
@@ -254,7 +281,10 @@ impl<'a> Loader<'a> {
         }
         if let Some(mesh) = node.mesh() {
             let instances = mesh::instance_transforms(self, &node, world)?;
-            self.load_mesh(&mesh, &instances)?;
+            match self.keep.get(mesh.index()).copied().flatten() {
+                Some(slot) => self.kept[slot].1.extend(instances),
+                None => self.load_mesh(&mesh, &instances)?,
+            }
         }
         self.on_path[node.index()] = true;
         for child in node.children() {
@@ -401,6 +431,8 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         cameras: Vec::new(),
         punctual: Vec::new(),
         on_path: vec![false; document.nodes().len()],
+        keep: Vec::new(),
+        kept: Vec::new(),
     };
     if document.animations().next().is_some() {
         l.warn.note("animations are not modelled: the scene is rendered at rest");
@@ -410,20 +442,29 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         .default_scene()
         .or_else(|| document.scenes().next())
         .ok_or_else(|| SceneError::NoGeometry { path: path.to_path_buf() })?;
+    l.choose_kept(&scene, opts.instances);
     for node in scene.nodes() {
         l.walk(node, DMat4::IDENTITY, 0)?;
     }
-    if l.faces.is_empty() {
+    let flat_faces = l.faces.len();
+    let (prototypes, instances) = l.load_kept()?;
+    if flat_faces == 0 && instances.is_empty() {
         return Err(SceneError::NoGeometry { path: path.to_path_buf() });
     }
     // the bounds of the vertices faces use (a primitive may list others)
     let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-    for f in &l.faces {
+    for f in &l.faces[..flat_faces] {
         for v in f.v {
             let v = Vec3A::from(l.positions[v as usize]);
             lo = lo.min(v);
             hi = hi.max(v);
         }
+    }
+    for i in &instances {
+        let p = &prototypes[i.prototype as usize];
+        let (a, b) = i.world_bounds(p.bounds_min, p.bounds_max);
+        lo = lo.min(a);
+        hi = hi.max(b);
     }
     let (camera, note) = pick_camera(&l.cameras, path, &opts.camera, (lo, hi), opts.aspect)?;
     if let Some(note) = note {
@@ -441,6 +482,10 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
     Ok(Scene {
         positions: l.positions,
         faces: l.faces,
+        flat_faces,
+        prototypes,
+        instances,
+        instancing: opts.instances,
         shading: l.shading,
         vertices: l.vertices,
         materials: l.materials,

@@ -17,17 +17,23 @@ use obvhs::{
 };
 
 use super::bvh_build::{self, Bounds, Partition};
+use super::instanced::Instanced;
 use super::traversal::{self, Tally};
-use crate::scene::Triangle;
+use crate::scene::{Instance, Triangle};
 
 /// A closest hit: distance along the ray, the scene's triangle index and
-/// the triangle's unit front-face normal.
+/// the triangle's unit front-face normal (in world space), and the
+/// instance it belongs to ([`NO_INSTANCE`] for a world-space triangle).
 #[derive(Clone, Copy, Debug)]
 pub struct Hit {
     pub t: f32,
     pub triangle: u32,
     pub normal: Vec3A,
+    pub instance: u32,
 }
+
+/// [`Hit::instance`] of a world-space triangle.
+pub const NO_INSTANCE: u32 = u32::MAX;
 
 /// Triangles per BVH primitive (SIMD lanes).
 const LANES: usize = bvh_build::LEAF;
@@ -127,13 +133,20 @@ pub struct Bvh {
     cwbvh: CwBvh,
     /// Groups in BVH primitive order.
     groups: Vec<Group4>,
+    /// The second level, for scenes with meshes kept instanced.
+    instanced: Option<Box<Instanced>>,
 }
 
 impl Bvh {
     /// The BVH of `count` triangles, triangle `i` being `triangle(i)`.
     pub fn build(count: usize, triangle: impl Fn(usize) -> Triangle) -> Self {
+        Self::build_ids(count, 0, triangle)
+    }
+
+    /// [`Bvh::build`] whose hits name triangle `i` as `first_id + i`.
+    pub fn build_ids(count: usize, first_id: u32, triangle: impl Fn(usize) -> Triangle) -> Self {
         if count == 0 {
-            return Self { cwbvh: CwBvh::default(), groups: Vec::new() };
+            return Self { cwbvh: CwBvh::default(), groups: Vec::new(), instanced: None };
         }
         // the partition's leaves (≤ 4 triangles, SAH counting SIMD tests)
         // are the groups, and its tree over them becomes the wide BVH
@@ -163,13 +176,28 @@ impl Bvh {
             .map(|&leaf| {
                 let (start, n) = leaves[leaf as usize];
                 let ids = &order[start as usize..(start + n) as usize];
-                let tris: Vec<(u32, Triangle)> = ids.iter().map(|&i| (i, triangle(i as usize))).collect();
+                let tris: Vec<(u32, Triangle)> = ids.iter().map(|&i| (first_id + i, triangle(i as usize))).collect();
                 Group4::new(&tris)
             })
             .collect();
         cwbvh.primitive_indices = Vec::new();
         bvh_build::release_free_memory();
-        Self { cwbvh, groups }
+        Self { cwbvh, groups, instanced: None }
+    }
+
+    /// The box around every triangle (empty: +∞ / −∞).
+    pub fn bounds(&self) -> (Vec3A, Vec3A) {
+        if self.groups.is_empty() {
+            return (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+        }
+        (self.cwbvh.total_aabb.min, self.cwbvh.total_aabb.max)
+    }
+
+    /// This BVH with a second level: `instances` of `prototypes` (each
+    /// prototype's own BVH, in object space).
+    pub fn with_instances(mut self, prototypes: Vec<Bvh>, instances: Vec<Instance>) -> Self {
+        self.instanced = (!instances.is_empty()).then(|| Box::new(Instanced::build(prototypes, instances)));
+        self
     }
 
     /// Closest hit with t in [tmin, tmax].
@@ -185,6 +213,23 @@ impl Bvh {
     /// is added to `tally`.
     #[inline(always)]
     pub fn intersect_at<const SITE: u8>(
+        &self,
+        origin: Vec3A,
+        dir: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> Option<Hit> {
+        // scenes without instances take one branch here and walk as before
+        if let Some(level) = &self.instanced {
+            return level.intersect(self, origin, dir, tmin, tmax, tally);
+        }
+        self.intersect_flat::<SITE>(origin, dir, tmin, tmax, tally)
+    }
+
+    /// The closest hit among this BVH's own triangles.
+    #[inline(always)]
+    pub(super) fn intersect_flat<const SITE: u8>(
         &self,
         origin: Vec3A,
         dir: Vec3A,
@@ -210,7 +255,7 @@ impl Bvh {
         .and_then(|(t, _)| {
             let (id, lane) = best?;
             let g = &groups[id];
-            Some(Hit { t, triangle: g.ids[lane], normal: g.front_normal(lane) })
+            Some(Hit { t, triangle: g.ids[lane], normal: g.front_normal(lane), instance: NO_INSTANCE })
         })
     }
 
@@ -223,6 +268,22 @@ impl Bvh {
     /// [`Bvh::occluded`], one copy per `SITE` (see [`Bvh::intersect_at`]).
     #[inline(always)]
     pub fn occluded_at<const SITE: u8>(
+        &self,
+        origin: Vec3A,
+        dir: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> bool {
+        if let Some(level) = &self.instanced {
+            return level.occluded(self, origin, dir, tmin, tmax, tally);
+        }
+        self.occluded_flat::<SITE>(origin, dir, tmin, tmax, tally)
+    }
+
+    /// Whether one of this BVH's own triangles lies on the ray.
+    #[inline(always)]
+    pub(super) fn occluded_flat<const SITE: u8>(
         &self,
         origin: Vec3A,
         dir: Vec3A,

@@ -4,6 +4,7 @@
 pub mod bsdf;
 pub mod bvh;
 mod bvh_build;
+mod instanced;
 pub mod integrator;
 pub mod microfacet;
 pub mod sampling;

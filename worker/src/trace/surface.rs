@@ -11,8 +11,8 @@ use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
 use crate::scene::material::{AlphaMode, BsdfKind, Material};
 use crate::scene::mesh::flags;
-use crate::scene::{Scene, Triangle};
-use crate::trace::bvh::Hit;
+use crate::scene::{Instance, Scene, Triangle};
+use crate::trace::bvh::{Hit, NO_INSTANCE};
 
 /// A hit, shaded.
 #[derive(Clone, Copy, Debug)]
@@ -61,23 +61,49 @@ struct Attributes {
     tangent: Option<Vec4>,
 }
 
-fn attributes(scene: &Scene, triangle: u32, b1: f32, b2: f32) -> Attributes {
+/// The instance a hit belongs to, if any.
+#[inline]
+fn instance_of<'a>(scene: &'a Scene, hit: &Hit) -> Option<&'a Instance> {
+    (hit.instance != NO_INSTANCE).then(|| &scene.instances[hit.instance as usize])
+}
+
+/// `p` in the space of the hit's triangle (its prototype's for an instance).
+#[inline]
+fn in_triangle_space(instance: Option<&Instance>, p: Vec3A) -> Vec3A {
+    instance.map_or(p, |i| i.to_object.transform_point3a(p))
+}
+
+/// The attributes at barycentrics (b1, b2); an instance's normals and
+/// tangents are mapped to world space vertex by vertex, before they are
+/// interpolated, as flattening maps them when it loads the copy.
+fn attributes(scene: &Scene, triangle: u32, b1: f32, b2: f32, instance: Option<&Instance>) -> Attributes {
     let s = scene.shading_of(triangle as usize);
     let b0 = 1.0 - b1 - b2;
     let vd = &scene.vertices;
     let [i, j, k] = s.v.map(|v| v as usize);
-    let lerp3 = |a: &[Vec3A]| a[i] * b0 + a[j] * b1 + a[k] * b2;
     let lerp2 = |a: &[Vec2]| a[i] * b0 + a[j] * b1 + a[k] * b2;
     let lerp4 = |a: &[Vec4]| a[i] * b0 + a[j] * b1 + a[k] * b2;
+    let normal = |v: usize| instance.map_or(vd.normal[v], |x| x.normal_to_world(vd.normal[v]));
+    let tangent = |v: usize| {
+        let t = vd.tangent[v];
+        instance.map_or(t, |x| {
+            let w = x.to_world.transform_vector3a(Vec3A::from(t.truncate())).normalize_or_zero();
+            w.extend(if x.mirrors { -t.w } else { t.w })
+        })
+    };
     let has = |bit: u8| s.flags & bit != 0;
     Attributes {
-        normal: has(flags::NORMAL).then(|| lerp3(&vd.normal)).and_then(|n| n.try_normalize()),
+        normal: has(flags::NORMAL)
+            .then(|| normal(i) * b0 + normal(j) * b1 + normal(k) * b2)
+            .and_then(|n| n.try_normalize()),
         uv: [
             if has(flags::UV0) { lerp2(&vd.uv0) } else { Vec2::ZERO },
             if has(flags::UV1) { lerp2(&vd.uv1) } else { Vec2::ZERO },
         ],
         color: if has(flags::COLOR) { lerp4(&vd.color) } else { Vec4::ONE },
-        tangent: has(flags::TANGENT).then(|| lerp4(&vd.tangent)).filter(|t| t.truncate().length_squared() > 1e-12),
+        tangent: has(flags::TANGENT)
+            .then(|| tangent(i) * b0 + tangent(j) * b1 + tangent(k) * b2)
+            .filter(|t| t.truncate().length_squared() > 1e-12),
     }
 }
 
@@ -144,8 +170,9 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
     let tri = scene.triangle(hit.triangle as usize);
     let material = &scene.materials[tri.material as usize];
     let Surface { p, ng, front, cos_front, emission, .. } = flat;
-    let (b1, b2) = barycentrics(&tri, p);
-    let a = attributes(scene, hit.triangle, b1, b2);
+    let instance = instance_of(scene, hit);
+    let (b1, b2) = barycentrics(&tri, in_triangle_space(instance, p));
+    let a = attributes(scene, hit.triangle, b1, b2, instance);
     let mut base = material.albedo * Vec3A::from(a.color.truncate());
     if let Some(t) = &material.base_texture {
         base *= Vec3A::from(lookup(scene, t, &a.uv, true).truncate());
@@ -185,13 +212,14 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
 
 /// The coverage (alpha) of a hit for pass-through: base alpha × texture
 /// alpha × vertex alpha.
-fn coverage(scene: &Scene, material: &Material, triangle: u32, p: Vec3A) -> f32 {
-    let tri = scene.triangle(triangle as usize);
+fn coverage(scene: &Scene, material: &Material, hit: &Hit, p: Vec3A) -> f32 {
+    let tri = scene.triangle(hit.triangle as usize);
     let mut alpha = material.alpha;
-    let s = scene.shading_of(triangle as usize);
+    let s = scene.shading_of(hit.triangle as usize);
     if material.base_texture.is_some() || s.flags & flags::COLOR != 0 {
-        let (b1, b2) = barycentrics(&tri, p);
-        let a = attributes(scene, triangle, b1, b2);
+        let instance = instance_of(scene, hit);
+        let (b1, b2) = barycentrics(&tri, in_triangle_space(instance, p));
+        let a = attributes(scene, hit.triangle, b1, b2, instance);
         alpha *= a.color.w;
         if let Some(t) = &material.base_texture {
             alpha *= lookup(scene, t, &a.uv, true).w;
@@ -225,11 +253,11 @@ pub fn passes_through(
     }
     match material.alpha_mode {
         AlphaMode::Opaque => false,
-        AlphaMode::Mask(cutoff) => coverage(scene, material, hit.triangle, p) < cutoff,
+        AlphaMode::Mask(cutoff) => coverage(scene, material, hit, p) < cutoff,
         AlphaMode::Blend => {
             let (segment, stream, k) = decision;
             rng.set_dimension(PASS_DIMENSION + ((segment as u64 * 2 + stream) * MAX_PASS_THROUGH + k));
-            rng.next_f32() >= coverage(scene, material, hit.triangle, p)
+            rng.next_f32() >= coverage(scene, material, hit, p)
         }
     }
 }

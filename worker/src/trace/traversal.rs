@@ -253,6 +253,9 @@ fn octant(dir: Vec3A) -> u32 {
 /// True if `test` finds any hit closer than `ray.tmax` (stops at the first).
 #[inline(always)]
 pub(super) fn any(bvh: &CwBvh, ray: Ray, tally: &mut Tally, mut test: impl FnMut(&Ray, usize) -> f32) -> bool {
+    if bvh.nodes.is_empty() {
+        return false;
+    }
     let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
     let mut walk = Walk::new(bvh, ray.direction, &mut slots);
     let mut hit = false;

@@ -33,7 +33,22 @@ pub struct World {
 
 impl World {
     pub fn new(scene: Scene) -> Self {
-        let bvh = Bvh::build(scene.faces.len(), |i| scene.triangle(i));
+        let bvh = Bvh::build(scene.flat_faces, |i| scene.triangle(i));
+        let bvh = if scene.instances.is_empty() {
+            bvh
+        } else {
+            // each prototype's BVH over its object-space faces, hits naming
+            // the scene's face index
+            let prototypes = scene
+                .prototypes
+                .iter()
+                .map(|p| {
+                    let first = p.faces.start;
+                    Bvh::build_ids(p.faces.len(), first, |i| scene.triangle(first as usize + i))
+                })
+                .collect();
+            bvh.with_instances(prototypes, scene.instances.clone())
+        };
         let lights = Lights::new(&scene);
         let diag = scene.diagonal().max(f32::MIN_POSITIVE);
         let extent = scene.bounds_min.abs().max(scene.bounds_max.abs()).max_element().max(diag);

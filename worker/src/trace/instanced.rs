@@ -1,0 +1,229 @@
+//! The second BVH level, for meshes kept instanced
+//! ([`crate::scene::instancing`]): a wide BVH over the instances' world
+//! boxes whose leaves hold up to four instances; a ray that reaches one is
+//! moved into the instance's object space and walks its prototype's BVH.
+//!
+//! The ray's direction is transformed, not normalised, so a distance along
+//! it is the same in both spaces and the closest hit's `tmax` carries from
+//! one level and instance to the next. A hit's front normal is the
+//! prototype's mapped by the inverse transpose: the direction the
+//! flattened copy's own cross product has (the loader swaps a mirrored
+//! copy's winding), so both ways of loading shade alike.
+
+use glam::{Vec3, Vec3A};
+use obvhs::{
+    bvh2::reinsertion::ReinsertionOptimizer,
+    cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, CwBvh},
+    ray::Ray as BvhRay,
+};
+
+use super::bvh::{Bvh, Hit};
+use super::bvh_build::{self, Bounds, Partition};
+use super::traversal::{self, Tally};
+use crate::scene::Instance;
+
+pub(super) struct Instanced {
+    tlas: CwBvh,
+    /// Per TLAS primitive (in its order): `order[start..start + n]`.
+    leaves: Vec<(u32, u32)>,
+    order: Vec<u32>,
+    instances: Vec<Instance>,
+    prototypes: Vec<Bvh>,
+}
+
+impl Instanced {
+    pub(super) fn build(prototypes: Vec<Bvh>, instances: Vec<Instance>) -> Self {
+        let boxes: Vec<Bounds> = instances
+            .iter()
+            .map(|i| {
+                let b = prototypes[i.prototype as usize].bounds();
+                let (lo, hi) = i.world_bounds(b.0, b.1);
+                Bounds::of_points(&[Vec3::from(lo), Vec3::from(hi)])
+            })
+            .collect();
+        let Partition { mut bvh2, leaves, order } = bvh_build::partition(&boxes).into_partition();
+        ReinsertionOptimizer::default().run(&mut bvh2, 0.05, None);
+        let mut tlas = bvh2_to_cwbvh(&bvh2, 3, true, false);
+        let leaves = tlas.primitive_indices.iter().map(|&leaf| leaves[leaf as usize]).collect();
+        tlas.primitive_indices = Vec::new();
+        Self { tlas, leaves, order, instances, prototypes }
+    }
+
+    /// The closest hit with t in [tmin, tmax] among `flat`'s own triangles
+    /// and the instances. Out of line and marked cold, so that scenes
+    /// without instances carry none of it in their walk (the path loop is
+    /// laid out for them); so it is compiled twice like the path loop
+    /// ([`super::simd`]): called from the AVX2 copy, baseline code would
+    /// make every AVX2 intrinsic of the node test a call.
+    #[cold]
+    #[inline(never)]
+    pub(super) fn intersect(
+        &self,
+        flat: &Bvh,
+        o: Vec3A,
+        d: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> Option<Hit> {
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::avx2() {
+            // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+            return unsafe { self.intersect_avx2(flat, o, d, tmin, tmax, tally) };
+        }
+        self.intersect_body(flat, o, d, tmin, tmax, tally)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn intersect_avx2(
+        &self,
+        flat: &Bvh,
+        o: Vec3A,
+        d: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> Option<Hit> {
+        self.intersect_body(flat, o, d, tmin, tmax, tally)
+    }
+
+    /// Whether any instance lies on the ray with t in [tmin, tmax] (two
+    /// copies, as [`Instanced::intersect`]).
+    #[cold]
+    #[inline(never)]
+    pub(super) fn occluded(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if super::simd::avx2() {
+            // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+            return unsafe { self.occluded_avx2(flat, o, d, tmin, tmax, tally) };
+        }
+        self.occluded_body(flat, o, d, tmin, tmax, tally)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn occluded_avx2(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> bool {
+        self.occluded_body(flat, o, d, tmin, tmax, tally)
+    }
+
+    #[inline(always)]
+    fn intersect_body(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> Option<Hit> {
+        // the world-space triangles first: their hit bounds the instances' walk
+        let mut best = flat.intersect_flat::<1>(o, d, tmin, tmax, tally);
+        let tmax = best.map_or(tmax, |h| h.t);
+        let mut inner = Tally::default();
+        // LLVM outlines a closure this large, and an outlined closure does
+        // not have the AVX2 copy's features: it calls a leaf test that has
+        let wide = super::simd::avx2();
+        traversal::closest(&self.tlas, BvhRay::new(o, d, tmin, tmax), tally, |r, leaf| {
+            #[cfg(target_arch = "x86_64")]
+            if wide {
+                // SAFETY: the CPU has AVX2
+                return unsafe { self.closest_in_leaf_avx2(leaf, o, d, r.tmin, r.tmax, &mut best, &mut inner) };
+            }
+            let _ = wide;
+            self.closest_in_leaf(leaf, o, d, r.tmin, r.tmax, &mut best, &mut inner)
+        });
+        tally.node_tests += inner.node_tests;
+        tally.group_tests += inner.group_tests;
+        best
+    }
+
+    /// The closest hit among TLAS leaf `leaf`'s instances closer than
+    /// `tmax`, into `best`; returns its distance (∞ for none).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn closest_in_leaf(
+        &self,
+        leaf: usize,
+        o: Vec3A,
+        d: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        best: &mut Option<Hit>,
+        tally: &mut Tally,
+    ) -> f32 {
+        let (start, n) = self.leaves[leaf];
+        let mut closest = f32::INFINITY;
+        for &i in &self.order[start as usize..(start + n) as usize] {
+            let inst = &self.instances[i as usize];
+            let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
+            let limit = closest.min(tmax);
+            let proto = &self.prototypes[inst.prototype as usize];
+            if let Some(h) = proto.intersect_flat::<1>(oo, dd, tmin, limit, tally) {
+                if h.t < limit {
+                    closest = h.t;
+                    *best =
+                        Some(Hit { t: h.t, triangle: h.triangle, normal: inst.normal_to_world(h.normal), instance: i });
+                }
+            }
+        }
+        closest
+    }
+
+    #[inline(always)]
+    fn occluded_body(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> bool {
+        if flat.occluded_flat::<1>(o, d, tmin, tmax, tally) {
+            return true;
+        }
+        let mut inner = Tally::default();
+        let wide = super::simd::avx2();
+        let hit = traversal::any(&self.tlas, BvhRay::new(o, d, tmin, tmax), tally, |r, leaf| {
+            #[cfg(target_arch = "x86_64")]
+            if wide {
+                // SAFETY: the CPU has AVX2
+                return unsafe { self.occluded_in_leaf_avx2(leaf, o, d, r.tmin, r.tmax, &mut inner) };
+            }
+            let _ = wide;
+            self.occluded_in_leaf(leaf, o, d, r.tmin, r.tmax, &mut inner)
+        });
+        tally.node_tests += inner.node_tests;
+        tally.group_tests += inner.group_tests;
+        hit
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn closest_in_leaf_avx2(
+        &self,
+        leaf: usize,
+        o: Vec3A,
+        d: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        best: &mut Option<Hit>,
+        tally: &mut Tally,
+    ) -> f32 {
+        self.closest_in_leaf(leaf, o, d, tmin, tmax, best, tally)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn occluded_in_leaf_avx2(
+        &self,
+        leaf: usize,
+        o: Vec3A,
+        d: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> f32 {
+        self.occluded_in_leaf(leaf, o, d, tmin, tmax, tally)
+    }
+
+    /// −∞ if one of TLAS leaf `leaf`'s instances lies on the ray, else ∞.
+    #[inline(always)]
+    fn occluded_in_leaf(&self, leaf: usize, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> f32 {
+        let (start, n) = self.leaves[leaf];
+        for &i in &self.order[start as usize..(start + n) as usize] {
+            let inst = &self.instances[i as usize];
+            let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
+            if self.prototypes[inst.prototype as usize].occluded_flat::<1>(oo, dd, tmin, tmax, tally) {
+                return f32::NEG_INFINITY;
+            }
+        }
+        f32::INFINITY
+    }
+}
