@@ -73,18 +73,23 @@ pub fn run_local(cfg: &RenderConfig) -> anyhow::Result<Report> {
     let t0 = std::time::Instant::now();
     let loaded = load_scene(cfg)?;
     let t1 = std::time::Instant::now();
-    let triangles = loaded.scene.faces.len() as u64;
+    let (triangles, stored_triangles, instances) =
+        (loaded.scene.drawn_triangles(), loaded.scene.faces.len() as u64, loaded.scene.instances.len() as u64);
     // the file's bytes are not needed once parsed (a big scene's are tens of MB)
     let LoadedScene { scene, digest, bytes } = loaded;
     drop(bytes);
     let world = World::new(scene);
     let preparation = crate::report::Preparation {
         triangles,
+        stored_triangles,
+        instances,
         parse_seconds: (t1 - t0).as_secs_f64(),
         build_seconds: t1.elapsed().as_secs_f64(),
     };
     tracing::info!(
         triangles,
+        stored_triangles,
+        instances,
         parse_seconds = preparation.parse_seconds,
         build_seconds = preparation.build_seconds,
         path_loop = worker::trace::simd::name(),

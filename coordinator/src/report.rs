@@ -65,7 +65,15 @@ pub struct Report {
 /// Scene parsing and the acceleration structure, for big-scene benchmarks.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Preparation {
+    /// Triangles drawn (each instance's copy counted).
     pub triangles: u64,
+    /// Triangles held: the world-space ones and one copy of each mesh kept
+    /// instanced (`--instances`); equal to `triangles` when flattened.
+    #[serde(default)]
+    pub stored_triangles: u64,
+    /// Instances of meshes kept instanced (0 when flattened).
+    #[serde(default)]
+    pub instances: u64,
     /// Reading and parsing the file (glTF, textures, vertex data).
     pub parse_seconds: f64,
     /// The BVH, the light table and the per-triangle normals.

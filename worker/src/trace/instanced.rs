@@ -1,7 +1,8 @@
 //! The second BVH level, for meshes kept instanced
 //! ([`crate::scene::instancing`]): a wide BVH over the instances' world
-//! boxes whose leaves hold up to four instances; a ray that reaches one is
-//! moved into the instance's object space and walks its prototype's BVH.
+//! boxes, one instance per leaf (testing one is a whole walk, not a SIMD
+//! lane, so the TLAS should cull each); a ray that reaches one is moved
+//! into the instance's object space and walks its prototype's BVH.
 //!
 //! The ray's direction is transformed, not normalised, so a distance along
 //! it is the same in both spaces and the closest hit's `tmax` carries from
@@ -10,43 +11,45 @@
 //! flattened copy's own cross product has (the loader swaps a mirrored
 //! copy's winding), so both ways of loading shade alike.
 
-use glam::{Vec3, Vec3A};
+use glam::Vec3A;
 use obvhs::{
-    bvh2::reinsertion::ReinsertionOptimizer,
+    aabb::Aabb,
+    bvh2::builder::build_bvh2,
     cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, CwBvh},
     ray::Ray as BvhRay,
+    BvhBuildParams,
 };
 
 use super::bvh::{Bvh, Hit};
-use super::bvh_build::{self, Bounds, Partition};
 use super::traversal::{self, Tally};
 use crate::scene::Instance;
 
 pub(super) struct Instanced {
     tlas: CwBvh,
-    /// Per TLAS primitive (in its order): `order[start..start + n]`.
-    leaves: Vec<(u32, u32)>,
-    order: Vec<u32>,
-    instances: Vec<Instance>,
+    /// The instances in the TLAS's primitive order, each with its index
+    /// in the scene (the hit's [`Hit::instance`]).
+    instances: Vec<(u32, Instance)>,
     prototypes: Vec<Bvh>,
 }
 
 impl Instanced {
     pub(super) fn build(prototypes: Vec<Bvh>, instances: Vec<Instance>) -> Self {
-        let boxes: Vec<Bounds> = instances
+        let boxes: Vec<Aabb> = instances
             .iter()
             .map(|i| {
                 let b = prototypes[i.prototype as usize].bounds();
-                let (lo, hi) = i.world_bounds(b.0, b.1);
-                Bounds::of_points(&[Vec3::from(lo), Vec3::from(hi)])
+                let (min, max) = i.world_bounds(b.0, b.1);
+                Aabb { min, max }
             })
             .collect();
-        let Partition { mut bvh2, leaves, order } = bvh_build::partition(&boxes).into_partition();
-        ReinsertionOptimizer::default().run(&mut bvh2, 0.05, None);
-        let mut tlas = bvh2_to_cwbvh(&bvh2, 3, true, false);
-        let leaves = tlas.primitive_indices.iter().map(|&leaf| leaves[leaf as usize]).collect();
+        let params = BvhBuildParams { max_prims_per_leaf: 1, ..BvhBuildParams::medium_build() };
+        let mut spent = std::time::Duration::ZERO;
+        let bvh2 = build_bvh2(&boxes, params, &mut spent);
+        let mut tlas = bvh2_to_cwbvh(&bvh2, 1, true, false);
+        // instances in the TLAS's order: its leaves index them directly
+        let instances = tlas.primitive_indices.iter().map(|&i| (i, instances[i as usize])).collect();
         tlas.primitive_indices = Vec::new();
-        Self { tlas, leaves, order, instances, prototypes }
+        Self { tlas, instances, prototypes }
     }
 
     /// The closest hit with t in [tmin, tmax] among `flat`'s own triangles
@@ -144,22 +147,16 @@ impl Instanced {
         best: &mut Option<Hit>,
         tally: &mut Tally,
     ) -> f32 {
-        let (start, n) = self.leaves[leaf];
-        let mut closest = f32::INFINITY;
-        for &i in &self.order[start as usize..(start + n) as usize] {
-            let inst = &self.instances[i as usize];
-            let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
-            let limit = closest.min(tmax);
-            let proto = &self.prototypes[inst.prototype as usize];
-            if let Some(h) = proto.intersect_flat::<1>(oo, dd, tmin, limit, tally) {
-                if h.t < limit {
-                    closest = h.t;
-                    *best =
-                        Some(Hit { t: h.t, triangle: h.triangle, normal: inst.normal_to_world(h.normal), instance: i });
-                }
+        let (id, inst) = &self.instances[leaf];
+        let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
+        match self.prototypes[inst.prototype as usize].intersect_flat::<1>(oo, dd, tmin, tmax, tally) {
+            Some(h) if h.t < tmax => {
+                let normal = inst.normal_to_world(h.normal);
+                *best = Some(Hit { t: h.t, triangle: h.triangle, normal, instance: *id });
+                h.t
             }
+            _ => f32::INFINITY,
         }
-        closest
     }
 
     #[inline(always)]
@@ -216,14 +213,12 @@ impl Instanced {
     /// −∞ if one of TLAS leaf `leaf`'s instances lies on the ray, else ∞.
     #[inline(always)]
     fn occluded_in_leaf(&self, leaf: usize, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> f32 {
-        let (start, n) = self.leaves[leaf];
-        for &i in &self.order[start as usize..(start + n) as usize] {
-            let inst = &self.instances[i as usize];
-            let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
-            if self.prototypes[inst.prototype as usize].occluded_flat::<1>(oo, dd, tmin, tmax, tally) {
-                return f32::NEG_INFINITY;
-            }
+        let (_, inst) = &self.instances[leaf];
+        let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
+        if self.prototypes[inst.prototype as usize].occluded_flat::<1>(oo, dd, tmin, tmax, tally) {
+            f32::NEG_INFINITY
+        } else {
+            f32::INFINITY
         }
-        f32::INFINITY
     }
 }
