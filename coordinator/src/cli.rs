@@ -466,6 +466,17 @@ mod tests {
     }
 
     #[test]
+    fn instances_are_kept_only_above_the_threshold_unless_asked() {
+        use worker::scene::Instancing;
+        let instances = |args: &[&str]| job(args).unwrap().instances;
+        assert_eq!(instances(&[]), Instancing::Auto);
+        assert_eq!(instances(&["--instances", "keep"]), Instancing::Keep);
+        assert_eq!(instances(&["--instances", "flatten"]), Instancing::Flatten);
+        let e = job(&["--instances", "tlas"]).unwrap_err().to_string();
+        assert!(e.contains("\"tlas\"") && e.contains("auto, flatten or keep"), "{e}");
+    }
+
+    #[test]
     fn the_score_follows_the_sampler_and_the_sequence_unless_given() {
         assert_eq!(score(&[]), ScoreKind::Spread, "adaptive under QMC: the estimator's own error");
         assert_eq!(score(&["--sequence", "random"]), ScoreKind::Variance);

@@ -67,6 +67,31 @@ fn a_textured_scene_renders_the_same_on_three_workers() {
 }
 
 #[test]
+fn kept_instances_render_the_same_on_two_workers_as_in_process() {
+    // the policy travels in the job: both workers build the two-level BVH
+    let dir = temp_dir("instances");
+    let scene = scene("features.gltf");
+    let args: Vec<&str> =
+        SMALL.iter().chain(&["--sampler", "uniform", "--spp", "8", "--instances", "keep"]).copied().collect();
+    let direct = dir.join("instances-direct.exr");
+    let mut dargs = args.clone();
+    dargs.push("--direct");
+    let mut d = coordinator(&scene, &direct, &dargs);
+    assert!(d.wait(LIMIT).success(), "{}", d.log());
+    let out = dir.join("instances-distributed.exr");
+    let mut cargs = args.clone();
+    cargs.extend(["--local-workers", "0"]);
+    let (mut c, url) = served_coordinator(&scene, &out, &cargs);
+    let mut ws: Vec<Proc> = (0..2).map(|_| worker(&url, &["--threads", "1"])).collect();
+    assert!(c.wait(LIMIT).success(), "coordinator failed:\n{}", c.log());
+    for w in &mut ws {
+        assert!(w.wait(Duration::from_secs(30)).success(), "worker failed:\n{}", w.log());
+    }
+    assert!(image(&out) == image(&direct), "2 workers differ from the in-process render with kept instances");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_closed_stderr_neither_hangs_nor_loses_the_image() {
     // `coordinator render … 2>&1 | head -c 1`: every log write fails
     let dir = temp_dir("pipe");

@@ -298,9 +298,16 @@ mod tests {
             sampler: SamplerKind::Uniform,
             budget: Budget::Spp(9),
             background: [0.1, 0.2, 0.3],
+            instances: crate::scene::Instancing::Keep,
             ..Default::default()
         };
         assert_eq!(job_from_wire(&job_to_wire(&job, "j", None)).unwrap(), job);
+        // a coordinator from before the field: auto, which flattens what it did
+        let mut old = job_to_wire(&job, "j", None);
+        old.instances.clear();
+        assert_eq!(job_from_wire(&old).unwrap().instances, crate::scene::Instancing::Auto);
+        old.instances = "two-level".into();
+        assert!(job_from_wire(&old).unwrap_err().0.contains("auto, flatten or keep"));
         let mut bad = job_to_wire(&job, "j", None);
         bad.width = 0;
         assert!(job_from_wire(&bad).unwrap_err().0.contains("--width"));
