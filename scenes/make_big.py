@@ -7,8 +7,9 @@ is generated, not shipped. The rocks are written out, not instanced, so that
 every renderer that reads plain glTF (the Mitsuba oracle's loader included)
 sees the same triangles; materials are Lambertian (KHR_materials_specular
 0). With --instanced the rocks are one mesh placed ROCKS times through
-EXT_mesh_gpu_instancing instead (a tiny file; the renderer flattens the
-instances, so this measures what instancing costs it in memory). Standard
+EXT_mesh_gpu_instancing instead (a tiny file, with other placements than
+the written-out rocks; --instanced --written-out writes those placements
+out as triangles, the same scene for a loader without instancing). Standard
 library only:
 
     python3 scenes/make_big.py /tmp/big.glb [--grid 1024] [--rocks 600] [--instanced]
@@ -69,7 +70,7 @@ class Positions:
         return {"bufferView": view, "componentType": 5126, "count": self.count, "type": "VEC3", "min": self.lo, "max": self.hi}
 
 
-def build(grid, rocks, instanced=False, size=20.0):
+def build(grid, rocks, instanced=False, size=20.0, written_out=False):
     terrain = Positions()
     indices = bytearray()
     # terrain: (grid + 1)^2 shared vertices, 2 grid^2 triangles
@@ -88,6 +89,7 @@ def build(grid, rocks, instanced=False, size=20.0):
     rng = random.Random(7)
     rocks_pos = Positions()
     translation, scale = Positions(), Positions()
+    placements = []
     for _ in range(rocks):
         x, z = rng.uniform(-size / 2.5, size / 2.5), rng.uniform(-size / 2.5, size / 2.5)
         r = rng.uniform(0.1, 0.45)
@@ -95,14 +97,22 @@ def build(grid, rocks, instanced=False, size=20.0):
         if instanced:
             translation.add((x, y, z))
             scale.add((r, r, r))
+            placements.append((x, y, z, r))
         else:
             for t in rock(x, y, z, r, rng):
                 for p in t:
                     rocks_pos.add(p)
     if instanced:
         # one unit rock; each instance translates and scales it
-        for t in rock(0.0, 0.0, 0.0, 1.0, rng):
-            for p in t:
+        unit = [p for t in rock(0.0, 0.0, 0.0, 1.0, rng) for p in t]
+        if written_out:
+            # the same placements written out: the oracle's loader sees them
+            for x, y, z, r in placements:
+                for p in unit:
+                    rocks_pos.add((x + r * p[0], y + r * p[1], z + r * p[2]))
+            instanced = False
+        else:
+            for p in unit:
                 rocks_pos.add(p)
     light = [(-3.0, 12.0, -3.0), (3.0, 12.0, -3.0), (3.0, 12.0, 3.0), (-3.0, 12.0, 3.0)]
     light_pos = Positions()
@@ -193,7 +203,9 @@ if __name__ == "__main__":
     ap.add_argument("--grid", type=int, default=1024)
     ap.add_argument("--rocks", type=int, default=600)
     ap.add_argument("--instanced", action="store_true", help="one rock mesh, placed by EXT_mesh_gpu_instancing")
+    ap.add_argument("--written-out", action="store_true",
+                    help="with --instanced: the same placements written out as triangles (for the oracle)")
     a = ap.parse_args()
-    doc, blob, n = build(a.grid, a.rocks, a.instanced)
+    doc, blob, n = build(a.grid, a.rocks, a.instanced, written_out=a.written_out)
     write_glb(a.out, doc, blob)
     print(f"wrote {a.out}: {n} triangles, {len(blob) / 1e6:.1f} MB of buffers")
