@@ -97,14 +97,25 @@ fn run_gltf(input: &[u8]) -> String {
         Ok(s) => s,
         Err(e) => return outcome::<_>(Err(e)),
     };
-    let world = World::new(scene);
+    render_tiny(World::new(scene));
+    // the same file with every mesh used twice or more kept instanced: the
+    // two-level BVH and the instance-space shading meet the mutations too
+    let opts = worker::scene::LoadOptions { instances: worker::scene::Instancing::Keep, ..Default::default() };
+    // (it may refuse what flattening took: an instance's box, not its
+    // vertices, is held to the coordinate limit)
+    if let Ok(kept) = worker::scene::load_with(input, None, Path::new("fuzz.gltf"), &opts) {
+        render_tiny(World::new(kept));
+    }
+    "rendered".into()
+}
+
+fn render_tiny(world: World) {
     let job = JobSettings { width: 4, height: 4, max_depth: 4, budget: Budget::Spp(1), ..Default::default() };
     let r = render_tile(&world, &job, Rect { x0: 0, y0: 0, width: 4, height: 4 }, None, &mut TileCache::default());
     assert!(
         r.radiance.iter().flatten().all(|c| c.is_finite() && *c >= 0.0),
         "a loaded scene rendered a non-finite or negative pixel"
     );
-    "rendered".into()
 }
 
 /// The jobs results are validated against, one per kind of result.
