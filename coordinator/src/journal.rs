@@ -3,7 +3,7 @@
 //! re-rendering what it had accepted.
 //!
 //! Format: a text line `entropy-tree journal v1`, a JSON line with the job's
-//! settings, then records framed as [u32 length][u32 CRC-32][payload], the
+//! settings, then records framed as `[u32 length][u32 CRC-32][payload]`, the
 //! payload a prost-encoded `JournalRecord` (the wire form of a work item and
 //! its output: the protocol's own encoding, validated again on the way
 //! back). Callers see domain values only: `append` takes a `WorkItem` and

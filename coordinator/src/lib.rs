@@ -6,6 +6,10 @@
 //! ([`output`]), previews and heat maps ([`preview`]). [`render`] is the
 //! `render` command end to end; [`local`] renders work items in-process.
 
+// the clap definitions' doc comments are the CLI's help text, where
+// `<scene>` is meant literally
+#![allow(rustdoc::invalid_html_tags)]
+
 pub mod assemble;
 pub mod budget;
 pub mod cli;

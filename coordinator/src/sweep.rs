@@ -117,7 +117,7 @@ pub fn sequence(a: &SweepArgs) -> anyhow::Result<worker::job::Sequence> {
 
 /// Every sampler with its defaults (an entry `SAMPLER/VARIANT` asks for
 /// that variant alone); with `variants`, each sampler's variants too
-/// ([`swept_variants`] under `sequence`).
+/// (`swept_variants` under `sequence`).
 pub fn configurations(
     samplers: &[String],
     variants: bool,

@@ -2,7 +2,7 @@
 
 use sha2::Digest;
 
-/// "sha256:<hex>" of some bytes.
+/// `"sha256:<hex>"` of some bytes.
 pub fn digest(bytes: &[u8]) -> String {
     let mut h = Digester::default();
     h.update(bytes);

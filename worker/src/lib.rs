@@ -10,18 +10,23 @@
 //! # Layout (the data path, in one direction)
 //!
 //! - [`scene`]: glTF → triangles, materials, emitters, camera; warnings for
-//!   what is not modelled, errors naming what is malformed.
-//! - [`camera`]: (pixel, point in pixel) → ray.
-//! - [`bvh`]: closest-hit and occlusion queries (obvhs CWBVH).
-//! - [`material`], [`light`], [`sampling`]: BSDFs, emitters by power, warps.
-//! - [`integrator`]: one camera path → radiance and first-hit geometry.
+//!   what is not modelled, errors naming what is malformed;
+//!   [`scene::camera`]: (pixel, point in pixel) → ray;
+//!   [`scene::instancing`]: which meshes stay instanced.
+//! - [`trace`]: one camera path: [`trace::bvh`] (closest-hit and occlusion
+//!   queries over an obvhs CWBVH, with a second level for kept instances),
+//!   [`trace::bsdf`], [`scene::light`] and [`trace::sampling`] (BSDFs,
+//!   emitters by power, warps), [`trace::integrator`] (one path → radiance
+//!   and first-hit geometry).
 //! - [`rng`]: counter-based random numbers keyed by a sample's name;
 //!   [`qmc`] and [`dimensions`]: the padded Owen-scrambled Sobol sequence
 //!   every path dimension is drawn from by default.
 //! - [`refine`]: the quadtree, the homogeneity criteria and the contrast.
-//! - [`job`]: the settings of a render; [`tile`]: one tile → [`TileResult`].
-//! - [`pilot`]: the sparse pilot pass and the choice of δ for a budget.
-//! - [`variance`]: the variance-driven per-pixel baseline sampler.
+//! - [`job`]: the settings of a render; [`sampler`]: one tile →
+//!   [`TileResult`] for every sampler, with [`sampler::pilot`] (the trees'
+//!   sparse pilot and the choice of δ for a budget),
+//!   [`sampler::variance`] (the variance-driven per-pixel baseline) and
+//!   [`sampler::allocation`] (adaptive's whole-image allocation).
 //! - [`testing`]: small glTF scenes built in code, for tests and benchmarks.
 //! - [`work`]: the work items a worker executes (pilot, pass) and the
 //!   [`Renderer`] that keeps each tile's cache between them.

@@ -95,7 +95,7 @@ const RELEASE_WITHIN: Duration = Duration::from_secs(3);
 
 /// Runs until the job is done (or, with `stay`, until `shutdown`). On
 /// `shutdown` the leases in flight are handed back to the coordinator
-/// (within [`RELEASE_WITHIN`]), so their tiles need not wait for the lease
+/// (within `RELEASE_WITHIN`), so their tiles need not wait for the lease
 /// timeout, and the session ends with `Ok`.
 pub async fn run(cfg: SessionConfig, shutdown: impl Future<Output = ()>) -> Result<SessionSummary, SessionError> {
     tokio::pin!(shutdown);

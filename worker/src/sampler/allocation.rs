@@ -8,10 +8,10 @@
 //!    of σ = 4 px over |dx|, |dy| ≤ 10, the pixel itself excluded: its count
 //!    never depends on its own samples, so the plain mean stays unbiased.
 //! 3. Shrinkage β ∈ {0, 0.1, …, 1} by 2-fold cross-validation on the pilot's
-//!    halves ([`super::shrinkage`]): scores from one half predict the other
+//!    halves (`shrinkage.rs`): scores from one half predict the other
 //!    half's relMSE; a score that carries no information picks β = 0, i.e.
 //!    uniform.
-//! 4. Water filling ([`super::water_filling`]):
+//! 4. Water filling (`water_filling.rs`):
 //!    e_p = clip(λ·((1 − β)·mean(w) + β·w_p) − K, 0, cap), λ for the
 //!    budget, then stochastic rounding keyed by the pixel alone.
 //!
