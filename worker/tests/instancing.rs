@@ -80,6 +80,15 @@ fn singular_instances_are_skipped_with_a_warning() {
     let kept = load(&v, Instancing::Keep);
     assert_eq!(kept.instances.len(), 2);
     assert!(kept.warnings.iter().any(|w| w.contains("singular")), "{:?}", kept.warnings);
+    // one instance left: a top level of a single leaf still finds it
+    v["nodes"][6]["scale"] = json!([1.0, 0.0, 1.0]);
+    let one = World::new(load(&v, Instancing::Keep));
+    assert_eq!(one.scene.instances.len(), 1);
+    let ball = one.scene.instances[0].to_world.transform_point3a(Vec3A::new(0.0, 1.0, 0.0));
+    let from = ball + Vec3A::new(0.0, 0.0, 5.0);
+    let hit = one.bvh.intersect(from, (ball - from).normalize(), 0.0, f32::INFINITY).expect("the ball");
+    assert_eq!(hit.instance, 0);
+    assert!(image(&one, 8).iter().flatten().all(|c| c.is_finite() && *c >= 0.0));
 }
 
 /// Random rays through the scene's box: both worlds find the same closest

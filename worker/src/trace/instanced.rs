@@ -133,8 +133,8 @@ impl Instanced {
         best
     }
 
-    /// The closest hit among TLAS leaf `leaf`'s instances closer than
-    /// `tmax`, into `best`; returns its distance (∞ for none).
+    /// The hit closer than `tmax` on TLAS leaf `leaf`'s instance, into
+    /// `best`; returns its distance (∞ for none).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn closest_in_leaf(
@@ -210,7 +210,7 @@ impl Instanced {
         self.occluded_in_leaf(leaf, o, d, tmin, tmax, tally)
     }
 
-    /// −∞ if one of TLAS leaf `leaf`'s instances lies on the ray, else ∞.
+    /// −∞ if TLAS leaf `leaf`'s instance lies on the ray, else ∞.
     #[inline(always)]
     fn occluded_in_leaf(&self, leaf: usize, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> f32 {
         let (_, inst) = &self.instances[leaf];
