@@ -25,6 +25,9 @@ pub struct Report {
     pub sequence: String,
     /// adaptive: how its counts were rounded (`--rounding`).
     pub rounding: Option<String>,
+    /// How meshes used many times were loaded (`--instances`).
+    #[serde(default)]
+    pub instances: String,
     pub target_spp: Option<u32>,
     pub threshold: Option<f64>,
     pub delta: Option<f64>,
@@ -95,6 +98,7 @@ pub fn report(cfg: &RenderConfig, digest: &str, o: &RenderOutcome) -> Report {
             .then(|| job.score.name().to_string()),
         sequence: job.sequence.name().to_string(),
         rounding: (job.sampler == SamplerKind::Adaptive).then(|| job.rounding.name().to_string()),
+        instances: job.instances.name().to_string(),
         target_spp: match job.budget {
             Budget::Spp(n) => Some(n),
             _ => None,
