@@ -74,6 +74,13 @@ pub struct Prototype {
     pub bounds_max: Vec3A,
 }
 
+impl Prototype {
+    /// The world-space box around `instance`'s copy of this prototype.
+    pub fn world_bounds(&self, instance: &Instance) -> (Vec3A, Vec3A) {
+        instance.world_bounds(self.bounds_min, self.bounds_max)
+    }
+}
+
 /// One placement of a prototype.
 #[derive(Clone, Copy, Debug)]
 pub struct Instance {
@@ -150,10 +157,7 @@ impl<'a> Loader<'a> {
             stack.extend(node.children().map(|c| (c, depth + 1)));
         }
         for mesh in self.doc.meshes() {
-            let emissive = mesh.primitives().any(|p| {
-                let m = p.material().index().map(|i| self.material_of[i] as usize).unwrap_or(self.materials.len() - 1);
-                self.materials[m].is_emissive()
-            });
+            let emissive = mesh.primitives().any(|p| self.materials[self.material_index(&p) as usize].is_emissive());
             if !emissive && policy.keeps(count[mesh.index()], mesh_triangles(&mesh)) {
                 self.keep[mesh.index()] = Some(self.kept.len());
                 self.kept.push((mesh.index(), Vec::new()));
@@ -175,13 +179,7 @@ impl<'a> Loader<'a> {
             if self.faces.len() == start {
                 continue;
             }
-            let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-            for f in &self.faces[start..] {
-                for v in f.v {
-                    lo = lo.min(Vec3A::from(self.positions[v as usize]));
-                    hi = hi.max(Vec3A::from(self.positions[v as usize]));
-                }
-            }
+            let (lo, hi) = super::mesh::face_bounds(&self.faces[start..], &self.positions);
             let id = prototypes.len() as u32;
             let element = format!("mesh {mesh_index} ({})", mesh.name().unwrap_or("unnamed"));
             for world in transforms {
@@ -190,8 +188,7 @@ impl<'a> Loader<'a> {
                     continue;
                 };
                 let (a, b) = inst.world_bounds(lo, hi);
-                let within = |v: Vec3A| v.is_finite() && v.abs().max_element() <= super::mesh::MAX_COORDINATE;
-                if !(within(a) && within(b)) {
+                if !(super::mesh::within_limit(a) && super::mesh::within_limit(b)) {
                     return Err(self.invalid(
                         &element,
                         format!(

@@ -62,16 +62,21 @@ impl<'a> Loader<'a> {
                 continue;
             }
             let Some(data) = self.read_primitive(&prim, &element)? else { continue };
-            let material = match prim.material().index() {
-                Some(i) => self.material_of[i],
-                None => (self.materials.len() - 1) as u32,
-            };
+            let material = self.material_index(&prim);
             let data = self.with_tangents(data, material);
             for world in instances {
                 self.add_primitive(&data, material, *world, &element)?;
             }
         }
         Ok(())
+    }
+
+    /// Our material index of a primitive (glTF's default material last).
+    pub(super) fn material_index(&self, prim: &gltf::Primitive<'_>) -> u32 {
+        match prim.material().index() {
+            Some(i) => self.material_of[i],
+            None => (self.materials.len() - 1) as u32,
+        }
     }
 
     /// POSITION is VEC3 of FLOAT and every attribute has the shape glTF
@@ -257,8 +262,7 @@ impl<'a> Loader<'a> {
             let (a, b) = if flip { (b, a) } else { (a, b) };
             let face = Face { v: [first + a, first + b, first + c], material };
             let t = face.triangle(&self.positions);
-            let within = |v: Vec3A| v.is_finite() && v.abs().max_element() <= MAX_COORDINATE;
-            if !(within(t.v0) && within(t.v1) && within(t.v2)) {
+            if !(within_limit(t.v0) && within_limit(t.v1) && within_limit(t.v2)) {
                 return Err(self.invalid(
                     element,
                     format!("a vertex is not finite or lies beyond ±{MAX_COORDINATE:e} after the node transform"),
@@ -370,6 +374,24 @@ pub(super) fn instance_transforms(
 /// 7 AU), and small enough that the BVH's box areas and costs stay finite
 /// in f32 (obvhs misbuilds trees whose bounds overflow).
 pub const MAX_COORDINATE: f32 = 1e12;
+
+/// Finite and within ±[`MAX_COORDINATE`].
+pub(super) fn within_limit(v: Vec3A) -> bool {
+    v.is_finite() && v.abs().max_element() <= MAX_COORDINATE
+}
+
+/// The box around the corners of `faces` (+∞ / −∞ for none).
+pub(super) fn face_bounds(faces: &[Face], positions: &[Vec3]) -> (Vec3A, Vec3A) {
+    let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
+    for f in faces {
+        for v in f.v {
+            let v = Vec3A::from(positions[v as usize]);
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    (lo, hi)
+}
 
 /// Index triples of a triangle list, strip or fan (glTF 2.0 §3.7.2.1).
 fn assemble_triangles(mode: gltf::mesh::Mode, idx: &[u32]) -> Vec<[u32; 3]> {

@@ -452,17 +452,9 @@ pub fn load_with(bytes: &[u8], base: Option<&Path>, path: &Path, opts: &LoadOpti
         return Err(SceneError::NoGeometry { path: path.to_path_buf() });
     }
     // the bounds of the vertices faces use (a primitive may list others)
-    let (mut lo, mut hi) = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-    for f in &l.faces[..flat_faces] {
-        for v in f.v {
-            let v = Vec3A::from(l.positions[v as usize]);
-            lo = lo.min(v);
-            hi = hi.max(v);
-        }
-    }
+    let (mut lo, mut hi) = mesh::face_bounds(&l.faces[..flat_faces], &l.positions);
     for i in &instances {
-        let p = &prototypes[i.prototype as usize];
-        let (a, b) = i.world_bounds(p.bounds_min, p.bounds_max);
+        let (a, b) = prototypes[i.prototype as usize].world_bounds(i);
         lo = lo.min(a);
         hi = hi.max(b);
     }

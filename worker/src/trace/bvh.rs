@@ -185,18 +185,16 @@ impl Bvh {
         Self { cwbvh, groups, instanced: None }
     }
 
-    /// The box around every triangle (empty: +∞ / −∞).
-    pub fn bounds(&self) -> (Vec3A, Vec3A) {
-        if self.groups.is_empty() {
-            return (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
-        }
-        (self.cwbvh.total_aabb.min, self.cwbvh.total_aabb.max)
-    }
-
     /// This BVH with a second level: `instances` of `prototypes` (each
-    /// prototype's own BVH, in object space).
-    pub fn with_instances(mut self, prototypes: Vec<Bvh>, instances: Vec<Instance>) -> Self {
-        self.instanced = (!instances.is_empty()).then(|| Box::new(Instanced::build(prototypes, instances)));
+    /// prototype's own BVH, in object space), instance k inside the world
+    /// box `boxes[k]` (min, max).
+    pub fn with_instances(
+        mut self,
+        prototypes: Vec<Bvh>,
+        instances: Vec<Instance>,
+        boxes: Vec<(Vec3A, Vec3A)>,
+    ) -> Self {
+        self.instanced = (!instances.is_empty()).then(|| Box::new(Instanced::build(prototypes, instances, &boxes)));
         self
     }
 

@@ -33,15 +33,9 @@ pub(super) struct Instanced {
 }
 
 impl Instanced {
-    pub(super) fn build(prototypes: Vec<Bvh>, instances: Vec<Instance>) -> Self {
-        let boxes: Vec<Aabb> = instances
-            .iter()
-            .map(|i| {
-                let b = prototypes[i.prototype as usize].bounds();
-                let (min, max) = i.world_bounds(b.0, b.1);
-                Aabb { min, max }
-            })
-            .collect();
+    pub(super) fn build(prototypes: Vec<Bvh>, instances: Vec<Instance>, boxes: &[(Vec3A, Vec3A)]) -> Self {
+        assert_eq!(boxes.len(), instances.len(), "one box per instance");
+        let boxes: Vec<Aabb> = boxes.iter().map(|&(min, max)| Aabb { min, max }).collect();
         let params = BvhBuildParams { max_prims_per_leaf: 1, ..BvhBuildParams::medium_build() };
         let mut spent = std::time::Duration::ZERO;
         let bvh2 = build_bvh2(&boxes, params, &mut spent);
