@@ -3,14 +3,15 @@
 //! world-space copy per instance.
 //!
 //! Flattening keeps one BVH walk per ray, the faster walk (a field of
-//! 20,000 overlapping rocks traced 2.9× faster flattened, BENCHMARKS.md
-//! §24), and costs ~110 bytes per flattened triangle at its peak. So a
+//! 20,000 overlapping rocks traced 1.5–1.8× faster flattened, BENCHMARKS.md
+//! §25), and costs ~110 bytes per flattened triangle at its peak. So a
 //! mesh stays instanced only where flattening would cost memory a laptop
 //! feels: when its copies beyond the first add at least
 //! [`KEEP_ABOVE_TRIANGLES`] triangles (about 2 GiB). Every shipped scene
 //! and any scene below that is flattened exactly as before and pays
 //! nothing. The rule reads only the file, so every worker of a job loads
-//! it alike (images are bit-identical however the job is spread). Emissive meshes are always flattened: the light table samples
+//! it alike (images are bit-identical however the job is spread).
+//! Emissive meshes are always flattened: the light table samples
 //! world-space emitters.
 
 use glam::{Affine3A, DMat4, Mat3A, Vec3A};

@@ -18,7 +18,7 @@ use obvhs::{
 
 use super::bvh_build::{self, Bounds, Partition};
 use super::instanced::Instanced;
-use super::traversal::{self, Tally};
+use super::traversal::{self, Start, Tally};
 use crate::scene::{Instance, Triangle};
 
 /// A closest hit: distance along the ray, the scene's triangle index and
@@ -186,16 +186,30 @@ impl Bvh {
     }
 
     /// This BVH with a second level: `instances` of `prototypes` (each
-    /// prototype's own BVH, in object space), instance k inside the world
-    /// box `boxes[k]` (min, max).
-    pub fn with_instances(
-        mut self,
-        prototypes: Vec<Bvh>,
-        instances: Vec<Instance>,
-        boxes: Vec<(Vec3A, Vec3A)>,
-    ) -> Self {
-        self.instanced = (!instances.is_empty()).then(|| Box::new(Instanced::build(prototypes, instances, &boxes)));
+    /// prototype's own BVH, in object space).
+    pub fn with_instances(mut self, prototypes: Vec<Bvh>, instances: Vec<Instance>) -> Self {
+        self.instanced = (!instances.is_empty()).then(|| Box::new(Instanced::build(prototypes, instances)));
         self
+    }
+
+    /// The root's children, each as the box around it (min, max: the
+    /// node's quantised bounds, which contain everything under the child)
+    /// and where a walk of it starts. Empty for a BVH of no triangles.
+    pub(super) fn root_children(&self) -> Vec<(Vec3A, Vec3A, Start)> {
+        let Some(root) = self.cwbvh.nodes.first() else { return Vec::new() };
+        (0..8)
+            .filter(|&slot| !root.is_child_empty(slot))
+            .map(|slot| {
+                let b = root.child_aabb(slot);
+                let start = if root.is_leaf(slot) {
+                    let (first, count) = root.child_primitives(slot);
+                    Start::primitives(first, count)
+                } else {
+                    Start::node(root.child_node_index(slot))
+                };
+                (b.min, b.max, start)
+            })
+            .collect()
     }
 
     /// Closest hit with t in [tmin, tmax].
@@ -235,10 +249,25 @@ impl Bvh {
         tmax: f32,
         tally: &mut Tally,
     ) -> Option<Hit> {
+        self.intersect_from::<SITE>(Start::ROOT, origin, dir, tmin, tmax, tally)
+    }
+
+    /// The closest hit among the triangles under `start` (the root, or
+    /// one of the root's children: [`Bvh::root_children`]).
+    #[inline(always)]
+    pub(super) fn intersect_from<const SITE: u8>(
+        &self,
+        start: Start,
+        origin: Vec3A,
+        dir: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> Option<Hit> {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
         let mut best: Option<(usize, usize)> = None;
-        traversal::closest(&self.cwbvh, ray, tally, |r, id| {
+        traversal::closest(&self.cwbvh, start, ray, tally, |r, id| {
             let _site = SITE;
             let g = &groups[id];
             let t = g.intersect(r.origin, r.direction, r.tmin, r.tmax);
@@ -289,9 +318,23 @@ impl Bvh {
         tmax: f32,
         tally: &mut Tally,
     ) -> bool {
+        self.occluded_from::<SITE>(Start::ROOT, origin, dir, tmin, tmax, tally)
+    }
+
+    /// Whether one of the triangles under `start` lies on the ray.
+    #[inline(always)]
+    pub(super) fn occluded_from<const SITE: u8>(
+        &self,
+        start: Start,
+        origin: Vec3A,
+        dir: Vec3A,
+        tmin: f32,
+        tmax: f32,
+        tally: &mut Tally,
+    ) -> bool {
         let ray = BvhRay::new(origin, dir, tmin, tmax);
         let groups = &self.groups;
-        traversal::any(&self.cwbvh, ray, tally, |r, id| {
+        traversal::any(&self.cwbvh, start, ray, tally, |r, id| {
             let _site = SITE;
             groups[id].intersect(r.origin, r.direction, r.tmin, r.tmax).min_element()
         })
@@ -353,6 +396,61 @@ mod tests {
             })
             .collect();
         brute_force_check(&tris, 150, 40);
+    }
+
+    /// Walks started at the root's children (what the instance level
+    /// opens) find together what one walk from the root finds: the
+    /// closest over them is the root walk's hit, bit for bit, and one of
+    /// them is occluded exactly when the root walk is.
+    #[test]
+    fn walks_from_the_roots_children_cover_the_root() {
+        let mut r = SampleRng::from_hash(11);
+        let mut u = || r.next_f32();
+        let tris: Vec<Triangle> = (0..600u32)
+            .map(|i| {
+                let c = Vec3A::new(u(), u(), u()) * 4.0 - 2.0;
+                let mut q = || c + Vec3A::new(u(), u(), u()) * 0.3;
+                Triangle { v0: q(), v1: q(), v2: q(), material: i }
+            })
+            .collect();
+        let bvh = Bvh::build(tris.len(), |i| tris[i]);
+        let children = bvh.root_children();
+        assert!(children.len() >= 2, "{} children", children.len());
+        let mut r = SampleRng::from_hash(12);
+        let mut p = || Vec3A::new(r.next_f32() * 6.0 - 3.0, r.next_f32() * 6.0 - 3.0, r.next_f32() * 6.0 - 3.0);
+        let mut hits = 0;
+        for _ in 0..3000 {
+            let (o, d) = (p(), p().normalize_or_zero());
+            if d == Vec3A::ZERO {
+                continue;
+            }
+            let whole = bvh.intersect(o, d, 0.0, f32::INFINITY);
+            let mut best: Option<Hit> = None;
+            let mut occluded = false;
+            for &(lo, hi, start) in &children {
+                let tmax = best.map_or(f32::INFINITY, |h| h.t);
+                if let Some(h) = bvh.intersect_from::<0>(start, o, d, 0.0, tmax, &mut Tally::default()) {
+                    if best.is_none_or(|b| h.t < b.t) {
+                        best = Some(h);
+                    }
+                    // the child's box holds its hit
+                    let at = o + d * h.t;
+                    assert!(at.cmpge(lo - 1e-3).all() && at.cmple(hi + 1e-3).all(), "{at} outside {lo}..{hi}");
+                }
+                occluded |= bvh.occluded_from::<0>(start, o, d, 0.0, f32::INFINITY, &mut Tally::default());
+            }
+            assert_eq!(best.map(|h| h.t.to_bits()), whole.map(|h| h.t.to_bits()));
+            if let (Some(a), Some(b)) = (best, whole) {
+                assert_eq!(
+                    tris[a.triangle as usize].cross().normalize(),
+                    tris[b.triangle as usize].cross().normalize()
+                );
+                hits += 1;
+            }
+            assert_eq!(occluded, whole.is_some());
+        }
+        assert!(hits > 150, "{hits} hits");
+        assert!(Bvh::build(0, |_| unreachable!()).root_children().is_empty());
     }
 
     fn brute_force_check(tris: &[Triangle], rays: usize, min_hits: usize) {

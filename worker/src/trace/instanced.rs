@@ -1,8 +1,22 @@
 //! The second BVH level, for meshes kept instanced
-//! ([`crate::scene::instancing`]): a wide BVH over the instances' world
-//! boxes, one instance per leaf (testing one is a whole walk, not a SIMD
+//! ([`crate::scene::instancing`]): a wide BVH over the instances' subtrees
+//! in world space, one per leaf (testing one is a whole walk, not a SIMD
 //! lane, so the TLAS should cull each); a ray that reaches one is moved
-//! into the instance's object space and walks its prototype's BVH.
+//! into the instance's object space and walks that part of its
+//! prototype's BVH.
+//!
+//! Each instance's prototype BVH is opened at its root: the top level
+//! holds the world boxes of the root's children (up to eight per
+//! instance), not one box around the whole instance ("partial
+//! re-braiding", Benthin et al. 2017). A rotated instance's world box is
+//! loose, and in a dense field every ray crosses many that overlap; its
+//! children's boxes are tighter, so the top level culls in world space
+//! what each instance's root test would have culled only after the
+//! transform. On a field of 20,000 overlapping rocks a ray tests 56 nodes
+//! and groups instead of 66, and 132 instead of 178 on 100,000
+//! (BENCHMARKS.md §25); the level holds up to eight leaves per instance,
+//! so it is built by obvhs's fast PLOC preset, whose tree tested as many
+//! as the medium preset's there in two thirds of the build time.
 //!
 //! The ray's direction is transformed, not normalised, so a distance along
 //! it is the same in both spaces and the closest hit's `tmax` carries from
@@ -21,29 +35,40 @@ use obvhs::{
 };
 
 use super::bvh::{Bvh, Hit};
-use super::traversal::{self, Tally};
+use super::traversal::{self, Start, Tally};
 use crate::scene::Instance;
 
 pub(super) struct Instanced {
     tlas: CwBvh,
-    /// The instances in the TLAS's primitive order, each with its index
-    /// in the scene (the hit's [`Hit::instance`]).
-    instances: Vec<(u32, Instance)>,
+    /// The TLAS's leaves in its primitive order: an instance (an index
+    /// into `instances`) and where in its prototype's BVH to walk.
+    leaves: Vec<(u32, Start)>,
+    instances: Vec<Instance>,
     prototypes: Vec<Bvh>,
 }
 
 impl Instanced {
-    pub(super) fn build(prototypes: Vec<Bvh>, instances: Vec<Instance>, boxes: &[(Vec3A, Vec3A)]) -> Self {
-        assert_eq!(boxes.len(), instances.len(), "one box per instance");
-        let boxes: Vec<Aabb> = boxes.iter().map(|&(min, max)| Aabb { min, max }).collect();
-        let params = BvhBuildParams { max_prims_per_leaf: 1, ..BvhBuildParams::medium_build() };
+    /// The level over `instances` of `prototypes`. A prototype whose BVH
+    /// holds no triangle adds no leaf.
+    pub(super) fn build(prototypes: Vec<Bvh>, instances: Vec<Instance>) -> Self {
+        let children: Vec<Vec<(Vec3A, Vec3A, Start)>> = prototypes.iter().map(Bvh::root_children).collect();
+        let mut boxes = Vec::new();
+        let mut leaves = Vec::new();
+        for (k, inst) in instances.iter().enumerate() {
+            for &(min, max, start) in &children[inst.prototype as usize] {
+                let (min, max) = inst.world_bounds(min, max);
+                boxes.push(Aabb { min, max });
+                leaves.push((k as u32, start));
+            }
+        }
+        let params = BvhBuildParams { max_prims_per_leaf: 1, ..BvhBuildParams::fast_build() };
         let mut spent = std::time::Duration::ZERO;
         let bvh2 = build_bvh2(&boxes, params, &mut spent);
         let mut tlas = bvh2_to_cwbvh(&bvh2, 1, true, false);
-        // instances in the TLAS's order: its leaves index them directly
-        let instances = tlas.primitive_indices.iter().map(|&i| (i, instances[i as usize])).collect();
+        // leaves in the TLAS's order: its walk indexes them directly
+        let leaves = tlas.primitive_indices.iter().map(|&i| leaves[i as usize]).collect();
         tlas.primitive_indices = Vec::new();
-        Self { tlas, instances, prototypes }
+        Self { tlas, leaves, instances, prototypes }
     }
 
     /// The closest hit with t in [tmin, tmax] among `flat`'s own triangles
@@ -113,7 +138,7 @@ impl Instanced {
         // LLVM outlines a closure this large, and an outlined closure does
         // not have the AVX2 copy's features: it calls a leaf test that has
         let wide = super::simd::avx2();
-        traversal::closest(&self.tlas, BvhRay::new(o, d, tmin, tmax), tally, |r, leaf| {
+        traversal::closest(&self.tlas, Start::ROOT, BvhRay::new(o, d, tmin, tmax), tally, |r, leaf| {
             #[cfg(target_arch = "x86_64")]
             if wide {
                 // SAFETY: the CPU has AVX2
@@ -141,12 +166,13 @@ impl Instanced {
         best: &mut Option<Hit>,
         tally: &mut Tally,
     ) -> f32 {
-        let (id, inst) = &self.instances[leaf];
+        let (id, start) = self.leaves[leaf];
+        let inst = &self.instances[id as usize];
         let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
-        match self.prototypes[inst.prototype as usize].intersect_flat::<1>(oo, dd, tmin, tmax, tally) {
+        match self.prototypes[inst.prototype as usize].intersect_from::<1>(start, oo, dd, tmin, tmax, tally) {
             Some(h) if h.t < tmax => {
                 let normal = inst.normal_to_world(h.normal);
-                *best = Some(Hit { t: h.t, triangle: h.triangle, normal, instance: *id });
+                *best = Some(Hit { t: h.t, triangle: h.triangle, normal, instance: id });
                 h.t
             }
             _ => f32::INFINITY,
@@ -160,7 +186,7 @@ impl Instanced {
         }
         let mut inner = Tally::default();
         let wide = super::simd::avx2();
-        let hit = traversal::any(&self.tlas, BvhRay::new(o, d, tmin, tmax), tally, |r, leaf| {
+        let hit = traversal::any(&self.tlas, Start::ROOT, BvhRay::new(o, d, tmin, tmax), tally, |r, leaf| {
             #[cfg(target_arch = "x86_64")]
             if wide {
                 // SAFETY: the CPU has AVX2
@@ -204,12 +230,13 @@ impl Instanced {
         self.occluded_in_leaf(leaf, o, d, tmin, tmax, tally)
     }
 
-    /// −∞ if TLAS leaf `leaf`'s instance lies on the ray, else ∞.
+    /// −∞ if TLAS leaf `leaf`'s part of its instance lies on the ray, else ∞.
     #[inline(always)]
     fn occluded_in_leaf(&self, leaf: usize, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> f32 {
-        let (_, inst) = &self.instances[leaf];
+        let (id, start) = self.leaves[leaf];
+        let inst = &self.instances[id as usize];
         let (oo, dd) = (inst.to_object.transform_point3a(o), inst.to_object.transform_vector3a(d));
-        if self.prototypes[inst.prototype as usize].occluded_flat::<1>(oo, dd, tmin, tmax, tally) {
+        if self.prototypes[inst.prototype as usize].occluded_from::<1>(start, oo, dd, tmin, tmax, tally) {
             f32::NEG_INFINITY
         } else {
             f32::INFINITY

@@ -105,6 +105,32 @@ impl<T: Copy + Default> FastStack<T> for Stack<'_, T> {
     }
 }
 
+/// Where a walk begins: the root node, or one child of the root (the level
+/// above opened the root: [`super::instanced`]), an inner node or a leaf's
+/// primitives. In the walks' own terms: the node group to enter and the
+/// primitives to test first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Start {
+    group: UVec2,
+    primitives: UVec2,
+}
+
+impl Start {
+    /// The root: a group of one node, at index 0 (the group's single hit
+    /// bit names relative index 0, whatever the ray's octant).
+    pub(super) const ROOT: Start = Start::node(0);
+
+    /// The subtree under node `index`.
+    pub(super) const fn node(index: u32) -> Start {
+        Start { group: UVec2::new(index, 0x8000_0000), primitives: UVec2::ZERO }
+    }
+
+    /// `count` (1..=24) primitives from `first`.
+    pub(super) const fn primitives(first: u32, count: u32) -> Start {
+        Start { group: UVec2::ZERO, primitives: UVec2::new(first, (1u32 << count) - 1) }
+    }
+}
+
 /// The state `obvhs::traverse!` walks with (field names are the macro's).
 struct Walk<'a> {
     stack: Stack<'a>,
@@ -117,13 +143,12 @@ struct Walk<'a> {
 
 impl<'a> Walk<'a> {
     #[inline(always)]
-    fn new(bvh: &CwBvh, dir: Vec3A, slots: &'a mut Slots) -> Self {
+    fn new(start: Start, dir: Vec3A, slots: &'a mut Slots) -> Self {
         let oct_inv4 = octant(dir);
-        let current_group = if bvh.nodes.is_empty() { UVec2::ZERO } else { UVec2::new(0, 0x8000_0000) };
         Self {
             stack: Stack::new(slots),
-            current_group,
-            primitive_group: UVec2::ZERO,
+            current_group: start.group,
+            primitive_group: start.primitives,
             oct_inv4,
             primitive_id: 0,
             hitmask: 0,
@@ -171,6 +196,7 @@ fn beyond(entry: f32, tmax: f32) -> bool {
 #[inline(always)]
 pub(super) fn closest(
     bvh: &CwBvh,
+    start: Start,
     mut ray: Ray,
     tally: &mut Tally,
     mut test: impl FnMut(&Ray, usize) -> f32,
@@ -184,10 +210,10 @@ pub(super) fn closest(
         return best;
     }
     let wide = super::simd::avx2();
-    // the root, entered whatever the distances say
-    let mut current = UVec2::new(0, 0x8000_0000);
+    // the start, entered whatever the distances say
+    let mut current = start.group;
     let mut entries: Entries = [f32::NEG_INFINITY; 8];
-    let mut primitives = UVec2::ZERO;
+    let mut primitives = start.primitives;
     // counted in locals: the walk's state stays in registers
     let (mut nodes, mut groups) = (0u64, 0u64);
     loop {
@@ -252,12 +278,18 @@ fn octant(dir: Vec3A) -> u32 {
 
 /// True if `test` finds any hit closer than `ray.tmax` (stops at the first).
 #[inline(always)]
-pub(super) fn any(bvh: &CwBvh, ray: Ray, tally: &mut Tally, mut test: impl FnMut(&Ray, usize) -> f32) -> bool {
+pub(super) fn any(
+    bvh: &CwBvh,
+    start: Start,
+    ray: Ray,
+    tally: &mut Tally,
+    mut test: impl FnMut(&Ray, usize) -> f32,
+) -> bool {
     if bvh.nodes.is_empty() {
         return false;
     }
     let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
-    let mut walk = Walk::new(bvh, ray.direction, &mut slots);
+    let mut walk = Walk::new(start, ray.direction, &mut slots);
     let mut hit = false;
     let wide = super::simd::avx2();
     let mut node: &CwBvhNode;
@@ -466,7 +498,7 @@ mod tests {
             let ray = Ray::new(o, d, 0.0, tmax);
             for node in &bvh.nodes {
                 let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
-                let walk = Walk::new(&bvh, d, &mut slots);
+                let walk = Walk::new(Start::ROOT, d, &mut slots);
                 let theirs = node.intersect_ray(&ray, walk.oct_inv4);
                 let mut entries = [0.0; 8];
                 assert_eq!(intersect_node(node, &ray, walk.oct_inv4, &mut entries), theirs);
@@ -487,7 +519,7 @@ mod tests {
             // the tally counts exactly the primitives the walk tested, and
             // each node at most once
             let (mut tally, mut calls) = (Tally::default(), 0u64);
-            let ours = closest(&bvh, ray, &mut tally, |r, id| {
+            let ours = closest(&bvh, Start::ROOT, ray, &mut tally, |r, id| {
                 calls += 1;
                 test(r, id)
             });
@@ -501,7 +533,7 @@ mod tests {
             skipped += full_tally.tests() - tally.tests();
             walked += full_tally.tests();
             let (mut any_tally, mut any_calls) = (Tally::default(), 0u64);
-            let occluded = any(&bvh, ray, &mut any_tally, |r, id| {
+            let occluded = any(&bvh, Start::ROOT, ray, &mut any_tally, |r, id| {
                 any_calls += 1;
                 test(r, id)
             });
@@ -568,7 +600,7 @@ mod tests {
                 let ray = Ray::new(o, d, 0.0, f32::INFINITY);
                 let test = |ray: &Ray, id: usize| tris[bvh.primitive_indices[id] as usize].intersect(ray);
                 let (mut tally, mut full_tally, mut full) = (Tally::default(), Tally::default(), None);
-                let ours = closest(&bvh, ray, &mut tally, test);
+                let ours = closest(&bvh, Start::ROOT, ray, &mut tally, test);
                 unskipped(&bvh, ray, &mut full_tally, &mut full, test);
                 proptest::prop_assert_eq!(ours.map(|h| (h.0.to_bits(), h.1)), full.map(|h| (h.0.to_bits(), h.1)));
                 proptest::prop_assert!(tally.tests() <= full_tally.tests());
@@ -585,7 +617,7 @@ mod tests {
         test: impl Fn(&Ray, usize) -> f32,
     ) {
         let mut slots = [MaybeUninit::uninit(); STACK_SIZE];
-        let mut walk = Walk::new(bvh, ray.direction, &mut slots);
+        let mut walk = Walk::new(Start::ROOT, ray.direction, &mut slots);
         let mut entries = [0.0; 8];
         let mut node: &CwBvhNode;
         obvhs::traverse!(

@@ -47,9 +47,7 @@ impl World {
                     Bvh::build_ids(p.faces.len(), first, |i| scene.triangle(first as usize + i))
                 })
                 .collect();
-            let boxes =
-                scene.instances.iter().map(|i| scene.prototypes[i.prototype as usize].world_bounds(i)).collect();
-            bvh.with_instances(prototypes, scene.instances.clone(), boxes)
+            bvh.with_instances(prototypes, scene.instances.clone())
         };
         let lights = Lights::new(&scene);
         let diag = scene.diagonal().max(f32::MIN_POSITIVE);
