@@ -78,6 +78,9 @@ fn a_pilot_result_changed_in_any_field_is_refused() {
     ];
     for job in jobs() {
         let (item, pixels, wire) = pilot_wire(&job);
+        if job.sampler == SamplerKind::Adaptive {
+            continue; // packed: below
+        }
         for (what, f) in mutations {
             let mut w = wire.clone();
             f(pilot_of(&mut w));
@@ -89,8 +92,7 @@ fn a_pilot_result_changed_in_any_field_is_refused() {
         }
         let mut w = wire.clone();
         let p = pilot_of(&mut w);
-        let (tree, stats) = (!p.pixels[0].parent_plus_one.is_empty(), !p.pixels[0].stats.is_empty());
-        if tree {
+        if !p.pixels[0].parent_plus_one.is_empty() {
             // a tree that claims one more split than its nodes show
             p.pixels[0].count += (job.tree.split_cost()) as u32;
             assert!(
@@ -99,12 +101,49 @@ fn a_pilot_result_changed_in_any_field_is_refused() {
                 job.sampler.name()
             );
         }
-        if stats {
-            let mut w = wire.clone();
-            pilot_of(&mut w).pixels[0].stats[0] = f32::NAN;
-            assert!(output_from_wire(Some(&w), &item, &job, &pixels).is_err(), "NaN statistics");
-        }
     }
+}
+
+#[test]
+fn adaptive_pilots_go_packed_and_a_changed_packing_is_refused() {
+    let job = jobs().into_iter().find(|j| j.sampler == SamplerKind::Adaptive).unwrap();
+    let (item, pixels, wire) = {
+        let (item, pixels, mut wire) = pilot_wire(&job);
+        (item, pixels, pilot_of(&mut wire).clone())
+    };
+    assert!(wire.pixels.is_empty(), "adaptive's pilot sends no per-pixel messages");
+    let stride = wire.stats_stride as usize;
+    assert_eq!(wire.packed_stats.len(), 16 * 16 * stride * 4, "one record per pixel of the tile");
+    let accepts = |p: &pb::PilotResult| {
+        let r = pb::submit_request::Result::PilotResult(p.clone());
+        output_from_wire(Some(&r), &item, &job, &pixels).is_ok()
+    };
+    assert!(accepts(&wire));
+    type Mutation = (&'static str, fn(&mut pb::PilotResult));
+    let mutations: [Mutation; 7] = [
+        ("too many paths", |p| p.stats.as_mut().unwrap().traced = u64::MAX / 2),
+        ("a byte short", |p| {
+            p.packed_stats.pop();
+        }),
+        ("a pixel short", |p| {
+            let n = p.packed_stats.len() - 4 * p.stats_stride as usize;
+            p.packed_stats.truncate(n);
+        }),
+        ("another stride", |p| p.stats_stride += 1),
+        ("a NaN", |p| p.packed_stats[0..4].copy_from_slice(&f32::NAN.to_le_bytes())),
+        ("a negative variance", |p| p.packed_stats[12..16].copy_from_slice(&(-1.0f32).to_le_bytes())),
+        ("a pixel record beside", |p| p.pixels.push(pb::PilotPixel::default())),
+    ];
+    for (what, f) in mutations {
+        let mut w = wire.clone();
+        f(&mut w);
+        assert!(!accepts(&w), "an adaptive pilot with {what} was accepted");
+    }
+    // packed statistics for a sampler that does not send them
+    let other = jobs().into_iter().find(|j| j.sampler == SamplerKind::EntropyPilot).unwrap();
+    let r = pb::submit_request::Result::PilotResult(wire.clone());
+    let e = output_from_wire(Some(&r), &item, &other, &pixels).unwrap_err().0;
+    assert!(e.contains("only the adaptive sampler"), "{e}");
 }
 
 #[test]

@@ -145,6 +145,11 @@ fn pilot_from_wire(
 ) -> Result<WorkOutput, WireError> {
     let rect = item.rect;
     let expected = crate::sampler::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
+    if !p.packed_stats.is_empty() || p.stats_stride != 0 {
+        let pixels = packed_pilot_from_wire(p, item, job, &expected)?;
+        let (traced, stats) = stats_from_wire(p.stats.as_ref(), item, job)?;
+        return Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }));
+    }
     let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
     if got != expected {
         return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
@@ -155,6 +160,46 @@ fn pilot_from_wire(
     }
     let (traced, stats) = stats_from_wire(p.stats.as_ref(), item, job)?;
     Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))
+}
+
+/// adaptive's packed pilot: one record of the job's statistics per pilot
+/// pixel of the tile, each well-formed, and no per-pixel messages beside.
+fn packed_pilot_from_wire(
+    p: &pb::PilotResult,
+    item: &WorkItem,
+    job: &JobSettings,
+    expected: &[(u32, u32)],
+) -> Result<Vec<PilotPixel>, WireError> {
+    if job.sampler != SamplerKind::Adaptive {
+        return err(format!(
+            "tile {} pilot result has packed statistics, which only the adaptive sampler sends",
+            item.tile
+        ));
+    }
+    if !p.pixels.is_empty() {
+        return err(format!("tile {} pilot result has packed statistics and pixel records both", item.tile));
+    }
+    let stride = p.stats_stride as usize;
+    if stride == 0 || p.packed_stats.len() != expected.len() * stride * 4 {
+        return err(format!(
+            "tile {} pilot result has {} bytes of statistics at {stride} values a pixel, expected {} pixels",
+            item.tile,
+            p.packed_stats.len(),
+            expected.len()
+        ));
+    }
+    let score = crate::sampler::pooled::score_of(job);
+    let k = crate::sampler::allocation::pilot_samples(job.spp());
+    let values = p.packed_stats.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+    let values: Vec<f32> = values.collect();
+    let mut pixels = Vec::with_capacity(expected.len());
+    for (&(x, y), stats) in expected.iter().zip(values.chunks_exact(stride)) {
+        if stats.iter().any(|&v| !in_range(v as f64)) || crate::sampler::pooled::unpack(stats, score, k).is_none() {
+            return err(format!("pilot pixel ({x}, {y}) has malformed statistics ({stride} values)"));
+        }
+        pixels.push(PilotPixel { count: k, stats: stats.to_vec(), ..PilotPixel::empty(x, y) });
+    }
+    Ok(pixels)
 }
 
 /// One pilot pixel: node arrays consistent with the tree's rules, steps in

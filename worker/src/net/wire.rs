@@ -246,6 +246,19 @@ pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
                 stats: Some(stats_to_wire(t.traced, &t.stats)),
             })
         }
+        WorkOutput::Pilot(p) if packs(&p.pixels) => {
+            let stride = p.pixels[0].stats.len();
+            let mut packed = Vec::with_capacity(p.pixels.len() * stride * 4);
+            for px in &p.pixels {
+                px.stats.iter().for_each(|v| packed.extend_from_slice(&v.to_le_bytes()));
+            }
+            pb::submit_request::Result::PilotResult(pb::PilotResult {
+                pixels: Vec::new(),
+                stats: Some(stats_to_wire(p.traced, &p.stats)),
+                packed_stats: packed,
+                stats_stride: stride as u32,
+            })
+        }
         WorkOutput::Pilot(p) => pb::submit_request::Result::PilotResult(pb::PilotResult {
             pixels: p
                 .pixels
@@ -267,8 +280,26 @@ pub fn output_to_wire(o: &WorkOutput) -> pb::submit_request::Result {
                 })
                 .collect(),
             stats: Some(stats_to_wire(p.traced, &p.stats)),
+            ..Default::default()
         }),
     }
+}
+
+/// Whether a pilot's pixels go packed: adaptive's, which carry statistics
+/// of one length and nothing the packed form drops (see `PilotResult` in
+/// the proto).
+fn packs(pixels: &[crate::work::PilotPixel]) -> bool {
+    let Some(first) = pixels.first() else { return false };
+    let stride = first.stats.len();
+    stride > 0
+        && pixels.iter().all(|px| {
+            px.stats.len() == stride
+                && px.nodes.is_empty()
+                && px.steps.is_empty()
+                && px.colour == [0.0; 3]
+                && px.g == 0.0
+                && px.score == 0.0
+        })
 }
 
 #[cfg(test)]

@@ -320,7 +320,11 @@ pub fn pilot_tile(
                 cache.ahead_open = pooled::ahead_paths(job) > 0;
                 let k = allocation::pilot_samples(job.spp());
                 cache.ep_traced += k as u64;
-                PilotPixel { colour: sum.map(|c| c / k as f64), count: k, stats: st, ..none }
+                // the colour stays zero: the estimate is the mean of all
+                // the pixel's paths, summed here, and the pilot sends only
+                // its statistics (packed on the wire)
+                let _ = sum;
+                PilotPixel { count: k, stats: st, ..none }
             }
             SamplerKind::EntropyPilot => {
                 let (sum, score) = adaptive::pilot_pixel(world, job, x, y, stats);
