@@ -145,19 +145,15 @@ fn pilot_from_wire(
 ) -> Result<WorkOutput, WireError> {
     let rect = item.rect;
     let expected = crate::sampler::pilot::tile_pilot_pixels(job, pilot_pixels, rect);
-    if !p.packed_stats.is_empty() || p.stats_stride != 0 {
-        let pixels = packed_pilot_from_wire(p, item, job, &expected)?;
-        let (traced, stats) = stats_from_wire(p.stats.as_ref(), item, job)?;
-        return Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }));
-    }
-    let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
-    if got != expected {
-        return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
-    }
-    let mut pixels = Vec::with_capacity(p.pixels.len());
-    for px in &p.pixels {
-        pixels.push(pilot_pixel_from_wire(px, job)?);
-    }
+    let pixels = if !p.packed_stats.is_empty() || p.stats_stride != 0 {
+        packed_pilot_from_wire(p, item, job, &expected)?
+    } else {
+        let got: Vec<(u32, u32)> = p.pixels.iter().map(|px| (px.x, px.y)).collect();
+        if got != expected {
+            return err(format!("tile {} pilot result covers pixels {got:?}, expected {expected:?}", item.tile));
+        }
+        p.pixels.iter().map(|px| pilot_pixel_from_wire(px, job)).collect::<Result<Vec<_>, _>>()?
+    };
     let (traced, stats) = stats_from_wire(p.stats.as_ref(), item, job)?;
     Ok(WorkOutput::Pilot(PilotResult { tile: item.tile, pixels, traced, stats }))
 }
@@ -188,15 +184,12 @@ fn packed_pilot_from_wire(
             expected.len()
         ));
     }
-    let score = crate::sampler::pooled::score_of(job);
     let k = crate::sampler::allocation::pilot_samples(job.spp());
     let values = p.packed_stats.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
     let values: Vec<f32> = values.collect();
     let mut pixels = Vec::with_capacity(expected.len());
     for (&(x, y), stats) in expected.iter().zip(values.chunks_exact(stride)) {
-        if stats.iter().any(|&v| !in_range(v as f64)) || crate::sampler::pooled::unpack(stats, score, k).is_none() {
-            return err(format!("pilot pixel ({x}, {y}) has malformed statistics ({stride} values)"));
-        }
+        check_stats(x, y, stats, k, job)?;
         pixels.push(PilotPixel { count: k, stats: stats.to_vec(), ..PilotPixel::empty(x, y) });
     }
     Ok(pixels)
@@ -299,19 +292,23 @@ fn check_pilot_count(px: &pb::PilotPixel, job: &JobSettings, tree: bool) -> Resu
             px.x, px.y, px.count
         ));
     }
-    if px.stats.iter().any(|&v| !in_range(v as f64)) {
-        return err(format!("pilot pixel ({}, {}) has statistics outside [0, {MAX_VALUE:e}]", px.x, px.y));
+    check_stats(px.x, px.y, &px.stats, px.count, job)
+}
+
+/// Pixel (x, y)'s pilot statistics, sent per pixel or packed: every value
+/// in range, and for adaptive a record its score can read, from the
+/// pilot's count of paths.
+fn check_stats(x: u32, y: u32, stats: &[f32], count: u32, job: &JobSettings) -> Result<(), WireError> {
+    if stats.iter().any(|&v| !in_range(v as f64)) {
+        return err(format!("pilot pixel ({x}, {y}) has statistics outside [0, {MAX_VALUE:e}]"));
     }
     if job.sampler == SamplerKind::Adaptive {
         let score = crate::sampler::pooled::score_of(job);
         let k = crate::sampler::allocation::pilot_samples(job.spp());
-        if crate::sampler::pooled::unpack(&px.stats, score, k).is_none() || px.count != k {
+        if crate::sampler::pooled::unpack(stats, score, k).is_none() || count != k {
             return err(format!(
-                "pilot pixel ({}, {}) has malformed statistics ({} values, count {})",
-                px.x,
-                px.y,
-                px.stats.len(),
-                px.count
+                "pilot pixel ({x}, {y}) has malformed statistics ({} values, count {count})",
+                stats.len()
             ));
         }
     }

@@ -323,7 +323,6 @@ pub fn pilot_tile(
                 // the colour stays zero: the estimate is the mean of all
                 // the pixel's paths, summed here, and the pilot sends only
                 // its statistics (packed on the wire)
-                let _ = sum;
                 PilotPixel { count: k, stats: st, ..none }
             }
             SamplerKind::EntropyPilot => {

@@ -236,24 +236,11 @@ impl Bvh {
         if let Some(level) = &self.instanced {
             return level.intersect(self, origin, dir, tmin, tmax, tally);
         }
-        self.intersect_flat::<SITE>(origin, dir, tmin, tmax, tally)
-    }
-
-    /// The closest hit among this BVH's own triangles.
-    #[inline(always)]
-    pub(super) fn intersect_flat<const SITE: u8>(
-        &self,
-        origin: Vec3A,
-        dir: Vec3A,
-        tmin: f32,
-        tmax: f32,
-        tally: &mut Tally,
-    ) -> Option<Hit> {
         self.intersect_from::<SITE>(Start::ROOT, origin, dir, tmin, tmax, tally)
     }
 
-    /// The closest hit among the triangles under `start` (the root, or
-    /// one of the root's children: [`Bvh::root_children`]).
+    /// The closest hit among this BVH's own triangles under `start` (the
+    /// root, or one of the root's children: [`Bvh::root_children`]).
     #[inline(always)]
     pub(super) fn intersect_from<const SITE: u8>(
         &self,
@@ -305,23 +292,10 @@ impl Bvh {
         if let Some(level) = &self.instanced {
             return level.occluded(self, origin, dir, tmin, tmax, tally);
         }
-        self.occluded_flat::<SITE>(origin, dir, tmin, tmax, tally)
-    }
-
-    /// Whether one of this BVH's own triangles lies on the ray.
-    #[inline(always)]
-    pub(super) fn occluded_flat<const SITE: u8>(
-        &self,
-        origin: Vec3A,
-        dir: Vec3A,
-        tmin: f32,
-        tmax: f32,
-        tally: &mut Tally,
-    ) -> bool {
         self.occluded_from::<SITE>(Start::ROOT, origin, dir, tmin, tmax, tally)
     }
 
-    /// Whether one of the triangles under `start` lies on the ray.
+    /// Whether one of this BVH's own triangles under `start` lies on the ray.
     #[inline(always)]
     pub(super) fn occluded_from<const SITE: u8>(
         &self,

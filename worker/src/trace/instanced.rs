@@ -132,7 +132,7 @@ impl Instanced {
     #[inline(always)]
     fn intersect_body(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> Option<Hit> {
         // the world-space triangles first: their hit bounds the instances' walk
-        let mut best = flat.intersect_flat::<1>(o, d, tmin, tmax, tally);
+        let mut best = flat.intersect_from::<1>(Start::ROOT, o, d, tmin, tmax, tally);
         let tmax = best.map_or(tmax, |h| h.t);
         let mut inner = Tally::default();
         // LLVM outlines a closure this large, and an outlined closure does
@@ -147,8 +147,7 @@ impl Instanced {
             let _ = wide;
             self.closest_in_leaf(leaf, o, d, r.tmin, r.tmax, &mut best, &mut inner)
         });
-        tally.node_tests += inner.node_tests;
-        tally.group_tests += inner.group_tests;
+        tally.add(&inner);
         best
     }
 
@@ -181,7 +180,7 @@ impl Instanced {
 
     #[inline(always)]
     fn occluded_body(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> bool {
-        if flat.occluded_flat::<1>(o, d, tmin, tmax, tally) {
+        if flat.occluded_from::<1>(Start::ROOT, o, d, tmin, tmax, tally) {
             return true;
         }
         let mut inner = Tally::default();
@@ -195,8 +194,7 @@ impl Instanced {
             let _ = wide;
             self.occluded_in_leaf(leaf, o, d, r.tmin, r.tmax, &mut inner)
         });
-        tally.node_tests += inner.node_tests;
-        tally.group_tests += inner.group_tests;
+        tally.add(&inner);
         hit
     }
 
