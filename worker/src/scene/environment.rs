@@ -32,6 +32,12 @@ pub struct Environment {
     total: f64,
     /// Per texel weight / total, for the pdf.
     weight: Vec<f32>,
+    /// (sin, cos) of `rotation`, once: every lookup turns the direction.
+    turn: (f32, f32),
+    /// cos(π·y / height) for y = 0..=height: the rows' bounds in cos θ.
+    row_cos: Vec<f64>,
+    /// One texel's solid angle per row (as `f32`, as the pdf divides by it).
+    row_solid: Vec<f32>,
 }
 
 /// Cumulative sums of `w`, normalised to end at 1 (all zero: uniform).
@@ -89,15 +95,20 @@ impl Environment {
                 *o = (r / total) as f32;
             }
         }
+        let rotation = rotation_deg.to_radians();
+        let row_cos = (0..=h).map(|y| (std::f64::consts::PI * y as f64 / h as f64).cos()).collect();
         Ok(Self {
             width,
             height,
             texels,
-            rotation: rotation_deg.to_radians(),
+            rotation,
             conditional,
             marginal: cdf(&rows),
             total,
             weight,
+            turn: (libm::sinf(rotation), libm::cosf(rotation)),
+            row_cos,
+            row_solid: (0..h).map(|y| Self::row_solid_angle(y, h, w) as f32).collect(),
         })
     }
 
@@ -118,12 +129,12 @@ impl Environment {
     }
 
     fn to_map(&self, d: Vec3A) -> Vec3A {
-        let (s, c) = (libm::sinf(self.rotation), libm::cosf(self.rotation));
+        let (s, c) = self.turn;
         Vec3A::new(d.x * c - d.z * s, d.y, d.x * s + d.z * c)
     }
 
     fn to_world(&self, m: Vec3A) -> Vec3A {
-        let (s, c) = (libm::sinf(self.rotation), libm::cosf(self.rotation));
+        let (s, c) = self.turn;
         Vec3A::new(m.x * c + m.z * s, m.y, -m.x * s + m.z * c)
     }
 
@@ -139,21 +150,22 @@ impl Environment {
 
     /// Radiance arriving from direction `d` (unit, pointing away from the scene).
     pub fn radiance(&self, d: Vec3A) -> Vec3A {
-        let (x, y) = self.texel_of(d);
-        self.texels[y * self.width as usize + x]
+        self.radiance_and_pdf(d).0
     }
 
     /// Solid-angle density of [`Environment::sample`] for direction `d`.
     pub fn pdf(&self, d: Vec3A) -> f32 {
-        if self.is_black() {
-            return 0.0;
-        }
+        self.radiance_and_pdf(d).1
+    }
+
+    /// [`Environment::radiance`] and [`Environment::pdf`] from one texel
+    /// lookup (its atan2 and acos are most of what a lookup costs).
+    pub fn radiance_and_pdf(&self, d: Vec3A) -> (Vec3A, f32) {
         let (x, y) = self.texel_of(d);
-        let solid = Self::row_solid_angle(y, self.height as usize, self.width as usize) as f32;
-        if !(solid > 0.0) {
-            return 0.0;
-        }
-        self.weight[y * self.width as usize + x] / solid
+        let i = y * self.width as usize + x;
+        let solid = self.row_solid[y];
+        let pdf = if self.is_black() || !(solid > 0.0) { 0.0 } else { self.weight[i] / solid };
+        (self.texels[i], pdf)
     }
 
     /// A direction by importance: (direction, radiance, solid-angle pdf).
@@ -172,19 +184,17 @@ impl Environment {
         let fx = ((v - clo) / (cond[col] - clo).max(f32::MIN_POSITIVE)).clamp(0.0, 0.999_999);
         let uu = (col as f32 + fx) / self.width as f32;
         // cos θ uniform inside the row: uniform in solid angle over the texel
-        let h = self.height as f64;
-        let (c0, c1) =
-            ((std::f64::consts::PI * row as f64 / h).cos(), (std::f64::consts::PI * (row + 1) as f64 / h).cos());
+        let (c0, c1) = (self.row_cos[row], self.row_cos[row + 1]);
         let cos_t = (c0 - fy as f64 * (c0 - c1)) as f32;
         let phi = 2.0 * std::f32::consts::PI * (uu - 0.5);
         let st = (1.0 - cos_t * cos_t).max(0.0).sqrt();
         let m = Vec3A::new(st * libm::cosf(phi), cos_t, st * libm::sinf(phi));
         let d = self.to_world(m).normalize();
-        let pdf = self.pdf(d);
+        let (radiance, pdf) = self.radiance_and_pdf(d);
         if !(pdf > 0.0) {
             return None;
         }
-        Some((d, self.radiance(d), pdf))
+        Some((d, radiance, pdf))
     }
 }
 

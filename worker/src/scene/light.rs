@@ -263,12 +263,15 @@ impl Lights {
         pa * t * t / cos_light
     }
 
-    /// Solid-angle density of sampling the environment in direction `d`.
+    /// Solid-angle density of sampling the environment in a direction
+    /// where the map's own density is `map_pdf`
+    /// ([`crate::scene::environment::Environment::pdf`]).
     #[inline]
-    pub fn env_pdf(&self, scene: &Scene, d: Vec3A) -> f32 {
-        match &scene.environment {
-            Some(env) if self.env_prob > 0.0 => self.env_prob * env.pdf(d),
-            _ => 0.0,
+    pub fn env_pdf_of(&self, map_pdf: f32) -> f32 {
+        if self.env_prob > 0.0 {
+            self.env_prob * map_pdf
+        } else {
+            0.0
         }
     }
 }

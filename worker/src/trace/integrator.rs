@@ -90,9 +90,40 @@ fn intersect(
     intersect_passing(world, ray, camera, segment, rng, tally)
 }
 
-/// [`intersect`] in a scene where some surfaces let rays through.
+/// [`intersect`] in a scene where some surfaces let rays through: out of
+/// line, in the copy the path loop runs (see [`scatter_pbr`]).
 #[inline(never)]
 fn intersect_passing(
+    world: &World,
+    ray: &Ray,
+    camera: bool,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> Option<Hit> {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::avx2() {
+        // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+        return unsafe { intersect_passing_avx2(world, ray, camera, segment, rng, tally) };
+    }
+    intersect_passing_body(world, ray, camera, segment, rng, tally)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn intersect_passing_avx2(
+    world: &World,
+    ray: &Ray,
+    camera: bool,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> Option<Hit> {
+    intersect_passing_body(world, ray, camera, segment, rng, tally)
+}
+
+#[inline(always)]
+fn intersect_passing_body(
     world: &World,
     ray: &Ray,
     camera: bool,
@@ -143,9 +174,42 @@ fn occluded_at<const SITE: u8>(
     occluded_passing(world, origin, dir, tmax, segment, rng, tally)
 }
 
-/// [`occluded`] in a scene where some surfaces let light through.
+/// [`occluded`] in a scene where some surfaces let light through: out of
+/// line, in the copy the path loop runs (see [`scatter_pbr`]).
 #[inline(never)]
 fn occluded_passing(
+    world: &World,
+    origin: Vec3A,
+    dir: Vec3A,
+    tmax: f32,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::avx2() {
+        // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+        return unsafe { occluded_passing_avx2(world, origin, dir, tmax, segment, rng, tally) };
+    }
+    occluded_passing_body(world, origin, dir, tmax, segment, rng, tally)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn occluded_passing_avx2(
+    world: &World,
+    origin: Vec3A,
+    dir: Vec3A,
+    tmax: f32,
+    segment: u32,
+    rng: &mut SampleRng,
+    tally: &mut Tally,
+) -> bool {
+    occluded_passing_body(world, origin, dir, tmax, segment, rng, tally)
+}
+
+#[inline(always)]
+fn occluded_passing_body(
     world: &World,
     origin: Vec3A,
     dir: Vec3A,
@@ -238,10 +302,51 @@ fn scatter_diffuse(
     Some(Scatter { wi, through: false })
 }
 
-/// A vertex with the glTF BSDF: NEE on its smooth lobes, then one lobe sampled.
+/// A vertex with the glTF BSDF: NEE on its smooth lobes, then one lobe
+/// sampled. Out of line, so that Lambertian scenes keep a small path loop;
+/// and then run in the copy the path loop runs, because an out-of-line
+/// function does not inherit the AVX2 copy's features: compiled for the
+/// baseline, the shadow ray's walk inside it called every intrinsic of its
+/// AVX2 node test as a function (11 % of a glossy scene's time).
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
 fn scatter_pbr(
+    world: &World,
+    material: &Material,
+    s: &Surface,
+    wo_world: Vec3A,
+    st: &mut PathState,
+    dims: [f32; 6],
+    rng: &mut SampleRng,
+    stats: &mut PathStats,
+) -> Option<Scatter> {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::avx2() {
+        // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+        return unsafe { scatter_pbr_avx2(world, material, s, wo_world, st, dims, rng, stats) };
+    }
+    scatter_pbr_body(world, material, s, wo_world, st, dims, rng, stats)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn scatter_pbr_avx2(
+    world: &World,
+    material: &Material,
+    s: &Surface,
+    wo_world: Vec3A,
+    st: &mut PathState,
+    dims: [f32; 6],
+    rng: &mut SampleRng,
+    stats: &mut PathStats,
+) -> Option<Scatter> {
+    scatter_pbr_body(world, material, s, wo_world, st, dims, rng, stats)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn scatter_pbr_body(
     world: &World,
     material: &Material,
     s: &Surface,
@@ -304,11 +409,12 @@ fn scatter_pbr(
 fn escape(world: &World, settings: &TraceSettings, dir: Vec3A, st: &mut PathState) {
     st.radiance += st.beta * settings.background;
     if let Some(env) = &world.scene.environment {
+        let (radiance, map_pdf) = env.radiance_and_pdf(dir);
         let w = match st.prev_bsdf_pdf {
             None => 1.0,
-            Some(p) => power_heuristic(p, world.lights.env_pdf(&world.scene, dir)),
+            Some(p) => power_heuristic(p, world.lights.env_pdf_of(map_pdf)),
         };
-        st.radiance += st.beta * env.radiance(dir) * w;
+        st.radiance += st.beta * radiance * w;
     }
 }
 
