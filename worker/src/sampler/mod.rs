@@ -360,6 +360,9 @@ mod tests {
     /// by path, on the shipped scenes (every material, textures, glass,
     /// punctual lights): the determinism rule holds on any x86-64 CPU. On a
     /// CPU without AVX2 there is only one copy to run, and nothing to check.
+    /// The functions the loop calls out of line pick their own copy by the
+    /// CPU, so here both loops run their AVX2 copies; `tests/tests/simd.rs`
+    /// compares whole processes with the portable copy forced.
     #[test]
     fn the_avx2_path_loop_gives_the_portable_bits() {
         if !simd::detected() {
