@@ -12,7 +12,7 @@
 
 use std::path::Path;
 
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 
 use super::SceneError;
 
@@ -20,28 +20,84 @@ use super::SceneError;
 pub struct Environment {
     pub width: u32,
     pub height: u32,
-    /// Row-major linear RGB × strength, row 0 at the top (+Y).
-    pub texels: Vec<Vec3A>,
+    /// Row-major linear RGB × strength, row 0 at the top (+Y); in `w` the
+    /// solid-angle density with which [`Environment::sample`] picks a
+    /// direction in the texel (0 for a black map): a lookup reads both from
+    /// one cache line.
+    pub texels: Vec<Vec4>,
     /// Radians about +Y.
     pub rotation: f32,
     /// Per row: cumulative column weights (normalised, last = 1).
-    conditional: Vec<Vec<f32>>,
+    conditional: Vec<Cdf>,
     /// Cumulative row weights (normalised, last = 1).
-    marginal: Vec<f32>,
+    marginal: Cdf,
     /// Σ weights (0: black map, nothing to sample).
     total: f64,
-    /// Per texel weight / total, for the pdf.
-    weight: Vec<f32>,
     /// (sin, cos) of `rotation`, once: every lookup turns the direction.
     turn: (f32, f32),
     /// cos(π·y / height) for y = 0..=height: the rows' bounds in cos θ.
     row_cos: Vec<f64>,
-    /// One texel's solid angle per row (as `f32`, as the pdf divides by it).
-    row_solid: Vec<f32>,
+}
+
+/// A cumulative distribution with a guide table (Chen and Asau's index
+/// table): `guide[j]` is the first entry above j/n, so the entry above `u`
+/// is found a step or two from `guide[⌊u·n⌋]`, where a binary search over
+/// a map's 2,048-entry rows took eleven dependent loads, most of them
+/// cache misses (36 % of a render under a 2048×1024 sky).
+#[derive(Clone, Debug)]
+struct Cdf {
+    values: Vec<f32>,
+    guide: Vec<u32>,
+}
+
+impl Cdf {
+    fn new(values: Vec<f32>) -> Self {
+        let n = values.len();
+        let mut guide = Vec::with_capacity(n);
+        let mut i = 0;
+        for j in 0..n {
+            let t = j as f32 / n as f32;
+            while i < n && values[i] <= t {
+                i += 1;
+            }
+            guide.push(i as u32);
+        }
+        Self { values, guide }
+    }
+
+    /// The first index whose value exceeds `u` (`values.len()` if none):
+    /// `partition_point(|&c| c <= u)` exactly, whatever the guide's rounding,
+    /// since it steps back as well as forward.
+    #[inline]
+    fn find(&self, u: f32) -> usize {
+        let n = self.values.len();
+        if n == 0 || !(u >= 0.0) {
+            return self.values.partition_point(|&c| c <= u);
+        }
+        let j = ((u * n as f32) as usize).min(n - 1);
+        let mut i = self.guide[j] as usize;
+        while i > 0 && self.values[i - 1] > u {
+            i -= 1;
+        }
+        while i < n && self.values[i] <= u {
+            i += 1;
+        }
+        i
+    }
+
+    /// The value before entry `i` (0 before the first).
+    #[inline]
+    fn below(&self, i: usize) -> f32 {
+        if i == 0 {
+            0.0
+        } else {
+            self.values[i - 1]
+        }
+    }
 }
 
 /// Cumulative sums of `w`, normalised to end at 1 (all zero: uniform).
-fn cdf(w: &[f64]) -> Vec<f32> {
+fn cdf(w: &[f64]) -> Cdf {
     let total: f64 = w.iter().sum();
     let mut acc = 0.0;
     let mut out: Vec<f32> = w
@@ -55,7 +111,7 @@ fn cdf(w: &[f64]) -> Vec<f32> {
     if let Some(l) = out.last_mut() {
         *l = 1.0;
     }
-    out
+    Cdf::new(out)
 }
 
 impl Environment {
@@ -71,11 +127,10 @@ impl Environment {
             return Err(format!("--environment-rotation {rotation_deg} must be a finite number of degrees"));
         }
         let clean = |c: f32| if c.is_finite() && c > 0.0 { c * strength } else { 0.0 };
-        let texels: Vec<Vec3A> = rgb.iter().map(|c| Vec3A::new(clean(c[0]), clean(c[1]), clean(c[2]))).collect();
+        let mut texels: Vec<Vec4> = rgb.iter().map(|c| Vec4::new(clean(c[0]), clean(c[1]), clean(c[2]), 0.0)).collect();
         let (w, h) = (width as usize, height as usize);
         let mut rows = Vec::with_capacity(h);
         let mut conditional = Vec::with_capacity(h);
-        let mut weight = vec![0f32; w * h];
         let mut raw = vec![0f64; w * h];
         for y in 0..h {
             let solid = Self::row_solid_angle(y, h, w);
@@ -91,8 +146,9 @@ impl Environment {
         }
         let total: f64 = rows.iter().sum();
         if total > 0.0 {
-            for (o, r) in weight.iter_mut().zip(&raw) {
-                *o = (r / total) as f32;
+            for (i, (t, r)) in texels.iter_mut().zip(&raw).enumerate() {
+                let solid = Self::row_solid_angle(i / w, h, w) as f32;
+                t.w = if solid > 0.0 { (r / total) as f32 / solid } else { 0.0 };
             }
         }
         let rotation = rotation_deg.to_radians();
@@ -105,10 +161,8 @@ impl Environment {
             conditional,
             marginal: cdf(&rows),
             total,
-            weight,
             turn: (libm::sinf(rotation), libm::cosf(rotation)),
             row_cos,
-            row_solid: (0..h).map(|y| Self::row_solid_angle(y, h, w) as f32).collect(),
         })
     }
 
@@ -162,10 +216,8 @@ impl Environment {
     /// lookup (its atan2 and acos are most of what a lookup costs).
     pub fn radiance_and_pdf(&self, d: Vec3A) -> (Vec3A, f32) {
         let (x, y) = self.texel_of(d);
-        let i = y * self.width as usize + x;
-        let solid = self.row_solid[y];
-        let pdf = if self.is_black() || !(solid > 0.0) { 0.0 } else { self.weight[i] / solid };
-        (self.texels[i], pdf)
+        let t = self.texels[y * self.width as usize + x];
+        (Vec3A::from_vec4(t), t.w)
     }
 
     /// A direction by importance: (direction, radiance, solid-angle pdf).
@@ -173,15 +225,15 @@ impl Environment {
         if self.is_black() {
             return None;
         }
-        let row = self.marginal.partition_point(|&c| c <= u).min(self.height as usize - 1);
-        let lo = if row == 0 { 0.0 } else { self.marginal[row - 1] };
-        let span = (self.marginal[row] - lo).max(f32::MIN_POSITIVE);
+        let row = self.marginal.find(u).min(self.height as usize - 1);
+        let lo = self.marginal.below(row);
+        let span = (self.marginal.values[row] - lo).max(f32::MIN_POSITIVE);
         // reuse u's position inside the chosen row for the row's height
         let fy = ((u - lo) / span).clamp(0.0, 0.999_999);
         let cond = &self.conditional[row];
-        let col = cond.partition_point(|&c| c <= v).min(self.width as usize - 1);
-        let clo = if col == 0 { 0.0 } else { cond[col - 1] };
-        let fx = ((v - clo) / (cond[col] - clo).max(f32::MIN_POSITIVE)).clamp(0.0, 0.999_999);
+        let col = cond.find(v).min(self.width as usize - 1);
+        let clo = cond.below(col);
+        let fx = ((v - clo) / (cond.values[col] - clo).max(f32::MIN_POSITIVE)).clamp(0.0, 0.999_999);
         let uu = (col as f32 + fx) / self.width as f32;
         // cos θ uniform inside the row: uniform in solid angle over the texel
         let (c0, c1) = (self.row_cos[row], self.row_cos[row + 1]);
@@ -190,11 +242,14 @@ impl Environment {
         let st = (1.0 - cos_t * cos_t).max(0.0).sqrt();
         let m = Vec3A::new(st * libm::cosf(phi), cos_t, st * libm::sinf(phi));
         let d = self.to_world(m).normalize();
-        let (radiance, pdf) = self.radiance_and_pdf(d);
-        if !(pdf > 0.0) {
+        // the sampled texel's density and radiance, not a lookup of `d`:
+        // the same texel but for rounding at its border (where the lookup
+        // could land in the neighbour), without the lookup's atan2 and acos
+        let t = self.texels[row * self.width as usize + col];
+        if !(t.w > 0.0) {
             return None;
         }
-        Some((d, radiance, pdf))
+        Some((d, Vec3A::from_vec4(t), t.w))
     }
 }
 
@@ -234,6 +289,26 @@ pub fn from_document(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The guided search is the binary search, on any weights (runs of
+        /// zero weight, single hot entries) and any u, edges included.
+        #[test]
+        fn the_guide_finds_what_a_binary_search_finds(
+            w in proptest::collection::vec(
+                proptest::prop_oneof![proptest::strategy::Just(0.0f64), 0.0f64..1.0, proptest::strategy::Just(1e6)],
+                1..300,
+            ),
+            us in proptest::collection::vec(0.0f32..1.0, 1..50),
+        ) {
+            let c = cdf(&w);
+            let edges = [0.0f32, f32::MIN_POSITIVE, 0.5, 1.0 - f32::EPSILON, 1.0, 2.0, -1.0, f32::NAN];
+            let cuts: Vec<f32> = c.values.iter().flat_map(|&v| [v, f32::from_bits(v.to_bits().saturating_sub(1))]).collect();
+            for &u in us.iter().chain(&edges).chain(&cuts) {
+                proptest::prop_assert_eq!(c.find(u), c.values.partition_point(|&x| x <= u), "u = {}", u);
+            }
+        }
+    }
     use crate::rng::SampleRng;
 
     #[test]
@@ -250,7 +325,8 @@ mod tests {
         assert!((r(Vec3A::Z).x - 0.75).abs() < 0.02, "+Z the third quarter");
         assert!((r(Vec3A::new(1.0, 1.0, 0.0)).y - 0.75).abs() < 0.02, "45° up");
         // rotation 90°: what faced +X now faces −Z
-        let rot = Environment::new(w, h, env.texels.iter().map(|t| t.to_array()).collect(), 2.0, 90.0).unwrap();
+        let rot =
+            Environment::new(w, h, env.texels.iter().map(|t| t.truncate().to_array()).collect(), 2.0, 90.0).unwrap();
         let c = rot.radiance(Vec3A::NEG_Z);
         assert!((c.x - 1.0).abs() < 0.04, "{c}");
     }
