@@ -128,27 +128,29 @@ impl Environment {
         }
         let clean = |c: f32| if c.is_finite() && c > 0.0 { c * strength } else { 0.0 };
         let mut texels: Vec<Vec4> = rgb.iter().map(|c| Vec4::new(clean(c[0]), clean(c[1]), clean(c[2]), 0.0)).collect();
+        drop(rgb);
         let (w, h) = (width as usize, height as usize);
+        // a texel's weight: its luminance × its solid angle (recomputed
+        // below rather than kept: 8 B a texel of a 4k map is 64 MB)
+        let weight = |t: &Vec4, solid: f64| (t.x + t.y + t.z) as f64 * solid;
         let mut rows = Vec::with_capacity(h);
         let mut conditional = Vec::with_capacity(h);
-        let mut raw = vec![0f64; w * h];
-        for y in 0..h {
+        let mut row = Vec::with_capacity(w);
+        for (y, texels) in texels.chunks(w).enumerate() {
             let solid = Self::row_solid_angle(y, h, w);
-            let row: Vec<f64> = (0..w)
-                .map(|x| {
-                    let t = texels[y * w + x];
-                    (t.x + t.y + t.z) as f64 * solid
-                })
-                .collect();
-            raw[y * w..(y + 1) * w].copy_from_slice(&row);
+            row.clear();
+            row.extend(texels.iter().map(|t| weight(t, solid)));
             rows.push(row.iter().sum::<f64>());
             conditional.push(cdf(&row));
         }
         let total: f64 = rows.iter().sum();
         if total > 0.0 {
-            for (i, (t, r)) in texels.iter_mut().zip(&raw).enumerate() {
-                let solid = Self::row_solid_angle(i / w, h, w) as f32;
-                t.w = if solid > 0.0 { (r / total) as f32 / solid } else { 0.0 };
+            for (y, texels) in texels.chunks_mut(w).enumerate() {
+                let solid = Self::row_solid_angle(y, h, w);
+                let solid32 = solid as f32;
+                for t in texels {
+                    t.w = if solid32 > 0.0 { (weight(t, solid) / total) as f32 / solid32 } else { 0.0 };
+                }
             }
         }
         let rotation = rotation_deg.to_radians();
