@@ -90,36 +90,17 @@ fn intersect(
     intersect_passing(world, ray, camera, segment, rng, tally)
 }
 
-/// [`intersect`] in a scene where some surfaces let rays through: out of
-/// line, in the copy the path loop runs (see [`scatter_pbr`]).
-#[inline(never)]
-fn intersect_passing(
-    world: &World,
-    ray: &Ray,
-    camera: bool,
-    segment: u32,
-    rng: &mut SampleRng,
-    tally: &mut Tally,
-) -> Option<Hit> {
-    #[cfg(target_arch = "x86_64")]
-    if super::simd::avx2() {
-        // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
-        return unsafe { intersect_passing_avx2(world, ray, camera, segment, rng, tally) };
-    }
-    intersect_passing_body(world, ray, camera, segment, rng, tally)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn intersect_passing_avx2(
-    world: &World,
-    ray: &Ray,
-    camera: bool,
-    segment: u32,
-    rng: &mut SampleRng,
-    tally: &mut Tally,
-) -> Option<Hit> {
-    intersect_passing_body(world, ray, camera, segment, rng, tally)
+super::simd::out_of_line_in_the_loops_copy! {
+    /// [`intersect`] in a scene where some surfaces let rays through (out
+    /// of line, in the loop's copy: see the macro).
+    fn intersect_passing, intersect_passing_avx2 => intersect_passing_body(
+        world: &World,
+        ray: &Ray,
+        camera: bool,
+        segment: u32,
+        rng: &mut SampleRng,
+        tally: &mut Tally,
+    ) -> Option<Hit>
 }
 
 #[inline(always)]
@@ -174,38 +155,18 @@ fn occluded_at<const SITE: u8>(
     occluded_passing(world, origin, dir, tmax, segment, rng, tally)
 }
 
-/// [`occluded`] in a scene where some surfaces let light through: out of
-/// line, in the copy the path loop runs (see [`scatter_pbr`]).
-#[inline(never)]
-fn occluded_passing(
-    world: &World,
-    origin: Vec3A,
-    dir: Vec3A,
-    tmax: f32,
-    segment: u32,
-    rng: &mut SampleRng,
-    tally: &mut Tally,
-) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if super::simd::avx2() {
-        // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
-        return unsafe { occluded_passing_avx2(world, origin, dir, tmax, segment, rng, tally) };
-    }
-    occluded_passing_body(world, origin, dir, tmax, segment, rng, tally)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn occluded_passing_avx2(
-    world: &World,
-    origin: Vec3A,
-    dir: Vec3A,
-    tmax: f32,
-    segment: u32,
-    rng: &mut SampleRng,
-    tally: &mut Tally,
-) -> bool {
-    occluded_passing_body(world, origin, dir, tmax, segment, rng, tally)
+super::simd::out_of_line_in_the_loops_copy! {
+    /// [`occluded`] in a scene where some surfaces let light through (out
+    /// of line, in the loop's copy).
+    fn occluded_passing, occluded_passing_avx2 => occluded_passing_body(
+        world: &World,
+        origin: Vec3A,
+        dir: Vec3A,
+        tmax: f32,
+        segment: u32,
+        rng: &mut SampleRng,
+        tally: &mut Tally,
+    ) -> bool
 }
 
 #[inline(always)]
@@ -302,46 +263,23 @@ fn scatter_diffuse(
     Some(Scatter { wi, through: false })
 }
 
-/// A vertex with the glTF BSDF: NEE on its smooth lobes, then one lobe
-/// sampled. Out of line, so that Lambertian scenes keep a small path loop;
-/// and then run in the copy the path loop runs, because an out-of-line
-/// function does not inherit the AVX2 copy's features: compiled for the
-/// baseline, the shadow ray's walk inside it called every intrinsic of its
-/// AVX2 node test as a function (11 % of a glossy scene's time).
-#[inline(never)]
-#[allow(clippy::too_many_arguments)]
-fn scatter_pbr(
-    world: &World,
-    material: &Material,
-    s: &Surface,
-    wo_world: Vec3A,
-    st: &mut PathState,
-    dims: [f32; 6],
-    rng: &mut SampleRng,
-    stats: &mut PathStats,
-) -> Option<Scatter> {
-    #[cfg(target_arch = "x86_64")]
-    if super::simd::avx2() {
-        // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
-        return unsafe { scatter_pbr_avx2(world, material, s, wo_world, st, dims, rng, stats) };
-    }
-    scatter_pbr_body(world, material, s, wo_world, st, dims, rng, stats)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn scatter_pbr_avx2(
-    world: &World,
-    material: &Material,
-    s: &Surface,
-    wo_world: Vec3A,
-    st: &mut PathState,
-    dims: [f32; 6],
-    rng: &mut SampleRng,
-    stats: &mut PathStats,
-) -> Option<Scatter> {
-    scatter_pbr_body(world, material, s, wo_world, st, dims, rng, stats)
+super::simd::out_of_line_in_the_loops_copy! {
+    /// A vertex with the glTF BSDF: NEE on its smooth lobes, then one lobe
+    /// sampled. Out of line, so that Lambertian scenes keep a small path
+    /// loop; in the loop's copy, because compiled for the baseline the
+    /// shadow ray's walk inside it called every intrinsic of its AVX2 node
+    /// test as a function (11 % of a glossy scene's time, BENCHMARKS.md §26).
+    #[allow(clippy::too_many_arguments)]
+    fn scatter_pbr, scatter_pbr_avx2 => scatter_pbr_body(
+        world: &World,
+        material: &Material,
+        s: &Surface,
+        wo_world: Vec3A,
+        st: &mut PathState,
+        dims: [f32; 6],
+        rng: &mut SampleRng,
+        stats: &mut PathStats,
+    ) -> Option<Scatter>
 }
 
 #[inline(always)]

@@ -45,3 +45,33 @@ pub fn name() -> &'static str {
         "sse2"
     }
 }
+
+/// Defines `$name`, an out-of-line function that runs `$body` in the copy
+/// this CPU runs best: an AVX2 copy (`$avx2`) where [`avx2`] says so, else
+/// the body compiled for the baseline. What the path loop calls out of line
+/// needs this: an out-of-line function does not inherit the AVX2 copy's
+/// features, and an AVX2 intrinsic inlined into baseline code (the BVH's
+/// node test) becomes a call per intrinsic. `$body` must be
+/// `#[inline(always)]`, so that each copy compiles it with its features.
+macro_rules! out_of_line_in_the_loops_copy {
+    ($(#[$attr:meta])* fn $name:ident, $avx2:ident => $body:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty) => {
+        $(#[$attr])*
+        #[inline(never)]
+        fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            if $crate::trace::simd::avx2() {
+                // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+                return unsafe { $avx2($($arg),*) };
+            }
+            $body($($arg),*)
+        }
+
+        $(#[$attr])*
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $avx2($($arg: $ty),*) -> $ret {
+            $body($($arg),*)
+        }
+    };
+}
+pub(crate) use out_of_line_in_the_loops_copy;
