@@ -97,17 +97,6 @@ fn srgb_table() -> &'static [f32; 256] {
     })
 }
 
-crate::trace::simd::out_of_line_in_the_loops_copy! {
-    /// [`Texture::sample`] in the path loop's copy: compiled for the
-    /// baseline, its `floor`s were libm calls.
-    fn sample_texture, sample_texture_avx2 => sample_texture_body(tex: &Texture, uv: Vec2, srgb: bool) -> Vec4
-}
-
-#[inline(always)]
-fn sample_texture_body(tex: &Texture, uv: Vec2, srgb: bool) -> Vec4 {
-    tex.sample_body(uv, srgb)
-}
-
 impl Texture {
     #[inline]
     fn texel(&self, x: u32, y: u32, srgb: bool) -> Vec4 {
@@ -120,11 +109,12 @@ impl Texture {
         }
     }
 
-    /// Linear RGBA at `uv` (glTF: v = 0 is the image's top row). Colour
-    /// textures (`srgb`) are decoded before filtering, as GPUs do.
-    #[inline]
-    pub fn sample(&self, uv: Vec2, srgb: bool) -> Vec4 {
-        sample_texture(self, uv, srgb)
+    crate::trace::simd::out_of_line_in_the_loops_copy! {
+        /// Linear RGBA at `uv` (glTF: v = 0 is the image's top row). Colour
+        /// textures (`srgb`) are decoded before filtering, as GPUs do. In
+        /// the path loop's copy: compiled for the baseline, its `floor`s
+        /// were libm calls.
+        pub fn sample(&self), sample_avx2 => sample_body(uv: Vec2, srgb: bool) -> Vec4
     }
 
     #[inline(always)]

@@ -71,62 +71,37 @@ impl Instanced {
         Self { tlas, leaves, instances, prototypes }
     }
 
-    /// The closest hit with t in [tmin, tmax] among `flat`'s own triangles
-    /// and the instances. Out of line and marked cold, so that scenes
-    /// without instances carry none of it in their walk (the path loop is
-    /// laid out for them); so it is compiled twice like the path loop
-    /// ([`super::simd`]): called from the AVX2 copy, baseline code would
-    /// make every AVX2 intrinsic of the node test a call.
-    #[cold]
-    #[inline(never)]
-    pub(super) fn intersect(
-        &self,
-        flat: &Bvh,
-        o: Vec3A,
-        d: Vec3A,
-        tmin: f32,
-        tmax: f32,
-        tally: &mut Tally,
-    ) -> Option<Hit> {
-        #[cfg(target_arch = "x86_64")]
-        if super::simd::avx2() {
-            // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
-            return unsafe { self.intersect_avx2(flat, o, d, tmin, tmax, tally) };
-        }
-        self.intersect_body(flat, o, d, tmin, tmax, tally)
+    super::simd::out_of_line_in_the_loops_copy! {
+        /// The closest hit with t in [tmin, tmax] among `flat`'s own
+        /// triangles and the instances. Out of line and marked cold, so
+        /// that scenes without instances carry none of it in their walk
+        /// (the path loop is laid out for them); so it is compiled twice
+        /// like the path loop ([`super::simd`]): called from the AVX2 copy,
+        /// baseline code would make every AVX2 intrinsic of the node test a
+        /// call.
+        #[cold]
+        pub(super) fn intersect(&self), intersect_avx2 => intersect_body(
+            flat: &Bvh,
+            o: Vec3A,
+            d: Vec3A,
+            tmin: f32,
+            tmax: f32,
+            tally: &mut Tally,
+        ) -> Option<Hit>
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn intersect_avx2(
-        &self,
-        flat: &Bvh,
-        o: Vec3A,
-        d: Vec3A,
-        tmin: f32,
-        tmax: f32,
-        tally: &mut Tally,
-    ) -> Option<Hit> {
-        self.intersect_body(flat, o, d, tmin, tmax, tally)
-    }
-
-    /// Whether any instance lies on the ray with t in [tmin, tmax] (two
-    /// copies, as [`Instanced::intersect`]).
-    #[cold]
-    #[inline(never)]
-    pub(super) fn occluded(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if super::simd::avx2() {
-            // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
-            return unsafe { self.occluded_avx2(flat, o, d, tmin, tmax, tally) };
-        }
-        self.occluded_body(flat, o, d, tmin, tmax, tally)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn occluded_avx2(&self, flat: &Bvh, o: Vec3A, d: Vec3A, tmin: f32, tmax: f32, tally: &mut Tally) -> bool {
-        self.occluded_body(flat, o, d, tmin, tmax, tally)
+    super::simd::out_of_line_in_the_loops_copy! {
+        /// Whether any instance lies on the ray with t in [tmin, tmax] (two
+        /// copies, as [`Instanced::intersect`]).
+        #[cold]
+        pub(super) fn occluded(&self), occluded_avx2 => occluded_body(
+            flat: &Bvh,
+            o: Vec3A,
+            d: Vec3A,
+            tmin: f32,
+            tmax: f32,
+            tally: &mut Tally,
+        ) -> bool
     }
 
     #[inline(always)]

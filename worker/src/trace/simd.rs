@@ -53,11 +53,13 @@ pub fn name() -> &'static str {
 /// features, and an AVX2 intrinsic inlined into baseline code (the BVH's
 /// node test) becomes a call per intrinsic. `$body` must be
 /// `#[inline(always)]`, so that each copy compiles it with its features.
+/// A free function, or (`fn name(&self), …` inside an `impl`) a method of
+/// `&self` whose body is a method too; the attributes go on both copies.
 macro_rules! out_of_line_in_the_loops_copy {
-    ($(#[$attr:meta])* fn $name:ident, $avx2:ident => $body:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty) => {
+    ($(#[$attr:meta])* $vis:vis fn $name:ident, $avx2:ident => $body:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty) => {
         $(#[$attr])*
         #[inline(never)]
-        fn $name($($arg: $ty),*) -> $ret {
+        $vis fn $name($($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             if $crate::trace::simd::avx2() {
                 // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
@@ -71,6 +73,25 @@ macro_rules! out_of_line_in_the_loops_copy {
         #[target_feature(enable = "avx2")]
         unsafe fn $avx2($($arg: $ty),*) -> $ret {
             $body($($arg),*)
+        }
+    };
+    ($(#[$attr:meta])* $vis:vis fn $name:ident(&$self:ident), $avx2:ident => $body:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty) => {
+        $(#[$attr])*
+        #[inline(never)]
+        $vis fn $name(&$self, $($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            if $crate::trace::simd::avx2() {
+                // SAFETY: the CPU has AVX2 (`simd::avx2` detected it)
+                return unsafe { $self.$avx2($($arg),*) };
+            }
+            $self.$body($($arg),*)
+        }
+
+        $(#[$attr])*
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $avx2(&$self, $($arg: $ty),*) -> $ret {
+            $self.$body($($arg),*)
         }
     };
 }
