@@ -13,6 +13,7 @@ use tokio::runtime::Runtime;
 use worker::digest::digest;
 use worker::net::session::SessionConfig;
 use worker::net::wire::job_to_wire;
+use worker::net::HandedScene;
 use worker::{Budget, WorkItem, WorkOutput};
 
 use crate::config::RenderConfig;
@@ -166,13 +167,19 @@ type Journaled = HashMap<(u32, u32), Entry>;
 type LocalWorker =
     tokio::task::JoinHandle<Result<worker::net::session::SessionSummary, worker::net::session::SessionError>>;
 
-/// The job's shared state, with its journal opened (or resumed).
-fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
+/// The job's shared state, with its journal opened (or resumed), and the
+/// parsed scene for the in-process workers (None when there are none).
+fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled, Option<HandedScene>)> {
     let job = &cfg.job;
     // the scene is loaded (and refused if malformed) before anything is served
     let loaded = load_scene(cfg)?;
-    let package = crate::scene_package::package(&cfg.scene, loaded.bytes, None).map_err(anyhow::Error::msg)?;
+    let package = if loaded.packaged {
+        loaded.bytes
+    } else {
+        crate::scene_package::package(&cfg.scene, loaded.bytes, None).map_err(anyhow::Error::msg)?
+    };
     let scene_digest = digest(&package);
+    let handed = (cfg.serve.local_workers > 0).then(|| HandedScene::new(scene_digest.clone(), loaded.scene));
     let header = journal_header(cfg, &scene_digest);
     let (journal, entries) = Journal::open(&journal_path(&cfg.output), &header, cfg.serve.fresh, job)?;
     // the header already holds the scene digest and every setting
@@ -192,7 +199,7 @@ fn job_state(cfg: &RenderConfig) -> anyhow::Result<(Arc<JobState>, Journaled)> {
     if cfg.serve.status.is_some() {
         state.preview = Some(std::sync::Mutex::new(crate::assemble::Image::new(job.width, job.height)));
     }
-    Ok((Arc::new(state), index(entries)))
+    Ok((Arc::new(state), index(entries), handed))
 }
 
 /// A random number per coordinator process: the job id's epoch, so that a
@@ -207,7 +214,13 @@ fn process_epoch() -> u64 {
 }
 
 /// Starts the in-process workers; each talks to `url` like a remote one.
-fn start_local_workers(rt: &Runtime, cfg: &RenderConfig, url: &str, state: &Arc<JobState>) -> Vec<LocalWorker> {
+fn start_local_workers(
+    rt: &Runtime,
+    cfg: &RenderConfig,
+    url: &str,
+    state: &Arc<JobState>,
+    handed: Option<HandedScene>,
+) -> Vec<LocalWorker> {
     let n = cfg.serve.local_workers;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let per_worker = if cfg.threads > 0 { cfg.threads } else { (cores / n.max(1)).max(1) };
@@ -227,6 +240,7 @@ fn start_local_workers(rt: &Runtime, cfg: &RenderConfig, url: &str, state: &Arc<
                 trace_ahead: cfg.trace_ahead,
                 // beside the coordinator's allocation: idle priority or not at all
                 trace_ahead_anywhere: false,
+                handed: handed.clone(),
             };
             let st = state.clone();
             rt.spawn(async move {
@@ -246,7 +260,7 @@ fn start_local_workers(rt: &Runtime, cfg: &RenderConfig, url: &str, state: &Arc<
 /// write the outputs once the image is complete.
 pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> {
     let job = cfg.job.clone();
-    let (state, journaled) = job_state(cfg)?;
+    let (state, journaled, handed) = job_state(cfg)?;
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let addr = cfg.serve.listen;
     let listener =
@@ -260,7 +274,7 @@ pub fn run_distributed(cfg: &RenderConfig) -> anyhow::Result<DistributedReport> 
     }));
     let status_stop = start_status_page(&rt, cfg, &state)?;
     let local = if bound.ip().is_unspecified() { SocketAddr::from(([127, 0, 0, 1], bound.port())) } else { bound };
-    let sessions = start_local_workers(&rt, cfg, &format!("{}://{local}", cfg.scheme()), &state);
+    let sessions = start_local_workers(&rt, cfg, &format!("{}://{local}", cfg.scheme()), &state, handed);
 
     // a signal flushes the journal and stops the engine, which returns
     let interrupted = Arc::new(std::sync::atomic::AtomicBool::new(false));

@@ -16,12 +16,14 @@ use crate::progress::Progress;
 use crate::report::{report, write_report, Report};
 use crate::tiling::tiles;
 
-/// The loaded (validated) scene, its file's bytes and their digest. The
-/// BVH is built only by whoever renders: `World::new(loaded.scene)`.
+/// The loaded (validated) scene and its file's bytes. The BVH is built
+/// only by whoever renders: `World::new(loaded.scene)`.
 pub struct LoadedScene {
     pub scene: worker::Scene,
-    pub digest: String,
     pub bytes: Vec<u8>,
+    /// The bytes are already the self-contained package workers fetch
+    /// (`scene_package::package`): the environment map went inside.
+    pub packaged: bool,
 }
 
 pub fn load_scene(cfg: &RenderConfig) -> anyhow::Result<LoadedScene> {
@@ -35,7 +37,6 @@ pub fn load_scene(cfg: &RenderConfig) -> anyhow::Result<LoadedScene> {
         bytes = crate::scene_package::package(path, bytes, Some(&map)).map_err(anyhow::Error::msg)?;
         base = None;
     }
-    let digest = worker::digest::digest(&bytes);
     let opts = LoadOptions { camera: cfg.camera.clone(), aspect: (job.width, job.height), instances: job.instances };
     let scene = worker::scene::load_with(&bytes, base, path, &opts)?;
     for w in &scene.warnings {
@@ -49,7 +50,7 @@ pub fn load_scene(cfg: &RenderConfig) -> anyhow::Result<LoadedScene> {
             );
         }
     }
-    Ok(LoadedScene { scene, digest, bytes })
+    Ok(LoadedScene { scene, bytes, packaged: cfg.environment.is_some() })
 }
 
 /// Writes the EXR and the pictures that were asked for; returns the report
@@ -76,7 +77,8 @@ pub fn run_local(cfg: &RenderConfig) -> anyhow::Result<Report> {
     let (triangles, stored_triangles, instances) =
         (loaded.scene.drawn_triangles(), loaded.scene.faces.len() as u64, loaded.scene.instances.len() as u64);
     // the file's bytes are not needed once parsed (a big scene's are tens of MB)
-    let LoadedScene { scene, digest, bytes } = loaded;
+    let LoadedScene { scene, bytes, .. } = loaded;
+    let digest = worker::digest::digest(&bytes);
     drop(bytes);
     let world = World::new(scene);
     let preparation = crate::report::Preparation {

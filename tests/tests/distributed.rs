@@ -67,6 +67,33 @@ fn a_textured_scene_renders_the_same_on_three_workers() {
 }
 
 #[test]
+fn in_process_workers_handed_the_parsed_scene_render_what_a_fetching_worker_renders() {
+    // the in-process workers take the scene the coordinator parsed from the
+    // file (and the map it read), a worker process fetches the package: the
+    // same scene, so the same bits, for two in-process workers sharing one
+    // world as for one
+    let dir = temp_dir("handed");
+    let sky = scene("sky.hdr");
+    let sky = sky.to_str().unwrap();
+    let scene = scene("materials.gltf");
+    let args: Vec<&str> =
+        SMALL.iter().chain(&["--sampler", "adaptive", "--spp", "16", "--environment", sky]).copied().collect();
+    let mut two = args.clone();
+    two.extend(["--local-workers", "2", "--threads", "1"]);
+    let reference = embedded_image(&dir, "two", &scene, &two);
+    assert!(embedded_image(&dir, "one", &scene, &args) == reference, "one and two in-process workers differ");
+    let out = dir.join("fetched.exr");
+    let mut cargs = args.clone();
+    cargs.extend(["--local-workers", "0"]);
+    let (mut c, url) = served_coordinator(&scene, &out, &cargs);
+    let mut w = worker(&url, &["--threads", "1"]);
+    assert!(c.wait(LIMIT).success(), "coordinator failed:\n{}", c.log());
+    assert!(w.wait(Duration::from_secs(30)).success(), "worker failed:\n{}", w.log());
+    assert!(image(&out) == reference, "a fetching worker differs from the in-process ones");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn kept_instances_render_the_same_on_two_workers_as_in_process() {
     // the policy travels in the job: both workers build the two-level BVH
     let dir = temp_dir("instances");

@@ -91,6 +91,7 @@ fn start(cli: Cli) -> anyhow::Result<()> {
         give_up_after: Duration::from_secs(cli.give_up_after),
         trace_ahead: !cli.no_trace_ahead,
         trace_ahead_anywhere: true,
+        handed: None,
     };
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     // SIGINT or SIGTERM: hand the leases in flight back and exit 0

@@ -9,6 +9,8 @@ pub mod token;
 pub mod validate;
 pub mod wire;
 
+pub use scene_fetch::HandedScene;
+
 /// Resolves on SIGINT or SIGTERM (what Ctrl-C, `kill`, `scancel` and
 /// Kubernetes send), so both binaries shut down cleanly on either.
 pub async fn shutdown_signal() {

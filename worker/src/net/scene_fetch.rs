@@ -2,6 +2,8 @@
 //! the same scene, or the file from the disk cache (named by the scene's
 //! SHA-256, checked on read) or streamed from the coordinator (bounded by
 //! the announced size) — then parsed and its BVH built on a blocking thread.
+//! An in-process worker is handed the scene its coordinator already parsed
+//! ([`HandedScene`]) and only builds the BVH.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -12,8 +14,69 @@ use tonic::Status;
 use super::session::{unreachable_from, Client, SessionConfig, SessionError, SessionSummary};
 use crate::digest::digest;
 use crate::job::JobSettings;
-use crate::scene::CameraChoice;
+use crate::scene::{CameraChoice, Scene};
 use crate::trace::integrator::World;
+
+/// The scene a coordinator parsed (to validate it before serving), handed
+/// to the workers it runs in its own process: the first of them to join a
+/// job on that scene digest builds the world from it, and the others share
+/// that world. Without it each would stream the package it already holds,
+/// hash it and parse it again (under a 4096×2048 sky, 0.7 s before the
+/// first tile, and a second copy of the scene in memory). The scene is the
+/// file's own, which loads as its package does (`scene_package`'s tests),
+/// so the image keeps its bits; a worker handed another digest, or whose
+/// job loads the scene another way, fetches as a remote one does.
+#[derive(Clone)]
+pub struct HandedScene(Arc<Handed>);
+
+struct Handed {
+    digest: String,
+    scene: std::sync::Mutex<Option<Scene>>,
+    world: tokio::sync::OnceCell<Arc<World>>,
+}
+
+impl std::fmt::Debug for HandedScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HandedScene").field("digest", &self.0.digest).finish_non_exhaustive()
+    }
+}
+
+impl HandedScene {
+    /// `scene` as parsed from the package named `digest`.
+    pub fn new(digest: String, scene: Scene) -> Self {
+        Self(Arc::new(Handed {
+            digest,
+            scene: std::sync::Mutex::new(Some(scene)),
+            world: tokio::sync::OnceCell::new(),
+        }))
+    }
+
+    /// The world built from the handed scene when it is scene `digest`
+    /// (built once, on a blocking thread, by whoever asks first); None when
+    /// it is another scene or its build failed.
+    async fn world(&self, digest: &str) -> Option<Arc<World>> {
+        if self.0.digest != digest {
+            return None;
+        }
+        let built = self
+            .0
+            .world
+            .get_or_try_init(|| async {
+                let scene = self.0.scene.lock().ok().and_then(|mut s| s.take()).ok_or(())?;
+                let t0 = std::time::Instant::now();
+                let w = tokio::task::spawn_blocking(move || World::new(scene)).await.map_err(|_| ())?;
+                tracing::info!(
+                    scene = digest,
+                    triangles = w.scene.drawn_triangles(),
+                    seconds = t0.elapsed().as_secs_f64(),
+                    "built the BVH of the scene the coordinator parsed"
+                );
+                Ok::<_, ()>(Arc::new(w))
+            })
+            .await;
+        built.ok().cloned()
+    }
+}
 
 /// The last scene a worker rendered, kept across jobs (`--stay`): its
 /// parsed world with the BVH, reused by every later job on the same scene
@@ -43,8 +106,50 @@ pub(super) fn kept_world(
     cache: &SceneCache,
 ) -> Result<Option<Arc<World>>, SessionError> {
     let Some((d, w)) = &cache.world else { return Ok(None) };
-    // another scene, or the same loaded another way
-    if d != digest || w.scene.instancing != job.instances {
+    if d != digest {
+        return Ok(None);
+    }
+    let w = seen_through(w, camera, job, digest)?;
+    if w.is_some() {
+        tracing::info!(scene = digest, "reused the scene's world and BVH from the previous job");
+    }
+    Ok(w)
+}
+
+/// The world of the scene this process's coordinator handed over, when it
+/// is scene `digest`, seen through this job's camera (and kept in `cache`
+/// like a world this worker built).
+pub(super) async fn handed_world(
+    handed: Option<&HandedScene>,
+    camera: &str,
+    job: &JobSettings,
+    digest: &str,
+    cache: &mut SceneCache,
+    summary: &mut SessionSummary,
+) -> Result<Option<Arc<World>>, SessionError> {
+    let Some(w) = (match handed {
+        Some(h) => h.world(digest).await,
+        None => None,
+    }) else {
+        return Ok(None);
+    };
+    let w = seen_through(&w, camera, job, digest)?;
+    if let Some(w) = &w {
+        summary.handed_scenes += 1;
+        cache.world = Some((digest.to_string(), w.clone()));
+    }
+    Ok(w)
+}
+
+/// `w` seen through the job's camera; None when the job loads the scene
+/// another way (its instancing policy) than `w` was.
+fn seen_through(
+    w: &Arc<World>,
+    camera: &str,
+    job: &JobSettings,
+    digest: &str,
+) -> Result<Option<Arc<World>>, SessionError> {
+    if w.scene.instancing != job.instances {
         return Ok(None);
     }
     let name = format!("scene {digest}");
@@ -52,7 +157,6 @@ pub(super) fn kept_world(
         .scene
         .camera_for(Path::new(&name), &camera_choice(camera)?, (job.width, job.height))
         .map_err(|e| SessionError::Job(e.to_string()))?;
-    tracing::info!(scene = digest, "reused the scene's world and BVH from the previous job");
     Ok(Some(if cam == w.camera { w.clone() } else { Arc::new(w.with_camera(cam)) }))
 }
 
@@ -176,5 +280,43 @@ fn write_cached(dir: &Path, d: &str, bytes: &[u8]) {
     if !ok {
         let _ = std::fs::remove_file(&tmp);
         tracing::warn!("could not cache the scene in {}", dir.display());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Instancing, LoadOptions};
+    use crate::testing::{GltfBuilder, TestMaterial};
+
+    fn scene(instances: Instancing) -> Scene {
+        let mut b = GltfBuilder::default();
+        let m = b.material(TestMaterial::emitter([1.0; 3], [1.0; 3], 2.0));
+        b.quad(m, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]);
+        let opts = LoadOptions { camera: CameraChoice::First, aspect: (8, 8), instances };
+        crate::scene::load_with(b.to_json().as_bytes(), None, Path::new("t.gltf"), &opts).unwrap()
+    }
+
+    #[tokio::test]
+    async fn in_process_workers_share_one_world_built_from_the_handed_scene() {
+        let job = JobSettings { width: 8, height: 8, ..Default::default() };
+        let handed = HandedScene::new("sha256:a".into(), scene(job.instances));
+        let (mut c1, mut c2, mut s) = (SceneCache::default(), SceneCache::default(), SessionSummary::default());
+        let other = handed_world(Some(&handed), "", &job, "sha256:b", &mut c1, &mut s).await.unwrap();
+        assert!(other.is_none() && c1.world.is_none(), "another scene's digest must be fetched");
+        let w1 = handed_world(Some(&handed), "", &job, "sha256:a", &mut c1, &mut s).await.unwrap().unwrap();
+        let w2 = handed_world(Some(&handed), "", &job, "sha256:a", &mut c2, &mut s).await.unwrap().unwrap();
+        assert!(Arc::ptr_eq(&w1.bvh, &w2.bvh), "the second worker must share the first one's BVH");
+        assert_eq!(s.handed_scenes, 2);
+        assert!(c1.world.is_some() && c2.world.is_some(), "kept like a world the worker built");
+        // the job loads the scene another way: fetch and parse it
+        let keep = JobSettings { instances: Instancing::Keep, ..job.clone() };
+        assert!(handed_world(Some(&handed), "", &keep, "sha256:a", &mut c1, &mut s).await.unwrap().is_none());
+        // and another camera is picked from the handed scene
+        let from =
+            crate::scene::camera::LookAt { from: [0.3, 0.2, 3.0], at: [0.5; 3], up: [0.0, 1.0, 0.0], fov_deg: 30.0 };
+        let from = CameraChoice::LookAt(from).to_string();
+        let look = handed_world(Some(&handed), &from, &job, "sha256:a", &mut c1, &mut s).await.unwrap().unwrap();
+        assert!(Arc::ptr_eq(&look.bvh, &w1.bvh) && look.camera != w1.camera);
     }
 }

@@ -57,6 +57,9 @@ pub struct SessionConfig {
     /// Also at normal priority where idle priority is not to be had (a
     /// worker on a machine of its own, not one beside the coordinator).
     pub trace_ahead_anywhere: bool,
+    /// The scene this process's coordinator already parsed (in-process
+    /// workers only): used instead of fetching and parsing the package.
+    pub handed: Option<super::scene_fetch::HandedScene>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -88,6 +91,8 @@ pub struct SessionSummary {
     pub scene_downloads: u64,
     /// Scenes parsed and BVHs built (a `--stay` worker reuses the last).
     pub world_builds: u64,
+    /// Jobs that rendered the scene the coordinator handed over in-process.
+    pub handed_scenes: u64,
 }
 
 /// How long a shutting-down worker waits for its leases to be handed back.
@@ -215,7 +220,14 @@ async fn job_once(
     }
     let job = job_from_wire(&spec).map_err(|e| SessionError::Job(e.0))?;
     tracing::info!(worker_id = join.worker_id, job = %spec.job_id, path_loop = crate::trace::simd::name(), "joined");
-    let world = match super::scene_fetch::kept_world(&spec.camera, &job, &join.scene_digest, scenes)? {
+    let kept = match super::scene_fetch::kept_world(&spec.camera, &job, &join.scene_digest, scenes)? {
+        Some(w) => Some(w),
+        None => {
+            let handed = cfg.handed.as_ref();
+            super::scene_fetch::handed_world(handed, &spec.camera, &job, &join.scene_digest, scenes, summary).await?
+        }
+    };
+    let world = match kept {
         Some(w) => w,
         None => {
             let bytes = super::scene_fetch::scene_bytes(cfg, &mut client, &join, &spec.job_id, summary).await?;
