@@ -175,7 +175,7 @@ impl Instanced {
 
     #[allow(clippy::too_many_arguments)]
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
     unsafe fn closest_in_leaf_avx2(
         &self,
         leaf: usize,
@@ -190,7 +190,7 @@ impl Instanced {
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
     unsafe fn occluded_in_leaf_avx2(
         &self,
         leaf: usize,

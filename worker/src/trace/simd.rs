@@ -6,8 +6,12 @@
 //! every SSE instruction LLVM picks has an AVX form with the same IEEE
 //! result. What AVX2 (with the SSE4.1 it implies) buys is code: `roundps`
 //! instead of a libm call for floor, `blendvps` for a select,
-//! three-operand forms that drop register copies. The test
-//! `the_avx2_path_loop_gives_the_portable_bits` renders through both.
+//! three-operand forms that drop register copies. The copy also enables
+//! the bit instructions every AVX2 CPU has (POPCNT, LZCNT, BMI1, BMI2):
+//! integer operations, exact, so they change no bits either; without them
+//! each `count_ones` of the BVH walk (one per node entered) was a dozen
+//! shifts and masks. The test `the_avx2_path_loop_gives_the_portable_bits`
+//! renders through both.
 //!
 //! `ENTROPY_TREE_SIMD=sse2` forces the portable copy (to measure the
 //! difference, or to rule it out).
@@ -25,11 +29,17 @@ pub fn avx2() -> bool {
     *CHOICE.get_or_init(|| detected() && std::env::var(SIMD_ENV).map_or(true, |v| v != "sse2"))
 }
 
-/// What the CPU has, whatever the environment says.
+/// What the CPU has, whatever the environment says: AVX2 and the bit
+/// instructions the AVX2 copy is compiled with (every AVX2 CPU has them,
+/// but a hypervisor may hide some).
 pub fn detected() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("bmi1")
+            && std::arch::is_x86_feature_detected!("bmi2")
+            && std::arch::is_x86_feature_detected!("lzcnt")
+            && std::arch::is_x86_feature_detected!("popcnt")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -70,7 +80,7 @@ macro_rules! out_of_line_in_the_loops_copy {
 
         $(#[$attr])*
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
         unsafe fn $avx2($($arg: $ty),*) -> $ret {
             $body($($arg),*)
         }
@@ -89,7 +99,7 @@ macro_rules! out_of_line_in_the_loops_copy {
 
         $(#[$attr])*
         #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
         unsafe fn $avx2(&$self, $($arg: $ty),*) -> $ret {
             $self.$body($($arg),*)
         }
