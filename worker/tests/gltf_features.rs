@@ -164,6 +164,48 @@ fn base_colour_texture_uses_its_tex_coord_set() {
     assert_eq!(d, 0.0, "black texel");
 }
 
+/// The same 2×1 texture as [`two_texel_png`] with its texels swapped
+/// (left white, right black), as lossless WebP.
+fn two_texel_webp_swapped() -> String {
+    let mut webp = Vec::new();
+    image::codecs::webp::WebPEncoder::new_lossless(&mut webp)
+        .encode(&[255, 255, 255, 255, 0, 0, 0, 255], 2, 1, image::ExtendedColorType::Rgba8)
+        .unwrap();
+    use base64::Engine;
+    format!("data:image/webp;base64,{}", base64::engine::general_purpose::STANDARD.encode(webp))
+}
+
+#[test]
+fn a_webp_texture_is_decoded_and_preferred_to_its_fallback() {
+    // EXT_texture_webp names a WebP image beside the texture's PNG fallback;
+    // Blender's WebP export without a fallback leaves `source` out and
+    // requires the extension
+    let lit = |v: &Value| {
+        let mut s = load(v, CameraChoice::First).unwrap();
+        assert!(s.warnings.iter().all(|w| !w.contains("decoded")), "{:?}", s.warnings);
+        s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+        let w = World::new(s);
+        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]
+    };
+    let mut v = doc(&floor(1.0));
+    v["images"] = json!([{"uri": two_texel_png()}, {"uri": two_texel_webp_swapped()}]);
+    v["samplers"] = json!([{"magFilter": 9728}]);
+    add_uv(&mut v, 0, [0.25, 0.5]); // black in the PNG, white in the WebP
+    v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0});
+    v["extensionsUsed"].as_array_mut().unwrap().push(json!("EXT_texture_webp"));
+    v["textures"] = json!([{"source": 0, "sampler": 0}]);
+    assert_eq!(lit(&v), 0.0, "the PNG alone: its black texel");
+    v["textures"] = json!([{"source": 0, "sampler": 0, "extensions": {"EXT_texture_webp": {"source": 1}}}]);
+    let with_fallback = lit(&v);
+    assert!((with_fallback - 1.0).abs() < 0.02, "the WebP's white texel, not the fallback's: {with_fallback}");
+    v["textures"] = json!([{"sampler": 0, "extensions": {"EXT_texture_webp": {"source": 1}}}]);
+    v["extensionsRequired"] = json!(["EXT_texture_webp"]);
+    assert_eq!(lit(&v), with_fallback, "WebP only, the extension required");
+    // an image index the file does not have is named, not a panic
+    v["textures"] = json!([{"sampler": 0, "extensions": {"EXT_texture_webp": {"source": 7}}}]);
+    assert!(load(&v, CameraChoice::First).is_err());
+}
+
 #[test]
 fn point_light_irradiance_matches_the_closed_form() {
     // Lambert floor ρ under a point light of I cd at height h: L = ρ/π · I/h²

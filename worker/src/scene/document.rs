@@ -14,7 +14,7 @@ use super::warnings::Warnings;
 use super::SceneError;
 
 /// Extensions this renderer models, so files that require them render.
-pub const SUPPORTED_EXTENSIONS: [&str; 9] = [
+pub const SUPPORTED_EXTENSIONS: [&str; 10] = [
     "KHR_materials_emissive_strength",
     "KHR_lights_punctual",
     "KHR_materials_ior",
@@ -24,6 +24,7 @@ pub const SUPPORTED_EXTENSIONS: [&str; 9] = [
     "KHR_materials_unlit",
     "KHR_texture_transform",
     "EXT_mesh_gpu_instancing",
+    "EXT_texture_webp",
 ];
 
 /// Extensions that may be used (not required): warned about elsewhere, or
@@ -54,6 +55,7 @@ pub fn parse(bytes: &[u8], base: Option<&Path>, path: &Path, warn: &mut Warnings
     let mut root: Value =
         serde_json::from_slice(&json).map_err(|e| parse_err(format!("the JSON is malformed: {e}")))?;
     check_extensions(&mut root, path, warn)?;
+    use_webp_sources(&mut root);
     check_accessor_indices(&root).map_err(parse_err)?;
     check_what_the_reader_unwraps(&root).map_err(parse_err)?;
     if let Some(scenes) = root.get_mut("scenes").and_then(Value::as_array_mut) {
@@ -134,6 +136,21 @@ fn check_what_the_reader_unwraps(root: &Value) -> Result<(), String> {
     Ok(())
 }
 
+/// A texture's `EXT_texture_webp` image becomes its source: the extension
+/// names the WebP image a client that decodes WebP should use, and keeps
+/// `source` for a fallback (PNG or JPEG) or leaves it out (Blender's
+/// exporter with *Image Format: WebP* and no fallback). The gltf crate
+/// then sees a texture with a source and checks its index.
+fn use_webp_sources(root: &mut Value) {
+    let Some(textures) = root.get_mut("textures").and_then(Value::as_array_mut) else { return };
+    for t in textures.iter_mut().filter_map(Value::as_object_mut) {
+        let webp = t.get("extensions").and_then(|e| e.get("EXT_texture_webp")).and_then(|w| w.get("source")).cloned();
+        if let Some(source) = webp {
+            t.insert("source".into(), source);
+        }
+    }
+}
+
 fn strings(root: &Value, key: &str) -> Vec<String> {
     root.get(key)
         .and_then(Value::as_array)
@@ -168,7 +185,7 @@ fn check_extensions(root: &mut Value, path: &Path, warn: &mut Warnings) -> Resul
 type Decoded = (u32, u32, std::sync::Arc<Vec<[u8; 4]>>);
 
 /// Decodes every image once and makes one [`Texture`] per glTF texture
-/// (image + sampler). An image in a format we cannot decode (KTX2, WebP, …)
+/// (image + sampler). An image in a format we cannot decode (KTX2, …)
 /// becomes a 1×1 white texture with a warning, so factors still apply.
 pub fn textures(
     parsed: &Parsed,
@@ -189,7 +206,7 @@ pub fn textures(
                     Ok(img) => Some(to_rgba8(img)),
                     Err(e) => {
                         warn.add(
-                            format!("images that cannot be decoded (PNG and JPEG are supported): {e}"),
+                            format!("images that cannot be decoded (PNG, JPEG and WebP are supported): {e}"),
                             "image",
                             &name,
                         );
