@@ -143,7 +143,7 @@ fn embed_images(doc: &mut Value, base: Option<&Path>, blob: &mut Vec<u8>) -> Res
                 views.push(json!({"buffer": 0, "byteOffset": blob.len(), "byteLength": data.len()}));
                 let view = views.len() - 1;
                 blob.extend_from_slice(&data);
-                let mime = if uri.to_ascii_lowercase().ends_with(".png") { "image/png" } else { "image/jpeg" };
+                let mime = image_mime(&data, &uri);
                 img.as_object_mut().map(|o| o.remove("uri"));
                 img["bufferView"] = json!(view);
                 img["mimeType"] = json!(mime);
@@ -155,6 +155,28 @@ fn embed_images(doc: &mut Value, base: Option<&Path>, blob: &mut Vec<u8>) -> Res
         doc["images"] = Value::Array(new_images);
     }
     Ok(())
+}
+
+/// An embedded image's `mimeType` (glTF requires one for an image in a
+/// bufferView): what its first bytes say it is, else what its file name
+/// says (a file we cannot decode is warned about when loaded, not here).
+fn image_mime(data: &[u8], uri: &str) -> &'static str {
+    let name = uri.to_ascii_lowercase();
+    if data.starts_with(b"\x89PNG") {
+        "image/png"
+    } else if data.starts_with(&[0xff, 0xd8, 0xff]) {
+        "image/jpeg"
+    } else if data.len() >= 12 && &data[0..4] == b"RIFF" && &data[8..12] == b"WEBP" {
+        "image/webp"
+    } else if data.starts_with(b"\xabKTX 20") || name.ends_with(".ktx2") {
+        "image/ktx2"
+    } else if name.ends_with(".png") {
+        "image/png"
+    } else if name.ends_with(".webp") {
+        "image/webp"
+    } else {
+        "image/jpeg"
+    }
 }
 
 /// The environment map's texels into `blob`, described in the scene's extras.
@@ -227,6 +249,12 @@ mod tests {
         let b = load_bytes(&glb, None, Path::new("b"), &CameraChoice::First).unwrap();
         assert_eq!(a.faces, b.faces);
         assert_eq!(a.positions, b.positions);
+        // an external image gets the mimeType its bytes say, whatever its name
+        let webp = [b"RIFF".as_slice(), &[0; 4], b"WEBPVP8L"].concat();
+        assert_eq!(image_mime(&webp, "t.png"), "image/webp");
+        assert_eq!(image_mime(b"\x89PNG\r\n\x1a\n", "t.jpg"), "image/png");
+        assert_eq!(image_mime(&[0xff, 0xd8, 0xff, 0xe0], "t"), "image/jpeg");
+        assert_eq!(image_mime(b"????", "t.WebP"), "image/webp");
         // a path escaping the folder is refused
         doc["buffers"][0]["uri"] = json!("../../etc/passwd");
         assert!(package(&path, serde_json::to_vec(&doc).unwrap(), None).unwrap_err().contains("outside"));
