@@ -5,6 +5,7 @@
 
 use std::path::Path;
 
+use glam::Vec3A;
 use serde_json::{json, Value};
 use worker::scene::camera::LookAt;
 use worker::scene::{load_with, CameraChoice, LoadOptions, Scene, SceneError};
@@ -204,6 +205,112 @@ fn a_webp_texture_is_decoded_and_preferred_to_its_fallback() {
     // an image index the file does not have is named, not a panic
     v["textures"] = json!([{"sampler": 0, "extensions": {"EXT_texture_webp": {"source": 7}}}]);
     assert!(load(&v, CameraChoice::First).is_err());
+}
+
+/// Accessor `i`'s floats (tightly packed, in a `data:` buffer).
+fn accessor_f32(v: &Value, i: usize) -> Vec<f32> {
+    use base64::Engine;
+    let acc = &v["accessors"][i];
+    let view = &v["bufferViews"][acc["bufferView"].as_u64().unwrap() as usize];
+    let uri = v["buffers"][view["buffer"].as_u64().unwrap() as usize]["uri"].as_str().unwrap();
+    let data = base64::engine::general_purpose::STANDARD.decode(uri.split_once(";base64,").unwrap().1).unwrap();
+    let start = view["byteOffset"].as_u64().unwrap_or(0) + acc["byteOffset"].as_u64().unwrap_or(0);
+    let n = acc["count"].as_u64().unwrap() * if acc["type"] == "VEC3" { 3 } else { 2 };
+    let at = |k: u64| (start + 4 * k) as usize;
+    (0..n).map(|k| f32::from_le_bytes(data[at(k)..at(k) + 4].try_into().unwrap())).collect()
+}
+
+/// Adds `bytes` as a new buffer, view and accessor; returns the accessor.
+fn add_accessor(v: &mut Value, bytes: &[u8], component: u32, count: usize, kind: &str, normalized: bool) -> usize {
+    use base64::Engine;
+    let uri =
+        format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes));
+    let buffers = v["buffers"].as_array_mut().unwrap();
+    buffers.push(json!({"byteLength": bytes.len(), "uri": uri}));
+    let buffer = buffers.len() - 1;
+    let views = v["bufferViews"].as_array_mut().unwrap();
+    views.push(json!({"buffer": buffer, "byteLength": bytes.len()}));
+    let view = views.len() - 1;
+    let accs = v["accessors"].as_array_mut().unwrap();
+    accs.push(
+        json!({"bufferView": view, "componentType": component, "count": count, "type": kind, "normalized": normalized}),
+    );
+    accs.len() - 1
+}
+
+#[test]
+fn quantized_attributes_load_as_the_floats_they_stand_for() {
+    // KHR_mesh_quantization (gltfpack's default): positions in 16-bit
+    // integers, plain or normalised under a node scale; normals in
+    // normalised bytes; texture coordinates in normalised shorts
+    const BYTE: u32 = 5120;
+    const SHORT: u32 = 5122;
+    let mut v = doc(&floor(0.5));
+    v["extensionsUsed"].as_array_mut().unwrap().push(json!("KHR_mesh_quantization"));
+    v["extensionsRequired"] = json!(["KHR_mesh_quantization"]);
+    let plain = load(&v, CameraChoice::First).unwrap();
+    let pos = v["meshes"][0]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize;
+    let floats = accessor_f32(&v, pos);
+    let count = floats.len() / 3;
+    let shorts = |scale: f32| -> Vec<u8> { floats.iter().flat_map(|&f| ((f * scale) as i16).to_le_bytes()).collect() };
+    // POSITION needs its bounds (in the stored values)
+    let bounded = |q: &mut Value, a: usize, scale: f32| {
+        let axis = |k: usize| floats.iter().skip(k).step_by(3).map(|&f| (f * scale) as i16 as f32);
+        let lo: Vec<f32> = (0..3).map(|k| axis(k).fold(f32::INFINITY, f32::min)).collect();
+        let hi: Vec<f32> = (0..3).map(|k| axis(k).fold(f32::NEG_INFINITY, f32::max)).collect();
+        q["accessors"][a]["min"] = json!(lo);
+        q["accessors"][a]["max"] = json!(hi);
+    };
+    // the floor's ±50 as plain integers: the same positions, bit for bit
+    let mut q = v.clone();
+    let a = add_accessor(&mut q, &shorts(1.0), SHORT, count, "VEC3", false);
+    bounded(&mut q, a, 1.0);
+    q["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(a);
+    assert_eq!(load(&q, CameraChoice::First).unwrap().positions, plain.positions);
+    // normalised (±50 → ±32767) under a node scale of 50
+    let a = add_accessor(&mut q, &shorts(32767.0 / 50.0), SHORT, count, "VEC3", true);
+    bounded(&mut q, a, 32767.0 / 50.0);
+    q["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(a);
+    let node = q["nodes"].as_array().unwrap().iter().position(|n| n.get("mesh").is_some()).unwrap();
+    q["nodes"][node]["scale"] = json!([50.0, 50.0, 50.0]);
+    let scaled = load(&q, CameraChoice::First).unwrap();
+    for (s, p) in scaled.positions.iter().zip(&plain.positions) {
+        assert!((*s - *p).abs().max_element() < 1e-3, "{s:?} against {p:?}");
+    }
+    // normals (0, 127, 0) in normalised bytes, padded to 4 bytes a vertex,
+    // and uv in normalised shorts: shading normals, the same light
+    let normals: Vec<u8> = (0..count).flat_map(|_| [0u8, 127, 0, 0]).collect();
+    let n = add_accessor(&mut q, &normals, BYTE, count, "VEC3", true);
+    let views = q["bufferViews"].as_array_mut().unwrap();
+    let last = views.len() - 1;
+    views[last]["byteStride"] = json!(4);
+    let uv: Vec<u8> = (0..count).flat_map(|_| [8192i16, 16384].into_iter().flat_map(i16::to_le_bytes)).collect();
+    let t = add_accessor(&mut q, &uv, SHORT, count, "VEC2", true);
+    q["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = json!(n);
+    q["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(t);
+    let lit = |s: Scene| {
+        let w = World::new(s);
+        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))
+    };
+    let attributed = load(&q, CameraChoice::First).unwrap();
+    // read, not dropped: the unit normal and uv (0.25, 0.5) per vertex
+    assert!(
+        attributed.vertices.normal.iter().all(|n| (*n - Vec3A::Y).length() < 1e-6),
+        "{:?}",
+        attributed.vertices.normal
+    );
+    assert!(attributed.vertices.uv0.iter().all(|t| (t.x - 0.25).abs() < 1e-4 && (t.y - 0.5).abs() < 1e-4));
+    assert!(!attributed.vertices.normal.is_empty() && !attributed.vertices.uv0.is_empty());
+    let (with, without) = (lit(attributed), lit(plain));
+    for c in 0..3 {
+        assert!((with[c] - without[c]).abs() <= 1e-3 * without[c].abs().max(1e-3), "{with:?} against {without:?}");
+    }
+    // a 32-bit integer position is not quantization: named, not misread
+    let a = add_accessor(&mut q, &vec![0u8; 12 * count], 5125, count, "VEC3", false);
+    bounded(&mut q, a, 0.0);
+    q["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = json!(a);
+    let e = load(&q, CameraChoice::First).unwrap_err().to_string();
+    assert!(e.contains("POSITION") && e.contains("KHR_mesh_quantization"), "{e}");
 }
 
 #[test]

@@ -14,7 +14,7 @@ use super::warnings::Warnings;
 use super::SceneError;
 
 /// Extensions this renderer models, so files that require them render.
-pub const SUPPORTED_EXTENSIONS: [&str; 10] = [
+pub const SUPPORTED_EXTENSIONS: [&str; 11] = [
     "KHR_materials_emissive_strength",
     "KHR_lights_punctual",
     "KHR_materials_ior",
@@ -25,6 +25,7 @@ pub const SUPPORTED_EXTENSIONS: [&str; 10] = [
     "KHR_texture_transform",
     "EXT_mesh_gpu_instancing",
     "EXT_texture_webp",
+    "KHR_mesh_quantization",
 ];
 
 /// Extensions that may be used (not required): warned about elsewhere, or

@@ -79,19 +79,21 @@ impl<'a> Loader<'a> {
         }
     }
 
-    /// POSITION is VEC3 of FLOAT and every attribute has the shape glTF
-    /// allows (the reader trusts them; it asserts them only in debug builds).
+    /// POSITION is VEC3 (of FLOAT, or of the integers KHR_mesh_quantization
+    /// allows) and every attribute has the shape glTF allows (the reader
+    /// trusts them; it asserts them only in debug builds).
     fn check_attribute_shapes(&mut self, prim: &gltf::Primitive<'a>, element: &str) -> Result<(), SceneError> {
+        use super::quantized::Storage;
         let pos_acc =
             prim.get(&gltf::Semantic::Positions).ok_or_else(|| self.invalid(element, "has no POSITION attribute"))?;
         self.check_accessor(&pos_acc, element, "POSITION")?;
         if pos_acc.dimensions() != gltf::accessor::Dimensions::Vec3
-            || pos_acc.data_type() != gltf::accessor::DataType::F32
+            || !Storage::FloatOrInteger.allows(pos_acc.data_type(), pos_acc.normalized())
         {
             return Err(self.invalid(
                 element,
                 format!(
-                    "POSITION accessor {} must be VEC3 of FLOAT, found {:?} of {:?}",
+                    "POSITION accessor {} must be VEC3 of FLOAT (or of 8- or 16-bit integers, KHR_mesh_quantization), found {:?} of {:?}",
                     pos_acc.index(),
                     pos_acc.dimensions(),
                     pos_acc.data_type()
@@ -102,11 +104,11 @@ impl<'a> Loader<'a> {
             use gltf::accessor::{DataType as D, Dimensions as V};
             use gltf::Semantic as S;
             // the reader trusts these shapes (it asserts them only in debug builds)
-            let (dims, data) = (acc.dimensions(), acc.data_type());
+            let (dims, data, normalized) = (acc.dimensions(), acc.data_type(), acc.normalized());
             let shape_ok = match sem {
-                S::Normals => dims == V::Vec3 && data == D::F32,
-                S::Tangents => dims == V::Vec4 && data == D::F32,
-                S::TexCoords(_) => dims == V::Vec2 && matches!(data, D::F32 | D::U8 | D::U16),
+                S::Normals => dims == V::Vec3 && Storage::FloatOrNormalizedSigned.allows(data, normalized),
+                S::Tangents => dims == V::Vec4 && Storage::FloatOrNormalizedSigned.allows(data, normalized),
+                S::TexCoords(_) => dims == V::Vec2 && Storage::FloatOrInteger.allows(data, normalized),
                 S::Colors(_) => matches!(dims, V::Vec3 | V::Vec4) && matches!(data, D::F32 | D::U8 | D::U16),
                 _ => true,
             };
@@ -169,8 +171,11 @@ impl<'a> Loader<'a> {
         self.check_attribute_shapes(prim, element)?;
         let buffers = self.buffers;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-        let positions: Vec<[f32; 3]> =
-            reader.read_positions().ok_or_else(|| self.invalid(element, "POSITION data is missing"))?.collect();
+        let get = |b: gltf::Buffer<'a>| buffers.get(b.index()).map(|d| &d.0[..]);
+        let attribute = |sem: gltf::Semantic| prim.get(&sem);
+        let positions: Vec<[f32; 3]> = attribute(gltf::Semantic::Positions)
+            .and_then(|a| super::quantized::read(a, get))
+            .ok_or_else(|| self.invalid(element, "POSITION data is missing"))?;
         if let Some((i, _)) = positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
             return Err(self.invalid(element, format!("vertex {i} has a NaN or infinite position")));
         }
@@ -187,11 +192,12 @@ impl<'a> Loader<'a> {
                 Err(self.invalid(element, format!("{what} has {len} entries for {n} vertices")))
             }
         };
-        let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(|r| r.collect());
-        let uv0: Option<Vec<[f32; 2]>> = reader.read_tex_coords(0).map(|r| r.into_f32().collect());
-        let uv1: Option<Vec<[f32; 2]>> = reader.read_tex_coords(1).map(|r| r.into_f32().collect());
+        use gltf::Semantic as S;
+        let normals: Option<Vec<[f32; 3]>> = attribute(S::Normals).and_then(|a| super::quantized::read(a, get));
+        let uv = |set| attribute(S::TexCoords(set)).and_then(|a| super::quantized::read::<2, _>(a, get));
+        let (uv0, uv1) = (uv(0), uv(1));
         let colors: Option<Vec<[f32; 4]>> = reader.read_colors(0).map(|r| r.into_rgba_f32().collect());
-        let tangents: Option<Vec<[f32; 4]>> = reader.read_tangents().map(|r| r.collect());
+        let tangents: Option<Vec<[f32; 4]>> = attribute(S::Tangents).and_then(|a| super::quantized::read(a, get));
         for (len, what) in [
             (normals.as_ref().map(Vec::len), "NORMAL"),
             (uv0.as_ref().map(Vec::len), "TEXCOORD_0"),

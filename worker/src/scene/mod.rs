@@ -25,6 +25,7 @@ pub mod instancing;
 pub mod light;
 pub mod material;
 pub mod mesh;
+mod quantized;
 pub mod tangent;
 pub mod texture;
 pub mod warnings;
