@@ -165,6 +165,40 @@ fn base_colour_texture_uses_its_tex_coord_set() {
     assert_eq!(d, 0.0, "black texel");
 }
 
+#[test]
+fn khr_texture_transform_moves_the_lookup() {
+    // uv (0.25, 0.5) reads the black texel; an offset of half the texture
+    // moves it to the white one, and the transform's own texCoord picks
+    // the set (gltfpack dequantizes texture coordinates this way)
+    let mut v = doc(&floor(1.0));
+    v["images"] = json!([{"uri": two_texel_png()}]);
+    v["samplers"] = json!([{"magFilter": 9728}]);
+    v["textures"] = json!([{"source": 0, "sampler": 0}]);
+    v["extensionsUsed"].as_array_mut().unwrap().push(json!("KHR_texture_transform"));
+    add_uv(&mut v, 0, [0.25, 0.5]);
+    add_uv(&mut v, 1, [0.125, 0.5]);
+    let lit = |v: &Value| {
+        let mut s = load(v, CameraChoice::First).unwrap();
+        s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+        let w = World::new(s);
+        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]
+    };
+    let texture = |v: &mut Value, transform: Value| {
+        v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] =
+            json!({"index": 0, "extensions": {"KHR_texture_transform": transform}});
+    };
+    texture(&mut v, json!({}));
+    assert_eq!(lit(&v), 0.0, "no offset: the black texel");
+    texture(&mut v, json!({"offset": [0.5, 0.0]}));
+    let white = lit(&v);
+    assert!((white - 1.0).abs() < 0.02, "offset by half: the white texel, {white}");
+    // set 1's u = 0.125, scaled by 6: 0.75
+    texture(&mut v, json!({"scale": [6.0, 1.0], "texCoord": 1}));
+    assert_eq!(lit(&v), white, "the transform's texCoord and scale");
+    v["extensionsRequired"] = json!(["KHR_texture_transform"]);
+    assert_eq!(lit(&v), white, "and required");
+}
+
 /// The same 2×1 texture as [`two_texel_png`] with its texels swapped
 /// (left white, right black), as lossless WebP.
 fn two_texel_webp_swapped() -> String {
