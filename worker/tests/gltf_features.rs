@@ -166,6 +166,47 @@ fn base_colour_texture_uses_its_tex_coord_set() {
 }
 
 #[test]
+fn quantized_instance_transforms_place_the_instances_their_floats_do() {
+    // EXT_mesh_gpu_instancing under KHR_mesh_quantization: a rotation in
+    // normalised shorts (a quarter turn about y), a translation in bytes
+    const BYTE: u32 = 5120;
+    const SHORT: u32 = 5122;
+    const FLOAT: u32 = 5126;
+    let mut v = doc(&floor(0.5));
+    v["extensionsUsed"]
+        .as_array_mut()
+        .unwrap()
+        .extend([json!("EXT_mesh_gpu_instancing"), json!("KHR_mesh_quantization")]);
+    let node = v["nodes"].as_array().unwrap().iter().position(|n| n.get("mesh").is_some()).unwrap();
+    let h = std::f32::consts::FRAC_1_SQRT_2;
+    let floats = |x: &[f32]| -> Vec<u8> { x.iter().flat_map(|f| f.to_le_bytes()).collect() };
+    let instanced = |v: &mut Value, t: usize, r: usize| {
+        v["nodes"][node]["extensions"] =
+            json!({"EXT_mesh_gpu_instancing": {"attributes": {"TRANSLATION": t, "ROTATION": r}}});
+    };
+    let mut f = v.clone();
+    let t = add_accessor(&mut f, &floats(&[0.0, 0.0, 0.0, 100.0, 0.0, 0.0]), FLOAT, 2, "VEC3", false);
+    let r = add_accessor(&mut f, &floats(&[0.0, 0.0, 0.0, 1.0, 0.0, h, 0.0, h]), FLOAT, 2, "VEC4", false);
+    instanced(&mut f, t, r);
+    let expected = load(&f, CameraChoice::First).unwrap();
+    let t = add_accessor(&mut v, &[0, 0, 0, 0, 100, 0, 0, 0], BYTE, 2, "VEC3", false);
+    v["bufferViews"].as_array_mut().unwrap().last_mut().unwrap()["byteStride"] = json!(4);
+    let q = (h * 32767.0).round() as i16;
+    let r: Vec<u8> = [0i16, 0, 0, 32767, 0, q, 0, q].iter().flat_map(|c| c.to_le_bytes()).collect();
+    let r = add_accessor(&mut v, &r, SHORT, 2, "VEC4", true);
+    instanced(&mut v, t, r);
+    let got = load(&v, CameraChoice::First).unwrap();
+    assert_eq!(got.positions.len(), expected.positions.len());
+    for (a, b) in got.positions.iter().zip(&expected.positions) {
+        assert!((*a - *b).abs().max_element() < 1e-3, "{a:?} against {b:?}");
+    }
+    // a rotation in plain (unnormalised) shorts is not a rotation: named
+    v["accessors"][r]["normalized"] = json!(false);
+    let e = load(&v, CameraChoice::First).unwrap_err().to_string();
+    assert!(e.contains("ROTATION") && e.contains("KHR_mesh_quantization"), "{e}");
+}
+
+#[test]
 fn khr_texture_transform_moves_the_lookup() {
     // uv (0.25, 0.5) reads the black texel; an offset of half the texture
     // moves it to the white one, and the transform's own texCoord picks

@@ -336,8 +336,19 @@ pub(super) fn instance_transforms(
             .nth(i as usize)
             .ok_or_else(|| l.invalid(&element, format!("{name} names accessor {i}, which does not exist")))?;
         l.check_accessor(&acc, &element, name)?;
-        if acc.data_type() != gltf::accessor::DataType::F32 {
-            return Err(l.invalid(&element, format!("{name} must be FLOAT (normalized integers are not supported)")));
+        // FLOAT, or what KHR_mesh_quantization allows: a rotation in
+        // normalised 8- or 16-bit integers, a translation or scale in any
+        use super::quantized::Storage;
+        let storage = if name == "ROTATION" { Storage::FloatOrNormalizedSigned } else { Storage::FloatOrInteger };
+        if !storage.allows(acc.data_type(), acc.normalized()) {
+            return Err(l.invalid(
+                &element,
+                format!(
+                    "{name} cannot be {:?}{} (FLOAT, or the integers KHR_mesh_quantization allows)",
+                    acc.data_type(),
+                    if acc.normalized() { " normalized" } else { "" }
+                ),
+            ));
         }
         let want = if name == "ROTATION" { gltf::accessor::Dimensions::Vec4 } else { gltf::accessor::Dimensions::Vec3 };
         if acc.dimensions() != want {
@@ -347,14 +358,9 @@ pub(super) fn instance_transforms(
     };
     let buffers = l.buffers;
     let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d.0[..]);
-    let read3 = |a: Option<gltf::Accessor<'_>>| {
-        a.and_then(|a| gltf::accessor::Iter::<[f32; 3]>::new(a, get)).map(|i| i.collect::<Vec<_>>())
-    };
-    let t = read3(accessor("TRANSLATION")?);
-    let s = read3(accessor("SCALE")?);
-    let r = accessor("ROTATION")?
-        .and_then(|a| gltf::accessor::Iter::<[f32; 4]>::new(a, get))
-        .map(|i| i.collect::<Vec<_>>());
+    let t = accessor("TRANSLATION")?.and_then(|a| super::quantized::read::<3, _>(a, get));
+    let s = accessor("SCALE")?.and_then(|a| super::quantized::read::<3, _>(a, get));
+    let r = accessor("ROTATION")?.and_then(|a| super::quantized::read::<4, _>(a, get));
     let n = [t.as_ref().map(Vec::len), s.as_ref().map(Vec::len), r.as_ref().map(Vec::len)]
         .into_iter()
         .flatten()
