@@ -122,6 +122,24 @@ fn two_texel_png() -> String {
     format!("data:image/png;base64,{}", base64::engine::general_purpose::STANDARD.encode(png))
 }
 
+/// Adds `bytes` as a new buffer, view and accessor; returns the accessor.
+fn add_accessor(v: &mut Value, bytes: &[u8], component: u32, count: usize, kind: &str, normalized: bool) -> usize {
+    use base64::Engine;
+    let uri =
+        format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes));
+    let buffers = v["buffers"].as_array_mut().unwrap();
+    buffers.push(json!({"byteLength": bytes.len(), "uri": uri}));
+    let buffer = buffers.len() - 1;
+    let views = v["bufferViews"].as_array_mut().unwrap();
+    views.push(json!({"buffer": buffer, "byteLength": bytes.len()}));
+    let view = views.len() - 1;
+    let accs = v["accessors"].as_array_mut().unwrap();
+    accs.push(
+        json!({"bufferView": view, "componentType": component, "count": count, "type": kind, "normalized": normalized}),
+    );
+    accs.len() - 1
+}
+
 /// Adds TEXCOORD_n (a constant uv for every vertex) to mesh 0's primitive.
 fn add_uv(v: &mut Value, set: u32, uv: [f32; 2]) {
     let count = v["accessors"][v["meshes"][0]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize]
@@ -129,25 +147,34 @@ fn add_uv(v: &mut Value, set: u32, uv: [f32; 2]) {
         .as_u64()
         .unwrap() as usize;
     let bytes: Vec<u8> = (0..count).flat_map(|_| uv.iter().flat_map(|c| c.to_le_bytes())).collect();
-    use base64::Engine;
-    let buffers = v["buffers"].as_array_mut().unwrap();
-    buffers.push(json!({"byteLength": bytes.len(), "uri": format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bytes))}));
-    let buffer = buffers.len() - 1;
-    let views = v["bufferViews"].as_array_mut().unwrap();
-    views.push(json!({"buffer": buffer, "byteLength": bytes.len()}));
-    let view = views.len() - 1;
-    let accs = v["accessors"].as_array_mut().unwrap();
-    accs.push(json!({"bufferView": view, "componentType": 5126, "count": count, "type": "VEC2"}));
-    let acc = accs.len() - 1;
+    let acc = add_accessor(v, &bytes, 5126, count, "VEC2", false);
     v["meshes"][0]["primitives"][0]["attributes"][format!("TEXCOORD_{set}")] = json!(acc);
 }
 
-#[test]
-fn base_colour_texture_uses_its_tex_coord_set() {
+/// `s` under a uniform unit sky.
+fn under_unit_sky(mut s: Scene) -> Scene {
+    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    s
+}
+
+/// The mean RGB of a 4×4 image of `s` at 16 spp, depth 2.
+fn mean_4x4(s: Scene) -> [f64; 3] {
+    mean_rgb(&render(&World::new(s), &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))
+}
+
+/// The unit floor textured with [`two_texel_png`] (nearest filtering) as
+/// texture 0, not yet referenced by its material.
+fn two_texel_floor() -> Value {
     let mut v = doc(&floor(1.0));
     v["images"] = json!([{"uri": two_texel_png()}]);
     v["samplers"] = json!([{"magFilter": 9728}]);
     v["textures"] = json!([{"source": 0, "sampler": 0}]);
+    v
+}
+
+#[test]
+fn base_colour_texture_uses_its_tex_coord_set() {
+    let mut v = two_texel_floor();
     add_uv(&mut v, 0, [0.25, 0.5]); // the black texel
     add_uv(&mut v, 1, [0.75, 0.5]); // the white texel
     v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0, "texCoord": 1});
@@ -155,11 +182,7 @@ fn base_colour_texture_uses_its_tex_coord_set() {
     v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0, "texCoord": 0});
     let dark = load(&v, CameraChoice::First).unwrap();
     // an environment lights the floor; texCoord 1 reads the white texel
-    let lit = |mut s: Scene| {
-        s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
-        let w = World::new(s);
-        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]
-    };
+    let lit = |s: Scene| mean_4x4(under_unit_sky(s))[0];
     let (b, d) = (lit(bright), lit(dark));
     assert!((b - 1.0).abs() < 0.02, "white texel under a unit sky: {b}");
     assert_eq!(d, 0.0, "black texel");
@@ -211,19 +234,11 @@ fn khr_texture_transform_moves_the_lookup() {
     // uv (0.25, 0.5) reads the black texel; an offset of half the texture
     // moves it to the white one, and the transform's own texCoord picks
     // the set (gltfpack dequantizes texture coordinates this way)
-    let mut v = doc(&floor(1.0));
-    v["images"] = json!([{"uri": two_texel_png()}]);
-    v["samplers"] = json!([{"magFilter": 9728}]);
-    v["textures"] = json!([{"source": 0, "sampler": 0}]);
+    let mut v = two_texel_floor();
     v["extensionsUsed"].as_array_mut().unwrap().push(json!("KHR_texture_transform"));
     add_uv(&mut v, 0, [0.25, 0.5]);
     add_uv(&mut v, 1, [0.125, 0.5]);
-    let lit = |v: &Value| {
-        let mut s = load(v, CameraChoice::First).unwrap();
-        s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
-        let w = World::new(s);
-        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]
-    };
+    let lit = |v: &Value| mean_4x4(under_unit_sky(load(v, CameraChoice::First).unwrap()))[0];
     let texture = |v: &mut Value, transform: Value| {
         v["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] =
             json!({"index": 0, "extensions": {"KHR_texture_transform": transform}});
@@ -257,11 +272,9 @@ fn a_webp_texture_is_decoded_and_preferred_to_its_fallback() {
     // Blender's WebP export without a fallback leaves `source` out and
     // requires the extension
     let lit = |v: &Value| {
-        let mut s = load(v, CameraChoice::First).unwrap();
+        let s = load(v, CameraChoice::First).unwrap();
         assert!(s.warnings.iter().all(|w| !w.contains("decoded")), "{:?}", s.warnings);
-        s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
-        let w = World::new(s);
-        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]
+        mean_4x4(under_unit_sky(s))[0]
     };
     let mut v = doc(&floor(1.0));
     v["images"] = json!([{"uri": two_texel_png()}, {"uri": two_texel_webp_swapped()}]);
@@ -293,24 +306,6 @@ fn accessor_f32(v: &Value, i: usize) -> Vec<f32> {
     let n = acc["count"].as_u64().unwrap() * if acc["type"] == "VEC3" { 3 } else { 2 };
     let at = |k: u64| (start + 4 * k) as usize;
     (0..n).map(|k| f32::from_le_bytes(data[at(k)..at(k) + 4].try_into().unwrap())).collect()
-}
-
-/// Adds `bytes` as a new buffer, view and accessor; returns the accessor.
-fn add_accessor(v: &mut Value, bytes: &[u8], component: u32, count: usize, kind: &str, normalized: bool) -> usize {
-    use base64::Engine;
-    let uri =
-        format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes));
-    let buffers = v["buffers"].as_array_mut().unwrap();
-    buffers.push(json!({"byteLength": bytes.len(), "uri": uri}));
-    let buffer = buffers.len() - 1;
-    let views = v["bufferViews"].as_array_mut().unwrap();
-    views.push(json!({"buffer": buffer, "byteLength": bytes.len()}));
-    let view = views.len() - 1;
-    let accs = v["accessors"].as_array_mut().unwrap();
-    accs.push(
-        json!({"bufferView": view, "componentType": component, "count": count, "type": kind, "normalized": normalized}),
-    );
-    accs.len() - 1
 }
 
 #[test]
@@ -363,10 +358,6 @@ fn quantized_attributes_load_as_the_floats_they_stand_for() {
     let t = add_accessor(&mut q, &uv, SHORT, count, "VEC2", true);
     q["meshes"][0]["primitives"][0]["attributes"]["NORMAL"] = json!(n);
     q["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(t);
-    let lit = |s: Scene| {
-        let w = World::new(s);
-        mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))
-    };
     let attributed = load(&q, CameraChoice::First).unwrap();
     // read, not dropped: the unit normal and uv (0.25, 0.5) per vertex
     assert!(
@@ -376,7 +367,7 @@ fn quantized_attributes_load_as_the_floats_they_stand_for() {
     );
     assert!(attributed.vertices.uv0.iter().all(|t| (t.x - 0.25).abs() < 1e-4 && (t.y - 0.5).abs() < 1e-4));
     assert!(!attributed.vertices.normal.is_empty() && !attributed.vertices.uv0.is_empty());
-    let (with, without) = (lit(attributed), lit(plain));
+    let (with, without) = (mean_4x4(attributed), mean_4x4(plain));
     for c in 0..3 {
         assert!((with[c] - without[c]).abs() <= 1e-3 * without[c].abs().max(1e-3), "{with:?} against {without:?}");
     }
@@ -433,8 +424,7 @@ fn the_bvh_tally_counts_every_walk() {
     // one quad: a single group under the root, so every ray, closest-hit
     // or shadow, tests the root once, and a ray can only hit after it has
     // tested the group
-    let mut s = load(&doc(&floor(0.5)), CameraChoice::First).unwrap();
-    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let s = under_unit_sky(load(&doc(&floor(0.5)), CameraChoice::First).unwrap());
     let w = World::new(s);
     let r = render(&w, &uniform(4, 16, 3), Rect { x0: 0, y0: 0, width: 4, height: 4 });
     let st = r.stats;
@@ -457,21 +447,18 @@ fn alpha_mask_lets_camera_and_shadow_rays_through() {
     let mut v = doc(&b);
     v["materials"][blocker]["alphaMode"] = json!("MASK");
     v["materials"][blocker]["pbrMetallicRoughness"]["baseColorFactor"] = json!([0, 0, 0, 0.2]);
-    let mut s = load(&v, CameraChoice::First).unwrap();
-    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let s = under_unit_sky(load(&v, CameraChoice::First).unwrap());
     let w = World::new(s);
     let m = mean_rgb(&render(&w, &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }));
     assert!((m[0] - 0.5).abs() < 0.02, "the cut-out is invisible to camera and light: {m:?}");
     // opaque again: the black blocker is all the camera sees
     v["materials"][blocker]["alphaMode"] = json!("OPAQUE");
-    let mut s = load(&v, CameraChoice::First).unwrap();
-    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let s = under_unit_sky(load(&v, CameraChoice::First).unwrap());
     let m = mean_rgb(&render(&World::new(s), &uniform(4, 16, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }));
     assert_eq!(m[0], 0.0);
     // BLEND at alpha 0.2: stochastic, unbiased for the mean (0.8 of the floor)
     v["materials"][blocker]["alphaMode"] = json!("BLEND");
-    let mut s = load(&v, CameraChoice::First).unwrap();
-    s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
+    let s = under_unit_sky(load(&v, CameraChoice::First).unwrap());
     let m = mean_rgb(&render(&World::new(s), &uniform(8, 256, 2), Rect { x0: 0, y0: 0, width: 8, height: 8 }));
     // camera through the pane (0.8) × light through the pane (0.8) × ρ
     assert!((m[0] - 0.5 * 0.8 * 0.8).abs() < 0.02, "{m:?}");
