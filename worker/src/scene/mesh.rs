@@ -170,8 +170,8 @@ impl<'a> Loader<'a> {
     ) -> Result<Option<PrimitiveData>, SceneError> {
         self.check_attribute_shapes(prim, element)?;
         let buffers = self.buffers;
-        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-        let get = |b: gltf::Buffer<'a>| buffers.get(b.index()).map(|d| &d.0[..]);
+        let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d.0[..]);
+        let reader = prim.reader(get);
         let attribute = |sem: gltf::Semantic| prim.get(&sem);
         let positions: Vec<[f32; 3]> = attribute(gltf::Semantic::Positions)
             .and_then(|a| super::quantized::read(a, get))
