@@ -6,6 +6,9 @@ as data: URIs) and the environment map scenes/sky.hdr. Pure Python.
                      under a spot and a point light (KHR_lights_punctual)
   materials.gltf     metallic 0/1 x roughness 0..1 spheres under sky.hdr
                      (render with --environment scenes/sky.hdr)
+  coated.gltf        clear coats (KHR_materials_clearcoat) over black, red
+                     and gold bases, one weighted by a texture over a
+                     normal-mapped base; under sky.hdr
   glass.gltf         a glass sphere (transmission + volume) on a checker
                      floor, lit by a small area light: caustics
   features.gltf      vertex colours, an alpha-masked leaf texture, an
@@ -259,6 +262,46 @@ def materials():
     d.write("materials.gltf")
 
 
+def coated():
+    d = Doc("coated")
+    d.use("KHR_materials_specular")
+    d.use("KHR_materials_clearcoat")
+    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
+    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+    # the last sphere: bumps in the base's normal map (the coat stays
+    # smooth: it has no map of its own) and the coat only on stripes
+    n = 128
+    nrm_rows, coat_rows = [], []
+    for y in range(n):
+        nm, c = bytearray(), bytearray()
+        for x in range(n):
+            u, v = (x + 0.5) / n, (y + 0.5) / n
+            hx = 0.5 * math.cos(2 * math.pi * 10 * u) * math.sin(2 * math.pi * 5 * v)
+            hy = 0.5 * math.sin(2 * math.pi * 10 * u) * math.cos(2 * math.pi * 5 * v)
+            ln = math.sqrt(hx * hx + hy * hy + 1)
+            nm += bytes((int((hx / ln + 1) * 127.5), int((hy / ln + 1) * 127.5), int((1 / ln + 1) * 127.5), 255))
+            c += bytes((255 if int(u * 12) % 2 else 0, 0, 0, 255))
+        nrm_rows.append(bytes(nm)); coat_rows.append(bytes(c))
+    t_nrm = d.texture(n, n, nrm_rows)
+    t_coat = d.texture(n, n, coat_rows)
+    plastic = lambda color, rough: {"baseColorFactor": list(color) + [1.0], "metallicFactor": 0.0, "roughnessFactor": rough}
+    spheres = [
+        ("Black lacquer", plastic((0.02, 0.02, 0.02), 0.5), {"clearcoatFactor": 1.0}, {}),
+        ("Satin black", plastic((0.02, 0.02, 0.02), 0.5), {"clearcoatFactor": 1.0, "clearcoatRoughnessFactor": 0.3}, {}),
+        ("Red paint", plastic((0.6, 0.03, 0.02), 0.7), {"clearcoatFactor": 1.0, "clearcoatRoughnessFactor": 0.05}, {}),
+        ("Coated gold", {"baseColorFactor": [0.9, 0.6, 0.2, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.6},
+         {"clearcoatFactor": 0.8}, {}),
+        ("Striped coat", plastic((0.1, 0.25, 0.6), 0.6), {"clearcoatFactor": 1.0, "clearcoatTexture": {"index": t_coat}},
+         {"normalTexture": {"index": t_nrm}}),
+    ]
+    for i, (name, pbr, coat, extra) in enumerate(spheres):
+        m = dict({"name": name, "pbrMetallicRoughness": pbr, "extensions": {"KHR_materials_clearcoat": coat}}, **extra)
+        mat = d.material(m)
+        d.node({"name": name, "mesh": d.mesh(name, [d.primitive(sphere(-4.0 + 2.0 * i, 0.8, 0.0, 0.8, 48, 24), mat)])})
+    d.camera((0.0, 4.5, 9.0), (0.0, 0.6, 0.0), 36.0)
+    d.write("coated.gltf")
+
+
 def glass():
     d = Doc("glass")
     d.use("KHR_materials_transmission")
@@ -388,6 +431,7 @@ def rgbe(c):
 if __name__ == "__main__":
     textured()
     materials()
+    coated()
     glass()
     features()
     sky_hdr(os.path.join(HERE, "sky.hdr"))

@@ -46,9 +46,10 @@ fn the_portable_and_avx2_path_loops_render_the_same_images() {
     let sky = sky.to_str().unwrap();
     // glossy lobes under an environment (scatter_pbr, the map's sampling),
     // alpha cut-outs and kept instances (the walks that let rays through),
-    // refraction, textures
+    // refraction, textures, clear coats (their own normal under a normal map)
     for (name, extra) in [
         ("materials.gltf", &["--environment", sky][..]),
+        ("coated.gltf", &["--environment", sky][..]),
         ("features.gltf", &["--instances", "keep"][..]),
         ("glass.gltf", &[][..]),
         ("textured.gltf", &[][..]),

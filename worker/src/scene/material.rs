@@ -1,6 +1,6 @@
 //! Materials: the glTF metallic-roughness material with the extensions we
 //! model (`KHR_materials_emissive_strength`, `_ior`, `_specular`,
-//! `_transmission`, `_volume`, `_unlit`, `KHR_texture_transform`), read into
+//! `_transmission`, `_volume`, `_unlit`, `_clearcoat`, `KHR_texture_transform`), read into
 //! plain values. [`BsdfKind`] names the fast paths, so a Lambert-only or a
 //! mirror scene runs the same few instructions as before textures existed.
 
@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3A};
 
 use super::texture::{transform_matrix, TexRef};
 use super::warnings::Warnings;
-use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, PbrParams};
+use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, CoatParams, PbrParams};
 use crate::trace::microfacet::ALPHA_DELTA;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -59,6 +59,66 @@ pub struct Material {
     pub metallic_roughness_texture: Option<TexRef>,
     pub normal_texture: Option<TexRef>,
     pub emissive_texture: Option<TexRef>,
+    /// KHR_materials_clearcoat, when its factor is above 0 (boxed: the
+    /// materials without one stay as small as they were).
+    pub clearcoat: Option<Box<Clearcoat>>,
+}
+
+/// `KHR_materials_clearcoat`: a GGX coat (IOR 1.5) over the whole material.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Clearcoat {
+    pub factor: f32,
+    pub roughness: f32,
+    /// × factor (its R channel).
+    pub texture: Option<TexRef>,
+    /// × roughness (its G channel).
+    pub roughness_texture: Option<TexRef>,
+    /// The coat's own normal map; without it the coat keeps the surface's
+    /// unmapped normal even where the base has a normal map.
+    pub normal_texture: Option<TexRef>,
+    /// A hit needs [`crate::trace::surface::coat_inputs`]: the coat has a
+    /// texture, or the base a normal map the coat does not share.
+    pub looks_up: bool,
+}
+
+impl Clearcoat {
+    /// The extension's object; None when its factor is 0 (the layer is off).
+    fn from_json(c: &serde_json::Value) -> Result<Option<Self>, String> {
+        let number = |k: &str, default: f32| {
+            c.get(k).and_then(|v| v.as_f64()).map(|v| v as f32).filter(|v| v.is_finite()).unwrap_or(default)
+        };
+        let factor = number("clearcoatFactor", 0.0).clamp(0.0, 1.0);
+        if factor == 0.0 {
+            return Ok(None);
+        }
+        let texture = |k: &str| -> Result<Option<TexRef>, String> {
+            let Some(t) = c.get(k) else { return Ok(None) };
+            let index = t.get("index").and_then(|i| i.as_u64()).filter(|&i| i <= u32::MAX as u64).ok_or_else(|| {
+                format!("KHR_materials_clearcoat's {k} has no valid \"index\" (a texture's number is required)")
+            })?;
+            let (transform, tc) = transform_of(t.get("extensions").and_then(|e| e.get("KHR_texture_transform")));
+            let own = t.get("texCoord").and_then(|v| v.as_u64()).unwrap_or(0);
+            let scale = t.get("scale").and_then(|v| v.as_f64()).map(|v| v as f32).filter(|v| v.is_finite());
+            Ok(Some(TexRef {
+                texture: index as u32,
+                tex_coord: tc.map_or(own, u64::from).min(255) as u8,
+                transform,
+                scale: scale.unwrap_or(1.0),
+            }))
+        };
+        Ok(Some(Self {
+            factor,
+            roughness: number("clearcoatRoughnessFactor", 0.0).clamp(0.0, 1.0),
+            texture: texture("clearcoatTexture")?,
+            roughness_texture: texture("clearcoatRoughnessTexture")?,
+            normal_texture: texture("clearcoatNormalTexture")?,
+            looks_up: false,
+        }))
+    }
+
+    fn texture_refs(&self) -> impl Iterator<Item = &TexRef> {
+        [&self.texture, &self.roughness_texture, &self.normal_texture].into_iter().flatten()
+    }
 }
 
 impl Material {
@@ -84,6 +144,7 @@ impl Material {
             metallic_roughness_texture: None,
             normal_texture: None,
             emissive_texture: None,
+            clearcoat: None,
         }
     }
 
@@ -99,8 +160,9 @@ impl Material {
         }
     }
 
-    /// Maps a glTF material; what it cannot model goes to `warn`.
-    pub fn from_gltf(m: &gltf::Material<'_>, warn: &mut Warnings) -> Self {
+    /// Maps a glTF material; what it cannot model goes to `warn`; an
+    /// extension's object it cannot read is the error's text.
+    pub fn from_gltf(m: &gltf::Material<'_>, warn: &mut Warnings) -> Result<Self, String> {
         let name = m.name().map(str::to_string).unwrap_or_else(|| format!("material {}", m.index().unwrap_or(0)));
         let pbr = m.pbr_metallic_roughness();
         let finite = |c: f32, default: f32| if c.is_finite() { c } else { default };
@@ -157,10 +219,21 @@ impl Material {
                 warn.add("volume thickness textures (the volume is used without them)", "material", &name);
             }
         }
+        if let Some(c) = m.extension_value("KHR_materials_clearcoat") {
+            mat.clearcoat = Clearcoat::from_json(c)?.map(|mut k| {
+                k.looks_up = k.texture_refs().next().is_some() || mat.normal_texture.is_some();
+                Box::new(k)
+            });
+            if mat.clearcoat.is_some() && mat.is_emissive() {
+                warn.add("emission under a clear coat (not darkened by the coat)", "material", &name);
+            }
+            if c.get("extensions").and_then(|e| e.get("KHR_materials_clearcoat_ior")).is_some() {
+                warn.add("KHR_materials_clearcoat_ior (the coat's IOR is 1.5)", "material", &name);
+            }
+        }
         // occlusionTexture is ignored on purpose: a path tracer computes occlusion
         for (ext, what) in [
             ("KHR_materials_sheen", "sheen"),
-            ("KHR_materials_clearcoat", "clearcoat"),
             ("KHR_materials_iridescence", "iridescence"),
             ("KHR_materials_anisotropy", "anisotropy"),
             ("KHR_materials_dispersion", "dispersion"),
@@ -171,7 +244,7 @@ impl Material {
             }
         }
         mat.kind = mat.classify(m.unlit());
-        mat
+        Ok(mat)
     }
 
     /// The fast path this material can take.
@@ -179,7 +252,7 @@ impl Material {
         if unlit {
             return BsdfKind::Unlit;
         }
-        let plain = self.transmission == 0.0 && self.metallic_roughness_texture.is_none();
+        let plain = self.transmission == 0.0 && self.metallic_roughness_texture.is_none() && self.clearcoat.is_none();
         if plain && self.metallic == 0.0 && self.specular == 0.0 {
             BsdfKind::Diffuse
         } else if plain && self.metallic == 1.0 && self.roughness == 0.0 {
@@ -199,6 +272,15 @@ impl Material {
             || self.metallic_roughness_texture.is_some()
             || self.normal_texture.is_some()
             || self.emissive_texture.is_some()
+            || self.clearcoat.as_ref().is_some_and(|c| c.texture_refs().next().is_some())
+    }
+
+    /// Every texture the material names.
+    pub fn texture_refs(&self) -> impl Iterator<Item = &TexRef> {
+        [&self.base_texture, &self.metallic_roughness_texture, &self.normal_texture, &self.emissive_texture]
+            .into_iter()
+            .flatten()
+            .chain(self.clearcoat.iter().flat_map(|c| c.texture_refs()))
     }
 
     /// Some rays may pass through this material (alpha, unlit).
@@ -226,6 +308,20 @@ impl Material {
             transmission: self.transmission,
             ior: self.ior,
             thin: self.thin,
+        }
+    }
+}
+
+impl Clearcoat {
+    /// The coat's BSDF parameters from its factors and texels (`texel`: the
+    /// weight texture's R and the roughness texture's G, 1 where it has
+    /// none); its normal is the shading normal until the caller says otherwise.
+    pub fn params(&self, texel: Vec2) -> CoatParams {
+        let alpha = alpha_from_roughness(self.roughness * texel.y);
+        CoatParams {
+            weight: (self.factor * texel.x).clamp(0.0, 1.0),
+            alpha: if alpha < ALPHA_DELTA { 0.0 } else { alpha },
+            normal: Vec3A::Z,
         }
     }
 }

@@ -230,11 +230,11 @@ impl<'a> Loader<'a> {
 
     fn load_materials(&mut self, textures: usize) -> Result<(), SceneError> {
         for m in self.doc.materials() {
-            let mat = Material::from_gltf(&m, &mut self.warn);
-            for t in [&mat.base_texture, &mat.metallic_roughness_texture, &mat.normal_texture, &mat.emissive_texture]
-                .into_iter()
-                .flatten()
-            {
+            let mat = Material::from_gltf(&m, &mut self.warn).map_err(|problem| {
+                let name = m.name().map_or_else(|| format!("{}", m.index().unwrap_or(0)), |n| format!("'{n}'"));
+                self.invalid(format!("material {name}"), problem)
+            })?;
+            for t in mat.texture_refs() {
                 if t.texture as usize >= textures {
                     return Err(self.invalid(format!("material '{}'", mat.name), "names a texture that does not exist"));
                 }

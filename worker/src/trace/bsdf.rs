@@ -1,13 +1,19 @@
 //! The glTF 2.0 metallic-roughness BSDF (specification Appendix B, with
-//! `KHR_materials_ior`, `_specular` and `_transmission`), in the local
-//! shading frame (z = the shading normal, turned to the side `wo` is on).
+//! `KHR_materials_ior`, `_specular`, `_transmission` and `_clearcoat`), in
+//! the local shading frame (z = the shading normal, turned to the side `wo`
+//! is on).
 //!
-//!   f = (1 − m)·[ (1 − s·F_d)·((1 − t)·diffuse + t·btdf·base) + s·F_d·spec ]
-//!       + m·F_m·spec
+//!   f_base = (1 − m)·[ (1 − s·F_d)·((1 − t)·diffuse + t·btdf·base) + s·F_d·spec ]
+//!            + m·F_m·spec
+//!   f = (1 − c·F_c)·f_base + c·F_c·spec_c
 //!
 //! with m = metallic, t = transmission, s = KHR_materials_specular's weight,
 //! spec = D·V (GGX, Smith height-correlated), F_m = Schlick(base colour) and
-//! F_d = Schlick(F0 from the IOR) at v·h, diffuse = base/π. Three lobes are
+//! F_d = Schlick(F0 from the IOR) at v·h, diffuse = base/π; c = the clear
+//! coat's weight, F_c = Schlick(0.04) at v·n_c and spec_c = D·V of the coat's
+//! own roughness about its own normal n_c (`KHR_materials_clearcoat`'s
+//! `fresnel_coat`: the coat's share depends on the view alone, so it is a
+//! fourth lobe with a probability known from `wo`). Three base lobes are
 //! sampled — microfacet reflection (visible normals), cosine diffuse and
 //! transmission (thin-walled: straight through; with a volume: refracted) —
 //! chosen by probabilities computed from `wo` alone, so `pdf` is the exact
@@ -45,6 +51,105 @@ pub struct PbrParams {
     pub thin: bool,
 }
 
+/// `KHR_materials_clearcoat` at a surface point, textures applied; kept
+/// apart from [`PbrParams`] so that a material without a coat does not
+/// carry (or copy) it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoatParams {
+    /// The coat's weight in [0, 1].
+    pub weight: f32,
+    /// The coat's roughness².
+    pub alpha: f32,
+    /// The coat's normal in the local frame (z: the shading normal; the
+    /// coat keeps the unmapped normal when only the base is normal-mapped).
+    pub normal: Vec3A,
+}
+
+/// F0 of the index of refraction (1.5) glTF gives every clear coat.
+const COAT_F0: f32 = 0.04;
+
+/// The clear coat at one point, for one `wo`.
+#[derive(Clone, Copy, Debug)]
+struct CoatLobe {
+    /// c·F_c(wo·n_c): the share of the base every direction loses to the coat.
+    blend: f32,
+    alpha: f32,
+    /// The probability of sampling the coat.
+    p: f32,
+    /// The coat's frame (t, b, n_c) in the local frame; None: the local frame.
+    frame: Option<[Vec3A; 3]>,
+    /// `wo` in the coat's frame.
+    wo: Vec3A,
+}
+
+impl CoatLobe {
+    fn new(p: &CoatParams, wo: Vec3A, base_weight: f32) -> Option<Self> {
+        let n = p.normal;
+        let frame = (n != Vec3A::Z).then(|| {
+            let n = n.normalize();
+            let (t, b) = super::sampling::frame_from_normal(n);
+            [t, b, n]
+        });
+        let mut lobe = Self { blend: 0.0, alpha: p.alpha, p: 0.0, frame, wo };
+        lobe.wo = lobe.in_coat_frame(wo);
+        if !(lobe.wo.z > 0.0) {
+            // a coat normal facing away from the viewer shows no coat
+            return None;
+        }
+        lobe.blend = p.weight * schlick(Vec3A::splat(COAT_F0), lobe.wo.z).x;
+        let rest = (1.0 - lobe.blend) * base_weight;
+        lobe.p = if rest > 0.0 && rest.is_finite() { lobe.blend / (lobe.blend + rest) } else { 1.0 };
+        Some(lobe)
+    }
+
+    #[inline]
+    fn in_coat_frame(&self, w: Vec3A) -> Vec3A {
+        match &self.frame {
+            None => w,
+            Some([t, b, n]) => Vec3A::new(w.dot(*t), w.dot(*b), w.dot(*n)),
+        }
+    }
+
+    #[inline]
+    fn in_local_frame(&self, w: Vec3A) -> Vec3A {
+        match &self.frame {
+            None => w,
+            Some([t, b, n]) => (*t * w.x + *b * w.y + *n * w.z).normalize(),
+        }
+    }
+
+    fn delta(&self) -> bool {
+        self.alpha < ALPHA_DELTA
+    }
+
+    /// spec_c·(wi·n_c) and the density of sampling the coat's lobe.
+    fn eval(&self, wi: Vec3A) -> (f32, f32) {
+        let (wo, wi) = (self.wo, self.in_coat_frame(wi));
+        if self.delta() || !(wi.z > 0.0) {
+            return (0.0, 0.0);
+        }
+        let h = (wo + wi).normalize_or_zero();
+        let cos_oh = wo.dot(h);
+        if h == Vec3A::ZERO || cos_oh <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let spec = ggx_d(self.alpha, h.z) * smith_g2(self.alpha, wo.z, wi.z) / (4.0 * wo.z);
+        (spec, visible_normal_pdf(wo, h, self.alpha) / (4.0 * cos_oh))
+    }
+
+    /// A direction reflected by the coat (None below its normal).
+    fn sample(&self, u: f32, v: f32) -> Option<Vec3A> {
+        let wo = self.wo;
+        let wi = if self.delta() {
+            Vec3A::new(-wo.x, -wo.y, wo.z)
+        } else {
+            let h = sample_visible_normal(wo, self.alpha, u, v);
+            h * (2.0 * wo.dot(h)) - wo
+        };
+        (wi.z > 0.0).then(|| self.in_local_frame(wi))
+    }
+}
+
 /// One scattering direction drawn from the BSDF.
 #[derive(Clone, Copy, Debug)]
 pub struct BsdfSample {
@@ -66,6 +171,11 @@ pub struct Bsdf {
     p_spec: f32,
     p_diff: f32,
     p_trans: f32,
+    /// The sum of the base's lobe weights (what the coat's probability is
+    /// measured against).
+    base_weight: f32,
+    /// The clear coat, if the material has one.
+    coat: Option<CoatLobe>,
 }
 
 impl Bsdf {
@@ -85,7 +195,16 @@ impl Bsdf {
         } else {
             (1.0, 0.0, 0.0)
         };
-        Self { p, wo, eta, p_spec, p_diff, p_trans }
+        Self { p, wo, eta, p_spec, p_diff, p_trans, base_weight: total, coat: None }
+    }
+
+    /// The BSDF under a clear coat (weight 0: the one [`Self::new`] makes).
+    pub fn coated(p: PbrParams, coat: CoatParams, wo: Vec3A, entering: bool) -> Self {
+        let mut b = Self::new(p, wo, entering);
+        if coat.weight > 0.0 {
+            b.coat = CoatLobe::new(&coat, wo, b.base_weight);
+        }
+        b
     }
 
     fn dielectric_fresnel_of(p: &PbrParams, cos: f32, eta: f32) -> Vec3A {
@@ -107,12 +226,27 @@ impl Bsdf {
 
     /// True if some lobe is not a delta (light sampling can reach it).
     pub fn has_smooth_lobe(&self) -> bool {
-        self.p_diff > 0.0 || !self.delta()
+        self.p_diff > 0.0 || !self.delta() || self.coat.is_some_and(|c| !c.delta())
     }
 
     /// f·|cos θi| and the solid-angle pdf of `sample` for direction `wi`,
     /// without delta lobes.
+    #[inline]
     pub fn eval(&self, wi: Vec3A) -> (Vec3A, f32) {
+        match &self.coat {
+            None => self.eval_base(wi),
+            Some(c) => self.eval_coated(c, wi),
+        }
+    }
+
+    fn eval_coated(&self, c: &CoatLobe, wi: Vec3A) -> (Vec3A, f32) {
+        let (f, pdf) = self.eval_base(wi);
+        let (f_c, pdf_c) = c.eval(wi);
+        (f * (1.0 - c.blend) + Vec3A::splat(f_c * c.blend), pdf * (1.0 - c.p) + pdf_c * c.p)
+    }
+
+    /// [`Self::eval`] of the material under the coat, as if it had none.
+    fn eval_base(&self, wi: Vec3A) -> (Vec3A, f32) {
         let (p, wo) = (&self.p, self.wo);
         let dielectric = 1.0 - p.metallic;
         if wi.z > 0.0 {
@@ -176,7 +310,36 @@ impl Bsdf {
     }
 
     /// Draws a direction: `u_lobe` picks the lobe, (u, v) the direction.
+    #[inline]
     pub fn sample(&self, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
+        match &self.coat {
+            None => self.sample_base(u_lobe, u, v),
+            Some(c) => self.sample_coated(c, u_lobe, u, v),
+        }
+    }
+
+    fn sample_coated(&self, c: &CoatLobe, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
+        if u_lobe < c.p {
+            let wi = c.sample(u, v)?;
+            if c.delta() {
+                let weight = Vec3A::splat(c.blend / c.p);
+                return Some(BsdfSample { wi, weight, pdf: c.p, delta: true });
+            }
+            return self.smooth(wi);
+        }
+        // the same number, stretched over the base's lobes
+        let u_base = ((u_lobe - c.p) / (1.0 - c.p)).min(1.0 - f32::EPSILON / 2.0);
+        let mut s = self.sample_base(u_base, u, v)?;
+        if s.delta {
+            // a smooth sample was weighed by the whole mixture already
+            s.weight *= (1.0 - c.blend) / (1.0 - c.p);
+            s.pdf *= 1.0 - c.p;
+        }
+        Some(s)
+    }
+
+    /// [`Self::sample`] among the base's lobes.
+    fn sample_base(&self, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
         let (p, wo) = (&self.p, self.wo);
         if u_lobe < self.p_spec {
             if self.delta() {
@@ -223,9 +386,15 @@ impl Bsdf {
         Some(BsdfSample { wi, weight: f / pdf, pdf, delta: false })
     }
 
-    /// The lobe probabilities (specular, diffuse, transmission), for tests.
+    /// The lobe probabilities (specular, diffuse, transmission), for tests;
+    /// under a coat they are the base's, chosen after the coat's.
     pub fn lobe_probabilities(&self) -> [f32; 3] {
         [self.p_spec, self.p_diff, self.p_trans]
+    }
+
+    /// The coat's probability of being sampled (0 without a coat), for tests.
+    pub fn coat_probability(&self) -> f32 {
+        self.coat.map_or(0.0, |c| c.p)
     }
 }
 

@@ -57,7 +57,7 @@ fn chi2(bsdf: &Bsdf, seed: u64) -> f64 {
     }
     // expected counts: Simpson-free midpoint integration, 12×12 per bin
     // narrow lobes need a finer grid to integrate the pdf accurately
-    let sub = if bsdf.p.alpha < 0.05 { 160 } else { 12 };
+    let sub = if bsdf.p.alpha < 0.05 || bsdf.coat.is_some_and(|c| c.alpha < 0.05) { 160 } else { 12 };
     let (dt, dp) = (std::f64::consts::PI / NT as f64, 2.0 * std::f64::consts::PI / NP as f64);
     let mut expected = vec![0f64; NT * NP];
     for i in 0..NT {
@@ -161,7 +161,10 @@ fn reciprocity() {
 
 /// Albedo ∫ f cos dωi by sampling, for a white surface.
 fn albedo(p: PbrParams, theta: f32) -> f32 {
-    let bsdf = Bsdf::new(p, wo_at(theta), true);
+    albedo_of(&Bsdf::new(p, wo_at(theta), true))
+}
+
+fn albedo_of(bsdf: &Bsdf) -> f32 {
     let mut rng = SampleRng::from_hash(11);
     let n = 100_000;
     let mut sum = 0.0f64;
@@ -230,4 +233,79 @@ fn lambert_special_case_is_exact() {
     assert_eq!(b.lobe_probabilities(), [0.0, 1.0, 0.0]);
     let s = b.sample(0.5, 0.3, 0.6).unwrap();
     assert!((s.weight - p.base).abs().max_element() < 1e-5);
+}
+
+/// A coat of `weight` and roughness `roughness` about the shading normal.
+fn coat(weight: f32, roughness: f32) -> CoatParams {
+    CoatParams { weight, alpha: alpha_from_roughness(roughness), normal: Vec3A::Z }
+}
+
+fn assert_coated_fits(p: PbrParams, c: CoatParams, theta: f32, what: &str) {
+    let bsdf = Bsdf::coated(p, c, wo_at(theta), true);
+    let pv = chi2(&bsdf, (theta as u64) * 104_729 + (c.alpha * 1e4) as u64);
+    assert!(pv > 1e-4, "{what} (coat roughness² {}, θ {theta}°): χ² p-value {pv:e}", c.alpha);
+}
+
+#[test]
+fn chi2_clearcoat_lobes() {
+    for &cr in &[0.1f32, 0.4] {
+        for &theta in &[5.0f32, 60.0] {
+            assert_coated_fits(params(0.6, 0.0), coat(1.0, cr), theta, "coat over plastic");
+            assert_coated_fits(params(0.3, 1.0), coat(0.5, cr), theta, "half a coat over metal");
+            // the coat about its own normal, tilted 20° from the shading normal
+            let t = 20f32.to_radians();
+            let tilted = CoatParams { normal: Vec3A::new(libm::sinf(t), 0.0, libm::cosf(t)), ..coat(1.0, cr) };
+            assert_coated_fits(params(0.8, 0.0), tilted, theta, "coat with its own normal");
+        }
+    }
+}
+
+#[test]
+fn a_smooth_coat_reflects_its_fresnel_share() {
+    // over a black Lambert base the only light is the coat's mirror: its
+    // weight is exactly c·F_c(cos θo) = c·(0.04 + 0.96·(1 − cos θo)⁵)
+    let black = PbrParams { base: Vec3A::ZERO, specular: 0.0, ..params(1.0, 0.0) };
+    for (theta, weight) in [(0.0f32, 1.0f32), (60.0, 1.0), (60.0, 0.5)] {
+        let b = Bsdf::coated(black, coat(weight, 0.0), wo_at(theta), true);
+        assert_eq!(b.coat_probability(), 1.0);
+        let s = b.sample(0.3, 0.5, 0.5).unwrap();
+        let cos = libm::cosf(theta.to_radians());
+        let want = weight * (0.04 + 0.96 * (1.0 - cos).powi(5));
+        assert!(s.delta && (s.weight.x - want).abs() < 1e-6, "θ {theta}, coat {weight}: {s:?} against {want}");
+        assert!((s.wi - Vec3A::new(-wo_at(theta).x, 0.0, wo_at(theta).z)).length() < 1e-6);
+    }
+}
+
+#[test]
+fn a_coat_takes_from_the_base_what_it_reflects() {
+    // white Lambert under a smooth coat: (1 − c·F_c) of the diffuse plus
+    // c·F_c of the mirror sums to 1 at every angle (albedo by sampling)
+    let white = PbrParams { base: Vec3A::ONE, specular: 0.0, ..params(1.0, 0.0) };
+    for theta in [0.0f32, 45.0, 80.0] {
+        let a = albedo_of(&Bsdf::coated(white, coat(1.0, 0.0), wo_at(theta), true));
+        assert!((a - 1.0).abs() < 2e-3, "θ {theta}: albedo {a}");
+    }
+    // a rough coat loses what single scattering loses, never more than it has
+    for cr in [0.3f32, 1.0] {
+        for theta in [0.0f32, 60.0, 85.0] {
+            let metal = PbrParams { base: Vec3A::ONE, ..params(0.5, 1.0) };
+            let a = albedo_of(&Bsdf::coated(metal, coat(1.0, cr), wo_at(theta), true));
+            assert!(a <= 1.005 && a > 0.3, "coat roughness {cr} over metal, θ {theta}: albedo {a}");
+        }
+    }
+    // weight 0 is the material without a coat, bit for bit
+    let p = params(0.4, 0.3);
+    let (a, b) = (Bsdf::new(p, wo_at(30.0), true), Bsdf::coated(p, coat(0.0, 0.2), wo_at(30.0), true));
+    let wi = Vec3A::new(-0.5, 0.3, 0.81).normalize();
+    assert_eq!(a.eval(wi), b.eval(wi));
+    assert_eq!(a.sample(0.7, 0.2, 0.9).map(|s| s.weight), b.sample(0.7, 0.2, 0.9).map(|s| s.weight));
+}
+
+#[test]
+fn a_coat_normal_facing_away_shows_no_coat() {
+    let away = CoatParams { normal: Vec3A::new(-0.8, 0.0, -0.6), ..coat(1.0, 0.2) };
+    let b = Bsdf::coated(params(0.5, 0.0), away, wo_at(30.0), true);
+    assert_eq!(b.coat_probability(), 0.0);
+    let plain = Bsdf::new(params(0.5, 0.0), wo_at(30.0), true);
+    assert_eq!(b.eval(wo_at(10.0)), plain.eval(wo_at(10.0)));
 }

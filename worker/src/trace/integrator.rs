@@ -9,7 +9,7 @@
 //! hard cap of [`HARD_MAX_DEPTH`] segments ends paths that could otherwise
 //! bounce for ever (a closed mirror box with roulette off).
 
-use glam::Vec3A;
+use glam::{Vec2, Vec3A};
 
 use crate::dimensions::PathDims;
 use crate::rng::SampleRng;
@@ -19,7 +19,7 @@ use crate::scene::material::{reflect, BsdfKind, Material};
 use crate::trace::bsdf::Bsdf;
 use crate::trace::bvh::Hit;
 use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
-use crate::trace::surface::{passes_through, shade, Surface, MAX_PASS_THROUGH};
+use crate::trace::surface::{coat_inputs, passes_through, shade, Surface, MAX_PASS_THROUGH};
 use crate::trace::Tally;
 
 /// Paths never have more segments than this, whatever `max_depth` says.
@@ -274,6 +274,7 @@ super::simd::out_of_line_in_the_loops_copy! {
         world: &World,
         material: &Material,
         s: &Surface,
+        hit: &Hit,
         wo_world: Vec3A,
         st: &mut PathState,
         dims: [f32; 6],
@@ -288,6 +289,7 @@ fn scatter_pbr_body(
     world: &World,
     material: &Material,
     s: &Surface,
+    hit: &Hit,
     wo_world: Vec3A,
     st: &mut PathState,
     dims: [f32; 6],
@@ -309,7 +311,19 @@ fn scatter_pbr_body(
     };
     let to_local = |w: Vec3A| Vec3A::new(w.dot(t), w.dot(b), w.dot(ns));
     let to_world = |l: Vec3A| (t * l.x + b * l.y + ns * l.z).normalize();
-    let bsdf = Bsdf::new(material.pbr_params(s.base, s.mr), to_local(wo_world), s.front);
+    let params = material.pbr_params(s.base, s.mr);
+    let bsdf = match &material.clearcoat {
+        None => Bsdf::new(params, to_local(wo_world), s.front),
+        Some(c) if !c.looks_up => Bsdf::coated(params, c.params(Vec2::ONE), to_local(wo_world), s.front),
+        Some(c) => {
+            let (texel, normal) = coat_inputs(world, -wo_world, hit, s, c);
+            let mut coat = c.params(texel);
+            if let Some(n) = normal {
+                coat.normal = to_local(n);
+            }
+            Bsdf::coated(params, coat, to_local(wo_world), s.front)
+        }
+    };
     let offset = |through: bool| s.p + s.ng * if through { -world.ray_epsilon } else { world.ray_epsilon };
     if bsdf.has_smooth_lobe() {
         let reach = s.p + s.ng * world.ray_epsilon;
@@ -364,6 +378,7 @@ fn scatter_at(
     world: &World,
     material: &crate::scene::material::Material,
     s: &Surface,
+    hit: &Hit,
     ray_dir: Vec3A,
     origin: Vec3A,
     st: &mut PathState,
@@ -387,7 +402,7 @@ fn scatter_at(
             let vd = dims.vertex(st.segments);
             let u_lobe = dims.lobe(st.segments);
             let numbers = [vd.light_choice, vd.light.0, vd.light.1, vd.bsdf.0, vd.bsdf.1, u_lobe];
-            scatter_pbr(world, material, s, -ray_dir, st, numbers, &mut dims.rng, stats)
+            scatter_pbr(world, material, s, hit, -ray_dir, st, numbers, &mut dims.rng, stats)
         }
     }
 }
@@ -450,7 +465,7 @@ pub fn trace_path(
 
         // shade the side the ray arrived on: BSDFs are two-sided
         let origin = s.p + s.ng * world.ray_epsilon;
-        let scatter = scatter_at(world, material, &s, ray.dir, origin, &mut st, dims, stats);
+        let scatter = scatter_at(world, material, &s, &hit, ray.dir, origin, &mut st, dims, stats);
         let Some(Scatter { wi, through }) = scatter else { break };
         st.segments += 1;
 

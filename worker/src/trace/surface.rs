@@ -9,7 +9,7 @@ use glam::{Vec2, Vec3A, Vec4};
 use super::integrator::World;
 use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
-use crate::scene::material::{AlphaMode, BsdfKind, Material};
+use crate::scene::material::{AlphaMode, BsdfKind, Clearcoat, Material};
 use crate::scene::mesh::flags;
 use crate::scene::{Instance, Scene, Triangle};
 use crate::trace::bvh::{Hit, NO_INSTANCE};
@@ -183,31 +183,68 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
         emission *= Vec3A::from(lookup(scene, t, &a.uv, true).truncate());
     }
     // the interpolated normal on the ray's side, bent by a normal map
-    let mut ns = a.normal.unwrap_or(n);
+    let unmapped = a.normal.unwrap_or(n);
+    let mut ns = unmapped;
     let mut tangent = a.tangent;
     if let Some(t) = &material.normal_texture {
-        let texel = lookup(scene, t, &a.uv, false);
-        let m = (Vec3A::from(texel.truncate()) * 2.0 - Vec3A::ONE) * Vec3A::new(t.scale, t.scale, 1.0);
-        if let Some(tg) = tangent {
-            let tt = (Vec3A::from(tg.truncate()) - ns * ns.dot(Vec3A::from(tg.truncate()))).normalize_or_zero();
-            let bt = ns.cross(tt) * if tg.w < 0.0 { -1.0 } else { 1.0 };
-            let bent = (tt * m.x + bt * m.y + ns * m.z).normalize_or_zero();
-            if bent != Vec3A::ZERO && tt != Vec3A::ZERO {
-                ns = bent;
-                tangent = Some(tt.extend(tg.w));
-            }
+        if let Some((bent, tt)) = bend(unmapped, a.tangent, lookup(scene, t, &a.uv, false), t.scale) {
+            ns = bent;
+            tangent = Some(tt);
         }
     }
-    if !front {
-        ns = -ns;
-    }
-    // a shading normal facing away from the viewer would leak light: keep
-    // the geometric one there (the geometric normal decides sidedness)
-    if !(ns.dot(-ray.dir) > 0.0) || !ns.is_finite() {
-        ns = ng;
-        tangent = None;
-    }
+    let ns = match facing_viewer(ns, front, ray.dir) {
+        Some(ns) => ns,
+        None => {
+            tangent = None;
+            ng
+        }
+    };
     Surface { p, ng, ns, bent: ns != ng, front, cos_front, base: base.max(Vec3A::ZERO), mr, tangent, emission }
+}
+
+/// What a clear coat needs beyond [`Surface`] (whose size every path pays
+/// for, so it carries nothing of the coat's): its weight (R) and roughness
+/// (G) texels, 1 where it has none, and its unit normal where that is not
+/// `s.ns` — the unmapped normal under a base normal map, or the coat's own
+/// map. Computed again from the hit, only for coats that have textures or
+/// sit on a normal-mapped base ([`Clearcoat::looks_up`]).
+#[inline(never)]
+pub fn coat_inputs(world: &World, ray_dir: Vec3A, hit: &Hit, s: &Surface, c: &Clearcoat) -> (Vec2, Option<Vec3A>) {
+    let scene = &world.scene;
+    let instance = instance_of(scene, hit);
+    let (b1, b2) = barycentrics(&scene.triangle(hit.triangle as usize), in_triangle_space(instance, s.p));
+    let a = attributes(scene, hit.triangle, b1, b2, instance);
+    let texel = Vec2::new(
+        c.texture.as_ref().map_or(1.0, |t| lookup(scene, t, &a.uv, false).x),
+        c.roughness_texture.as_ref().map_or(1.0, |t| lookup(scene, t, &a.uv, false).y),
+    );
+    let unmapped = a.normal.unwrap_or(hit.normal);
+    // the coat is bent by its own normal map, not by the base's
+    let own = c
+        .normal_texture
+        .as_ref()
+        .and_then(|t| bend(unmapped, a.tangent, lookup(scene, t, &a.uv, false), t.scale).map(|(bent, _)| bent));
+    let nc = facing_viewer(own.unwrap_or(unmapped), s.front, ray_dir).unwrap_or(s.ng);
+    (texel, (nc != s.ns).then_some(nc))
+}
+
+/// Normal `n` bent by a tangent-space normal-map texel (× `scale` in x, y),
+/// and the tangent made orthogonal to `n`; None without a usable tangent.
+fn bend(n: Vec3A, tangent: Option<Vec4>, texel: Vec4, scale: f32) -> Option<(Vec3A, Vec4)> {
+    let tg = tangent?;
+    let m = (Vec3A::from(texel.truncate()) * 2.0 - Vec3A::ONE) * Vec3A::new(scale, scale, 1.0);
+    let tt = (Vec3A::from(tg.truncate()) - n * n.dot(Vec3A::from(tg.truncate()))).normalize_or_zero();
+    let bt = n.cross(tt) * if tg.w < 0.0 { -1.0 } else { 1.0 };
+    let bent = (tt * m.x + bt * m.y + n * m.z).normalize_or_zero();
+    (bent != Vec3A::ZERO && tt != Vec3A::ZERO).then(|| (bent, tt.extend(tg.w)))
+}
+
+/// A shading normal turned to the side the ray arrived on; None where it
+/// faces away from the viewer, since it would leak light there (the caller
+/// keeps the geometric normal, which decides sidedness).
+fn facing_viewer(n: Vec3A, front: bool, ray_dir: Vec3A) -> Option<Vec3A> {
+    let n = if front { n } else { -n };
+    (n.dot(-ray_dir) > 0.0 && n.is_finite()).then_some(n)
 }
 
 /// The coverage (alpha) of a hit for pass-through: base alpha × texture
