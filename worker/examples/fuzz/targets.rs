@@ -1,4 +1,4 @@
-//! The two fuzz targets, their seeds, and what one run of an input checks.
+//! The fuzz targets, their seeds, and what one run of an input checks.
 
 use std::path::Path;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -13,6 +13,10 @@ use worker::{render_tile, Budget, JobSettings, Rect, Renderer, SamplerKind, Tile
 pub enum Target {
     Gltf,
     Wire,
+    /// The binary chunk of a Draco-compressed GLB under its fixed JSON:
+    /// the mutations land in the Draco bitstreams, which whole-file
+    /// mutation mostly never reaches past a broken JSON chunk.
+    Draco,
 }
 
 static LAST: Mutex<Vec<u8>> = Mutex::new(Vec::new());
@@ -33,7 +37,8 @@ impl Target {
         match s {
             "gltf" => Ok(Target::Gltf),
             "wire" => Ok(Target::Wire),
-            _ => Err(format!("unknown target {s:?}: expected gltf or wire")),
+            "draco" => Ok(Target::Draco),
+            _ => Err(format!("unknown target {s:?}: expected gltf, wire or draco")),
         }
     }
 
@@ -41,6 +46,7 @@ impl Target {
         match self {
             Target::Gltf => gltf_seeds(),
             Target::Wire => wire_seeds(),
+            Target::Draco => draco_files().iter().map(|(_, bin)| bin.clone()).collect(),
         }
     }
 
@@ -50,8 +56,55 @@ impl Target {
         match self {
             Target::Gltf => run_gltf(input),
             Target::Wire => run_wire(input),
+            Target::Draco => {
+                // each seed file's JSON in turn, the input as its binary chunk
+                let files = draco_files();
+                let (json, _) = &files[input.len() % files.len()];
+                run_gltf(&glb_with_bin(json, input))
+            }
         }
     }
+}
+
+/// The Draco test files as (JSON chunk, BIN chunk).
+fn draco_files() -> &'static [(serde_json::Value, Vec<u8>)] {
+    static FILES: OnceLock<Vec<(serde_json::Value, Vec<u8>)>> = OnceLock::new();
+    FILES.get_or_init(|| {
+        let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+        ["cornell-box-draco.glb", "textured-draco.glb"]
+            .iter()
+            .map(|name| {
+                let glb = std::fs::read(data.join(name)).expect("worker/tests/data has the Draco files");
+                let len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+                let json = serde_json::from_slice(&glb[20..20 + len]).unwrap();
+                (json, glb[28 + len..].to_vec())
+            })
+            .collect()
+    })
+}
+
+/// A GLB of `json` (its buffer's length set to the chunk's) and `bin`.
+fn glb_with_bin(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
+    let mut json = json.clone();
+    json["buffers"][0]["byteLength"] = bin.len().into();
+    let mut chunk = serde_json::to_vec(&json).unwrap();
+    while !chunk.len().is_multiple_of(4) {
+        chunk.push(b' ');
+    }
+    let mut bin = bin.to_vec();
+    while !bin.len().is_multiple_of(4) {
+        bin.push(0);
+    }
+    let mut out = b"glTF".to_vec();
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(28 + chunk.len() as u32 + bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(chunk.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&chunk);
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&bin);
+    out
 }
 
 fn outcome<E: std::fmt::Display>(r: Result<(), E>) -> String {
@@ -70,6 +123,13 @@ fn gltf_seeds() -> Vec<Vec<u8>> {
     {
         if let Ok(b) = std::fs::read(dir.join(name)) {
             seeds.push(glb(&b));
+            seeds.push(b);
+        }
+    }
+    // Draco-compressed meshes (KHR_draco_mesh_compression), already GLB
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    for name in ["cornell-box-draco.glb", "textured-draco.glb"] {
+        if let Ok(b) = std::fs::read(data.join(name)) {
             seeds.push(b);
         }
     }

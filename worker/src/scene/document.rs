@@ -14,7 +14,7 @@ use super::warnings::Warnings;
 use super::SceneError;
 
 /// Extensions this renderer models, so files that require them render.
-pub const SUPPORTED_EXTENSIONS: [&str; 12] = [
+pub const SUPPORTED_EXTENSIONS: [&str; 13] = [
     "KHR_materials_emissive_strength",
     "KHR_lights_punctual",
     "KHR_materials_ior",
@@ -27,6 +27,7 @@ pub const SUPPORTED_EXTENSIONS: [&str; 12] = [
     "EXT_mesh_gpu_instancing",
     "EXT_texture_webp",
     "KHR_mesh_quantization",
+    "KHR_draco_mesh_compression",
 ];
 
 /// Extensions that may be used (not required): warned about elsewhere, or
@@ -65,13 +66,49 @@ pub fn parse(bytes: &[u8], base: Option<&Path>, path: &Path, warn: &mut Warnings
             s.entry("nodes").or_insert_with(|| Value::Array(Vec::new()));
         }
     }
+    let decoded = draco_decoded_accessors(&root);
     let root: gltf::json::Root = serde_json::from_value(root).map_err(|e| parse_err(e.to_string()))?;
-    let document = gltf::Document::from_json(root).map_err(|e| parse_err(e.to_string()))?;
+    let document = validated(root, &decoded).map_err(|e| parse_err(e.to_string()))?;
     let buffers = gltf::import_buffers(&document, base, blob).map_err(|e| match e {
         gltf::Error::Io(err) => parse_err(format!("a buffer could not be read: {err}")),
         other => parse_err(format!("a buffer could not be loaded: {other}")),
     })?;
     Ok(Parsed { document, buffers })
+}
+
+/// The accessors whose data a `KHR_draco_mesh_compression` bitstream holds
+/// (those of primitives with the extension), which need no bufferView.
+fn draco_decoded_accessors(root: &Value) -> Vec<u64> {
+    let meshes = root.get("meshes").and_then(Value::as_array).map(Vec::as_slice).unwrap_or(&[]);
+    let prims = meshes.iter().filter_map(|m| m.get("primitives").and_then(Value::as_array)).flatten();
+    let draco = prims.filter(|p| p.get("extensions").and_then(|e| e.get("KHR_draco_mesh_compression")).is_some());
+    let mut out: Vec<u64> = draco
+        .flat_map(|p| {
+            let attributes = p.get("attributes").and_then(Value::as_object).into_iter().flat_map(|a| a.values());
+            attributes.chain(p.get("indices")).filter_map(Value::as_u64).collect::<Vec<_>>()
+        })
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// The `gltf` crate's validation of `root`, less its one complaint that a
+/// Draco-decoded accessor (`decoded`) has no bufferView: the extension
+/// leaves them without one on purpose, and the crate does not know it.
+fn validated(root: gltf::json::Root, decoded: &[u64]) -> Result<gltf::Document, gltf::Error> {
+    use gltf::json::validation::{Error, Validate};
+    let mut errors = Vec::new();
+    root.validate(&root, gltf::json::Path::new, &mut |path, error| errors.push((path(), error)));
+    errors.retain(|(path, error)| {
+        let draco_view = decoded.iter().any(|i| path.as_str() == format!("accessors[{i}].bufferView"));
+        !(draco_view && matches!(error, Error::Missing))
+    });
+    if errors.is_empty() {
+        Ok(gltf::Document::from_json_without_validation(root))
+    } else {
+        Err(gltf::Error::Validation(errors))
+    }
 }
 
 /// Every accessor a mesh primitive names exists: gltf-json 1.4.1's

@@ -168,6 +168,9 @@ impl<'a> Loader<'a> {
         prim: &gltf::Primitive<'a>,
         element: &str,
     ) -> Result<Option<PrimitiveData>, SceneError> {
+        if let Some(ext) = prim.extension_value("KHR_draco_mesh_compression") {
+            return self.read_draco_primitive(prim, ext, element).map(Some);
+        }
         self.check_attribute_shapes(prim, element)?;
         let buffers = self.buffers;
         let get = |b: gltf::Buffer<'_>| buffers.get(b.index()).map(|d| &d.0[..]);
@@ -211,6 +214,39 @@ impl<'a> Loader<'a> {
         }
         let triangles = assemble_triangles(prim.mode(), &indices);
         Ok(Some(PrimitiveData { positions, normals, uv: [uv0, uv1], colors, tangents, triangles }))
+    }
+
+    /// A `KHR_draco_mesh_compression` primitive: its bitstream decoded,
+    /// then the checks the uncompressed reader makes on what it read.
+    fn read_draco_primitive(
+        &mut self,
+        prim: &gltf::Primitive<'a>,
+        ext: &serde_json::Value,
+        element: &str,
+    ) -> Result<PrimitiveData, SceneError> {
+        let view = ext
+            .get("bufferView")
+            .and_then(|v| v.as_u64())
+            .and_then(|i| self.doc.views().nth(i as usize))
+            .ok_or_else(|| self.invalid(element, "KHR_draco_mesh_compression names no bufferView of the file"))?;
+        let bytes = self
+            .buffers
+            .get(view.buffer().index())
+            .and_then(|b| b.0.get(view.offset()..view.offset().checked_add(view.length())?))
+            .ok_or_else(|| {
+                self.invalid(element, format!("Draco bufferView {} lies outside its buffer", view.index()))
+            })?;
+        let d = super::draco::decode(prim, ext, bytes).map_err(|problem| self.invalid(element, problem))?;
+        let n = d.positions.len();
+        if let Some((i, _)) = d.positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
+            return Err(self.invalid(element, format!("vertex {i} has a NaN or infinite position")));
+        }
+        if let Some(bad) = d.indices.iter().find(|&&i| i as usize >= n) {
+            return Err(self.invalid(element, format!("index {bad} is out of range: the primitive has {n} vertices")));
+        }
+        let triangles = assemble_triangles(gltf::mesh::Mode::Triangles, &d.indices);
+        let (normals, uv, colors, tangents) = (d.normals, d.uv, d.colors, d.tangents);
+        Ok(PrimitiveData { positions: d.positions, normals, uv, colors, tangents, triangles })
     }
 
     /// Normal-mapped primitives without TANGENT get MikkTSpace tangents

@@ -20,6 +20,7 @@ use glam::{DMat4, Vec3, Vec3A};
 pub mod camera;
 mod camera_choice;
 pub mod document;
+mod draco;
 pub mod environment;
 pub mod instancing;
 pub mod light;
