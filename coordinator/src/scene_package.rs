@@ -84,13 +84,15 @@ pub fn package(path: &Path, bytes: Vec<u8>, environment: Option<&EnvironmentMap>
     let base = path.parent();
     // one BIN: every buffer, 4-byte aligned, then external images, then the environment
     let mut blob: Vec<u8> = Vec::new();
-    merge_buffers(&mut doc, glb_bin, base, &mut blob)?;
+    let fallbacks = merge_buffers(&mut doc, glb_bin, base, &mut blob)?;
     embed_images(&mut doc, base, &mut blob)?;
     if let Some(env) = environment {
         embed_environment(&mut doc, env, &mut blob)?;
     }
     align4(&mut blob);
-    doc["buffers"] = json!([{"byteLength": blob.len()}]);
+    let mut buffers = vec![json!({"byteLength": blob.len()})];
+    buffers.extend(fallbacks);
+    doc["buffers"] = Value::Array(buffers);
     write_glb(&doc, &blob)
 }
 
@@ -100,34 +102,62 @@ fn align4(blob: &mut Vec<u8>) {
     }
 }
 
-/// Every buffer into `blob`, and every bufferView pointed at its new place.
+/// `EXT_meshopt_compression`'s fallback buffer: no data of its own (the
+/// loader fills it by decoding the compressed views), so not merged.
+fn is_meshopt_fallback(b: &Value) -> bool {
+    b.get("uri").is_none()
+        && b.get("extensions").and_then(|e| e.get("EXT_meshopt_compression")).and_then(|m| m.get("fallback"))
+            == Some(&Value::Bool(true))
+}
+
+/// Every buffer into `blob`, and every bufferView (and every compressed
+/// view's source, `EXT_meshopt_compression`) pointed at its new place;
+/// returns the meshopt fallback buffers, which stay buffers 1, 2, … without
+/// data.
 fn merge_buffers(
     doc: &mut Value,
     glb_bin: Option<Vec<u8>>,
     base: Option<&Path>,
     blob: &mut Vec<u8>,
-) -> Result<(), String> {
-    let mut offsets = Vec::new();
+) -> Result<Vec<Value>, String> {
+    // where each old buffer went: (new buffer, offset in it)
+    let mut placed = Vec::new();
+    let mut fallbacks = Vec::new();
+    let mut glb_bin = glb_bin;
     for (i, b) in doc["buffers"].as_array().cloned().unwrap_or_default().iter().enumerate() {
+        if is_meshopt_fallback(b) {
+            fallbacks.push(b.clone());
+            placed.push((fallbacks.len() as u64, 0));
+            continue;
+        }
         align4(blob);
-        offsets.push(blob.len() as u64);
+        placed.push((0, blob.len() as u64));
         let data = match b.get("uri").and_then(Value::as_str) {
             Some(uri) => decode_uri(uri, base, &format!("buffer {i}"))?,
-            None => glb_bin.clone().ok_or_else(|| format!("buffer {i} has no uri and the file has no BIN chunk"))?,
+            None => {
+                glb_bin.take().ok_or_else(|| format!("buffer {i} has no uri and the file has no BIN chunk for it"))?
+            }
         };
         blob.extend_from_slice(&data);
     }
+    let moved = |v: &mut Value| -> Result<(), String> {
+        let b = v.get("buffer").and_then(Value::as_u64).unwrap_or(0) as usize;
+        let (to, base_off) =
+            *placed.get(b).ok_or_else(|| format!("a bufferView names buffer {b}, which does not exist"))?;
+        let off = v.get("byteOffset").and_then(Value::as_u64).unwrap_or(0);
+        v["buffer"] = json!(to);
+        v["byteOffset"] = json!(base_off + off);
+        Ok(())
+    };
     if let Some(views) = doc.get_mut("bufferViews").and_then(Value::as_array_mut) {
         for v in views {
-            let b = v.get("buffer").and_then(Value::as_u64).unwrap_or(0) as usize;
-            let base_off =
-                *offsets.get(b).ok_or_else(|| format!("a bufferView names buffer {b}, which does not exist"))?;
-            let off = v.get("byteOffset").and_then(Value::as_u64).unwrap_or(0);
-            v["buffer"] = json!(0);
-            v["byteOffset"] = json!(base_off + off);
+            moved(v)?;
+            if let Some(m) = v.get_mut("extensions").and_then(|e| e.get_mut("EXT_meshopt_compression")) {
+                moved(m)?;
+            }
         }
     }
-    Ok(())
+    Ok(fallbacks)
 }
 
 /// External image files into `blob`, each behind a new bufferView.
@@ -259,5 +289,26 @@ mod tests {
         doc["buffers"][0]["uri"] = json!("../../etc/passwd");
         assert!(package(&path, serde_json::to_vec(&doc).unwrap(), None).unwrap_err().contains("outside"));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_meshopt_file_packaged_with_an_environment_loads_identically() {
+        // gltfpack -cc output: the compressed views' sources move with the
+        // merged buffer, the fallback buffer stays a buffer without data
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../worker/tests/data/textured-meshopt.glb");
+        let bytes = std::fs::read(&path).unwrap();
+        let env =
+            EnvironmentMap { width: 2, height: 1, rgb: vec![[1.0; 3], [0.5; 3]], strength: 1.0, rotation_deg: 0.0 };
+        let glb = package(&path, bytes.clone(), Some(&env)).unwrap();
+        let (doc, _) = split_glb(&glb).unwrap();
+        let buffers = doc["buffers"].as_array().unwrap();
+        assert_eq!(buffers.len(), 2);
+        assert!(is_meshopt_fallback(&buffers[1]), "{:?}", buffers[1]);
+        let a = load_bytes(&bytes, None, Path::new("a"), &CameraChoice::First).unwrap();
+        let b = load_bytes(&glb, None, Path::new("b"), &CameraChoice::First).unwrap();
+        assert_eq!(a.faces, b.faces);
+        assert_eq!(a.positions, b.positions);
+        assert_eq!(a.vertices.normal, b.vertices.normal);
+        assert!(a.environment.is_none() && b.environment.is_some());
     }
 }

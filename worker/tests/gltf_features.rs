@@ -18,10 +18,10 @@ use worker::{Rect, World};
 #[test]
 fn required_unsupported_extension_is_named_and_not_called_invalid() {
     let mut v = doc(&floor(0.5));
-    v["extensionsUsed"] = json!(["KHR_materials_pbrSpecularGlossiness", "EXT_meshopt_compression"]);
-    v["extensionsRequired"] = json!(["EXT_meshopt_compression"]);
+    v["extensionsUsed"] = json!(["KHR_materials_pbrSpecularGlossiness", "KHR_texture_basisu"]);
+    v["extensionsRequired"] = json!(["KHR_texture_basisu"]);
     let e = load(&v, CameraChoice::First).unwrap_err().to_string();
-    assert!(e.contains("EXT_meshopt_compression") && e.contains("does not support"), "{e}");
+    assert!(e.contains("KHR_texture_basisu") && e.contains("does not support"), "{e}");
     assert!(!e.contains("not valid"), "{e}");
     // a required extension we model loads
     v["extensionsRequired"] = json!(["KHR_materials_specular", "EXT_mesh_gpu_instancing"]);

@@ -13,10 +13,10 @@ use worker::{render_tile, Budget, JobSettings, Rect, Renderer, SamplerKind, Tile
 pub enum Target {
     Gltf,
     Wire,
-    /// The binary chunk of a Draco-compressed GLB under its fixed JSON:
-    /// the mutations land in the Draco bitstreams, which whole-file
-    /// mutation mostly never reaches past a broken JSON chunk.
-    Draco,
+    /// The binary chunk of a compressed GLB (Draco, meshopt) under its
+    /// fixed JSON: the mutations land in the compressed streams, which
+    /// whole-file mutation mostly never reaches past a broken JSON chunk.
+    Compressed,
 }
 
 static LAST: Mutex<Vec<u8>> = Mutex::new(Vec::new());
@@ -37,8 +37,8 @@ impl Target {
         match s {
             "gltf" => Ok(Target::Gltf),
             "wire" => Ok(Target::Wire),
-            "draco" => Ok(Target::Draco),
-            _ => Err(format!("unknown target {s:?}: expected gltf, wire or draco")),
+            "compressed" => Ok(Target::Compressed),
+            _ => Err(format!("unknown target {s:?}: expected gltf, wire or compressed")),
         }
     }
 
@@ -46,7 +46,7 @@ impl Target {
         match self {
             Target::Gltf => gltf_seeds(),
             Target::Wire => wire_seeds(),
-            Target::Draco => draco_files().iter().map(|(_, bin)| bin.clone()).collect(),
+            Target::Compressed => compressed_files().iter().map(|(_, bin)| bin.clone()).collect(),
         }
     }
 
@@ -56,9 +56,9 @@ impl Target {
         match self {
             Target::Gltf => run_gltf(input),
             Target::Wire => run_wire(input),
-            Target::Draco => {
+            Target::Compressed => {
                 // each seed file's JSON in turn, the input as its binary chunk
-                let files = draco_files();
+                let files = compressed_files();
                 let (json, _) = &files[input.len() % files.len()];
                 run_gltf(&glb_with_bin(json, input))
             }
@@ -66,15 +66,15 @@ impl Target {
     }
 }
 
-/// The Draco test files as (JSON chunk, BIN chunk).
-fn draco_files() -> &'static [(serde_json::Value, Vec<u8>)] {
+/// The compressed test files as (JSON chunk, BIN chunk).
+fn compressed_files() -> &'static [(serde_json::Value, Vec<u8>)] {
     static FILES: OnceLock<Vec<(serde_json::Value, Vec<u8>)>> = OnceLock::new();
     FILES.get_or_init(|| {
         let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-        ["cornell-box-draco.glb", "textured-draco.glb"]
+        ["cornell-box-draco.glb", "textured-draco.glb", "textured-meshopt.glb"]
             .iter()
             .map(|name| {
-                let glb = std::fs::read(data.join(name)).expect("worker/tests/data has the Draco files");
+                let glb = std::fs::read(data.join(name)).expect("worker/tests/data has the compressed files");
                 let len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
                 let json = serde_json::from_slice(&glb[20..20 + len]).unwrap();
                 (json, glb[28 + len..].to_vec())
@@ -126,9 +126,9 @@ fn gltf_seeds() -> Vec<Vec<u8>> {
             seeds.push(b);
         }
     }
-    // Draco-compressed meshes (KHR_draco_mesh_compression), already GLB
+    // compressed meshes (Draco, meshopt), already GLB
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
-    for name in ["cornell-box-draco.glb", "textured-draco.glb"] {
+    for name in ["cornell-box-draco.glb", "textured-draco.glb", "textured-meshopt.glb"] {
         if let Ok(b) = std::fs::read(data.join(name)) {
             seeds.push(b);
         }

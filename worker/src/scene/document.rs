@@ -14,7 +14,7 @@ use super::warnings::Warnings;
 use super::SceneError;
 
 /// Extensions this renderer models, so files that require them render.
-pub const SUPPORTED_EXTENSIONS: [&str; 13] = [
+pub const SUPPORTED_EXTENSIONS: [&str; 14] = [
     "KHR_materials_emissive_strength",
     "KHR_lights_punctual",
     "KHR_materials_ior",
@@ -28,6 +28,7 @@ pub const SUPPORTED_EXTENSIONS: [&str; 13] = [
     "EXT_texture_webp",
     "KHR_mesh_quantization",
     "KHR_draco_mesh_compression",
+    "EXT_meshopt_compression",
 ];
 
 /// Extensions that may be used (not required): warned about elsewhere, or
@@ -69,10 +70,7 @@ pub fn parse(bytes: &[u8], base: Option<&Path>, path: &Path, warn: &mut Warnings
     let decoded = draco_decoded_accessors(&root);
     let root: gltf::json::Root = serde_json::from_value(root).map_err(|e| parse_err(e.to_string()))?;
     let document = validated(root, &decoded).map_err(|e| parse_err(e.to_string()))?;
-    let buffers = gltf::import_buffers(&document, base, blob).map_err(|e| match e {
-        gltf::Error::Io(err) => parse_err(format!("a buffer could not be read: {err}")),
-        other => parse_err(format!("a buffer could not be loaded: {other}")),
-    })?;
+    let buffers = super::meshopt::import_buffers(&document, base, blob).map_err(parse_err)?;
     Ok(Parsed { document, buffers })
 }
 

@@ -26,6 +26,7 @@ pub mod instancing;
 pub mod light;
 pub mod material;
 pub mod mesh;
+mod meshopt;
 mod quantized;
 pub mod tangent;
 pub mod texture;

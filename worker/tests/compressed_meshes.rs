@@ -1,6 +1,8 @@
-//! `KHR_draco_mesh_compression`: files made by Google's `draco_transcoder`
-//! (`tests/data/README.md`) load as the uncompressed scenes they came from,
-//! up to the quantization they were written with, and broken ones are named.
+//! Compressed meshes: `KHR_draco_mesh_compression` files made by Google's
+//! `draco_transcoder` and an `EXT_meshopt_compression` file made by
+//! `gltfpack -cc` (`tests/data/README.md`) load as the uncompressed scenes
+//! they came from, up to the quantization they were written with, and
+//! broken ones are named.
 
 mod common;
 
@@ -116,4 +118,48 @@ fn broken_draco_primitives_are_named() {
     });
     let e = load(&plain).unwrap_err().to_string();
     assert!(e.contains("bufferView"), "{e}");
+}
+
+#[test]
+fn a_meshopt_compressed_scene_renders_as_the_original() {
+    // gltfpack -cc: positions, normals (octahedral filter), texture
+    // coordinates (under KHR_texture_transform) and indices in meshopt
+    // streams, a fallback buffer without data; lights and camera kept
+    let original = load(&file("../scenes/textured.gltf")).unwrap();
+    let packed = load(&file("tests/data/textured-meshopt.glb")).unwrap();
+    // gltfpack drops the sphere's degenerate triangles at its poles
+    let (n, m) = (packed.faces.len(), original.faces.len());
+    assert!(n <= m && n + 8 >= m, "{n} triangles of {m}");
+    assert_eq!(packed.punctual.len(), 2);
+    let ((a, b), (c, d)) = (bounds(&packed), bounds(&original));
+    assert!((a - c).abs().max_element() < 1e-3 && (b - d).abs().max_element() < 1e-3, "{a} {b} against {c} {d}");
+    assert_close(mean_16(packed), mean_16(original), 0.01, "the textured scene's image");
+}
+
+#[test]
+fn broken_meshopt_views_are_named() {
+    let glb = file("tests/data/textured-meshopt.glb");
+    let compressed = |j: &serde_json::Value| -> usize {
+        j["bufferViews"].as_array().unwrap().iter().position(|v| v.get("extensions").is_some()).unwrap()
+    };
+    // a stream whose claimed length is cut short
+    let cut = edited(&glb, |j| {
+        let v = compressed(j);
+        j["bufferViews"][v]["extensions"]["EXT_meshopt_compression"]["byteLength"] = 3.into();
+    });
+    let e = load(&cut).unwrap_err().to_string();
+    assert!(e.contains("EXT_meshopt_compression") && e.contains("does not decode"), "{e}");
+    // an unknown filter, and a count that does not fill the view
+    let filter = edited(&glb, |j| {
+        let v = compressed(j);
+        j["bufferViews"][v]["extensions"]["EXT_meshopt_compression"]["filter"] = "ZIGZAG".into();
+    });
+    let e = load(&filter).unwrap_err().to_string();
+    assert!(e.contains("ZIGZAG"), "{e}");
+    let count = edited(&glb, |j| {
+        let v = compressed(j);
+        let c = j["bufferViews"][v]["extensions"]["EXT_meshopt_compression"]["count"].as_u64().unwrap();
+        j["bufferViews"][v]["extensions"]["EXT_meshopt_compression"]["count"] = (c + 3).into();
+    });
+    assert!(load(&count).is_err());
 }
