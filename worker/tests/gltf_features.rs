@@ -376,15 +376,7 @@ fn sparse_accessors_load_and_bad_ones_are_named() {
     let count = acc["count"].as_u64().unwrap() as usize;
     let mut v = plain.clone();
     let indices: Vec<u8> = (0..count as u16).flat_map(|i| i.to_le_bytes()).collect();
-    use base64::Engine;
-    let uri =
-        format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&indices));
-    let buffers = v["buffers"].as_array_mut().unwrap();
-    buffers.push(json!({"byteLength": indices.len(), "uri": uri}));
-    let buffer = buffers.len() - 1;
-    let views = v["bufferViews"].as_array_mut().unwrap();
-    views.push(json!({"buffer": buffer, "byteLength": indices.len()}));
-    let index_view = views.len() - 1;
+    let index_view = add_view(&mut v, &indices);
     let a = &mut v["accessors"][pos];
     a["sparse"] = json!({
         "count": count,

@@ -73,8 +73,8 @@ pub fn two_texel_png() -> String {
     png_data_uri(2, 1, &[0, 0, 0, 255, 255, 255, 255, 255])
 }
 
-/// Adds `bytes` as a new buffer, view and accessor; returns the accessor.
-pub fn add_accessor(v: &mut Value, bytes: &[u8], component: u32, count: usize, kind: &str, normalized: bool) -> usize {
+/// Adds `bytes` as a new buffer and a view of it; returns the view.
+pub fn add_view(v: &mut Value, bytes: &[u8]) -> usize {
     use base64::Engine;
     let uri =
         format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(bytes));
@@ -83,7 +83,12 @@ pub fn add_accessor(v: &mut Value, bytes: &[u8], component: u32, count: usize, k
     let buffer = buffers.len() - 1;
     let views = v["bufferViews"].as_array_mut().unwrap();
     views.push(json!({"buffer": buffer, "byteLength": bytes.len()}));
-    let view = views.len() - 1;
+    views.len() - 1
+}
+
+/// Adds `bytes` as a new buffer, view and accessor; returns the accessor.
+pub fn add_accessor(v: &mut Value, bytes: &[u8], component: u32, count: usize, kind: &str, normalized: bool) -> usize {
+    let view = add_view(v, bytes);
     let accs = v["accessors"].as_array_mut().unwrap();
     accs.push(
         json!({"bufferView": view, "componentType": component, "count": count, "type": kind, "normalized": normalized}),
