@@ -62,6 +62,47 @@ pub struct Material {
     /// KHR_materials_clearcoat, when its factor is above 0 (boxed: the
     /// materials without one stay as small as they were).
     pub clearcoat: Option<Box<Clearcoat>>,
+    /// KHR_materials_specular's and _transmission's textures, if any.
+    pub layer_textures: Option<Box<LayerTextures>>,
+    /// A hit needs [`crate::trace::surface::layer_inputs`]: some texture
+    /// above, or a clear coat that looks textures or its normal up.
+    pub looks_up_layers: bool,
+}
+
+/// Textures of the layers' weights, each × its factor.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LayerTextures {
+    /// KHR_materials_specular's specularTexture (its A channel).
+    pub specular: Option<TexRef>,
+    /// specularColorTexture (RGB, sRGB).
+    pub specular_color: Option<TexRef>,
+    /// KHR_materials_transmission's transmissionTexture (its R channel).
+    pub transmission: Option<TexRef>,
+}
+
+impl LayerTextures {
+    fn refs(&self) -> impl Iterator<Item = &TexRef> {
+        [&self.specular, &self.specular_color, &self.transmission].into_iter().flatten()
+    }
+}
+
+/// What [`crate::trace::surface::layer_inputs`] looked up at a hit; 1
+/// where a material has no texture.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LayerTexels {
+    pub specular: f32,
+    pub specular_color: Vec3A,
+    pub transmission: f32,
+    /// The clear coat's weight (R) and roughness (G) texels.
+    pub coat: Vec2,
+    /// The clear coat's unit normal where it is not the shading normal.
+    pub coat_normal: Option<Vec3A>,
+}
+
+impl Default for LayerTexels {
+    fn default() -> Self {
+        Self { specular: 1.0, specular_color: Vec3A::ONE, transmission: 1.0, coat: Vec2::ONE, coat_normal: None }
+    }
 }
 
 /// `KHR_materials_clearcoat`: a GGX coat (IOR 1.5) over the whole material.
@@ -76,8 +117,8 @@ pub struct Clearcoat {
     /// The coat's own normal map; without it the coat keeps the surface's
     /// unmapped normal even where the base has a normal map.
     pub normal_texture: Option<TexRef>,
-    /// A hit needs [`crate::trace::surface::coat_inputs`]: the coat has a
-    /// texture, or the base a normal map the coat does not share.
+    /// A hit needs [`crate::trace::surface::layer_inputs`] for the coat: it
+    /// has a texture, or the base a normal map the coat does not share.
     pub looks_up: bool,
 }
 
@@ -145,6 +186,8 @@ impl Material {
             normal_texture: None,
             emissive_texture: None,
             clearcoat: None,
+            layer_textures: None,
+            looks_up_layers: false,
         }
     }
 
@@ -191,19 +234,20 @@ impl Material {
             gltf::material::AlphaMode::Mask => AlphaMode::Mask(finite(m.alpha_cutoff().unwrap_or(0.5), 0.5)),
             gltf::material::AlphaMode::Blend => AlphaMode::Blend,
         };
+        let mut layers = LayerTextures::default();
         if let Some(s) = m.specular() {
             mat.specular = unit(s.specular_factor());
             let c = s.specular_color_factor();
             mat.specular_color = Vec3A::new(non_negative(c[0]), non_negative(c[1]), non_negative(c[2]));
-            if s.specular_texture().is_some() || s.specular_color_texture().is_some() {
-                warn.add("KHR_materials_specular textures (their factors are used)", "material", &name);
-            }
+            layers.specular = s.specular_texture().map(|t| info_ref(&t));
+            layers.specular_color = s.specular_color_texture().map(|t| info_ref(&t));
         }
         if let Some(t) = m.transmission() {
             mat.transmission = unit(t.transmission_factor());
-            if t.transmission_texture().is_some() {
-                warn.add("transmission textures (the factor is used)", "material", &name);
-            }
+            layers.transmission = t.transmission_texture().map(|t| info_ref(&t));
+        }
+        if layers.refs().next().is_some() {
+            mat.layer_textures = Some(Box::new(layers));
         }
         if let Some(v) = m.volume() {
             if v.thickness_factor() > 0.0 {
@@ -244,6 +288,7 @@ impl Material {
             }
         }
         mat.kind = mat.classify(m.unlit());
+        mat.looks_up_layers = mat.layer_textures.is_some() || mat.clearcoat.as_ref().is_some_and(|c| c.looks_up);
         Ok(mat)
     }
 
@@ -273,6 +318,7 @@ impl Material {
             || self.normal_texture.is_some()
             || self.emissive_texture.is_some()
             || self.clearcoat.as_ref().is_some_and(|c| c.texture_refs().next().is_some())
+            || self.layer_textures.is_some()
     }
 
     /// Every texture the material names.
@@ -281,6 +327,17 @@ impl Material {
             .into_iter()
             .flatten()
             .chain(self.clearcoat.iter().flat_map(|c| c.texture_refs()))
+            .chain(self.layer_textures.iter().flat_map(|l| l.refs()))
+    }
+
+    /// `p` (from [`Self::pbr_params`]) with the layers' texels applied.
+    pub fn with_layer_texels(&self, mut p: PbrParams, t: &LayerTexels) -> PbrParams {
+        if self.layer_textures.is_some() {
+            p.specular = (self.specular * t.specular).clamp(0.0, 1.0);
+            p.f0 = (self.specular_color * t.specular_color * f0_from_ior(self.ior)).min(Vec3A::ONE);
+            p.transmission = (self.transmission * t.transmission).clamp(0.0, 1.0);
+        }
+        p
     }
 
     /// Some rays may pass through this material (alpha, unlit).

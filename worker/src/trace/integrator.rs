@@ -9,7 +9,7 @@
 //! hard cap of [`HARD_MAX_DEPTH`] segments ends paths that could otherwise
 //! bounce for ever (a closed mirror box with roulette off).
 
-use glam::{Vec2, Vec3A};
+use glam::Vec3A;
 
 use crate::dimensions::PathDims;
 use crate::rng::SampleRng;
@@ -19,7 +19,7 @@ use crate::scene::material::{reflect, BsdfKind, Material};
 use crate::trace::bsdf::Bsdf;
 use crate::trace::bvh::Hit;
 use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
-use crate::trace::surface::{coat_inputs, passes_through, shade, Surface, MAX_PASS_THROUGH};
+use crate::trace::surface::{layer_inputs, passes_through, shade, Surface, MAX_PASS_THROUGH};
 use crate::trace::Tally;
 
 /// Paths never have more segments than this, whatever `max_depth` says.
@@ -311,14 +311,17 @@ fn scatter_pbr_body(
     };
     let to_local = |w: Vec3A| Vec3A::new(w.dot(t), w.dot(b), w.dot(ns));
     let to_world = |l: Vec3A| (t * l.x + b * l.y + ns * l.z).normalize();
-    let params = material.pbr_params(s.base, s.mr);
+    let mut params = material.pbr_params(s.base, s.mr);
+    let texels = material.looks_up_layers.then(|| layer_inputs(world, -wo_world, hit, s, material));
+    if let Some(t) = &texels {
+        params = material.with_layer_texels(params, t);
+    }
     let bsdf = match &material.clearcoat {
         None => Bsdf::new(params, to_local(wo_world), s.front),
-        Some(c) if !c.looks_up => Bsdf::coated(params, c.params(Vec2::ONE), to_local(wo_world), s.front),
         Some(c) => {
-            let (texel, normal) = coat_inputs(world, -wo_world, hit, s, c);
-            let mut coat = c.params(texel);
-            if let Some(n) = normal {
+            let texels = texels.unwrap_or_default();
+            let mut coat = c.params(texels.coat);
+            if let Some(n) = texels.coat_normal {
                 coat.normal = to_local(n);
             }
             Bsdf::coated(params, coat, to_local(wo_world), s.front)

@@ -9,7 +9,7 @@ use glam::{Vec2, Vec3A, Vec4};
 use super::integrator::World;
 use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
-use crate::scene::material::{AlphaMode, BsdfKind, Clearcoat, Material};
+use crate::scene::material::{AlphaMode, BsdfKind, LayerTexels, Material};
 use crate::scene::mesh::flags;
 use crate::scene::{Instance, Scene, Triangle};
 use crate::trace::bvh::{Hit, NO_INSTANCE};
@@ -202,30 +202,42 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
     Surface { p, ng, ns, bent: ns != ng, front, cos_front, base: base.max(Vec3A::ZERO), mr, tangent, emission }
 }
 
-/// What a clear coat needs beyond [`Surface`] (whose size every path pays
-/// for, so it carries nothing of the coat's): its weight (R) and roughness
-/// (G) texels, 1 where it has none, and its unit normal where that is not
-/// `s.ns` — the unmapped normal under a base normal map, or the coat's own
-/// map. Computed again from the hit, only for coats that have textures or
-/// sit on a normal-mapped base ([`Clearcoat::looks_up`]).
+/// What a material's layers need beyond [`Surface`] (whose size every
+/// path pays for, so it carries nothing of theirs): the specular and
+/// transmission textures' texels, the clear coat's weight and roughness
+/// texels and its unit normal where that is not `s.ns` (the unmapped normal
+/// under a base normal map, or the coat's own map). Computed again from the
+/// hit, only for materials that have any of these
+/// ([`Material::looks_up_layers`]).
 #[inline(never)]
-pub fn coat_inputs(world: &World, ray_dir: Vec3A, hit: &Hit, s: &Surface, c: &Clearcoat) -> (Vec2, Option<Vec3A>) {
+pub fn layer_inputs(world: &World, ray_dir: Vec3A, hit: &Hit, s: &Surface, material: &Material) -> LayerTexels {
     let scene = &world.scene;
     let instance = instance_of(scene, hit);
     let (b1, b2) = barycentrics(&scene.triangle(hit.triangle as usize), in_triangle_space(instance, s.p));
     let a = attributes(scene, hit.triangle, b1, b2, instance);
-    let texel = Vec2::new(
-        c.texture.as_ref().map_or(1.0, |t| lookup(scene, t, &a.uv, false).x),
-        c.roughness_texture.as_ref().map_or(1.0, |t| lookup(scene, t, &a.uv, false).y),
-    );
-    let unmapped = a.normal.unwrap_or(hit.normal);
-    // the coat is bent by its own normal map, not by the base's
-    let own = c
-        .normal_texture
-        .as_ref()
-        .and_then(|t| bend(unmapped, a.tangent, lookup(scene, t, &a.uv, false), t.scale).map(|(bent, _)| bent));
-    let nc = facing_viewer(own.unwrap_or(unmapped), s.front, ray_dir).unwrap_or(s.ng);
-    (texel, (nc != s.ns).then_some(nc))
+    let texel =
+        |t: &Option<crate::scene::texture::TexRef>, srgb: bool| t.as_ref().map(|t| lookup(scene, t, &a.uv, srgb));
+    let mut out = LayerTexels::default();
+    if let Some(l) = &material.layer_textures {
+        out.specular = texel(&l.specular, false).map_or(1.0, |t| t.w);
+        out.specular_color = texel(&l.specular_color, true).map_or(Vec3A::ONE, |t| Vec3A::from(t.truncate()));
+        out.transmission = texel(&l.transmission, false).map_or(1.0, |t| t.x);
+    }
+    if let Some(c) = material.clearcoat.as_ref().filter(|c| c.looks_up) {
+        out.coat = Vec2::new(
+            texel(&c.texture, false).map_or(1.0, |t| t.x),
+            texel(&c.roughness_texture, false).map_or(1.0, |t| t.y),
+        );
+        let unmapped = a.normal.unwrap_or(hit.normal);
+        // the coat is bent by its own normal map, not by the base's
+        let own = c
+            .normal_texture
+            .as_ref()
+            .and_then(|t| bend(unmapped, a.tangent, lookup(scene, t, &a.uv, false), t.scale).map(|(bent, _)| bent));
+        let nc = facing_viewer(own.unwrap_or(unmapped), s.front, ray_dir).unwrap_or(s.ng);
+        out.coat_normal = (nc != s.ns).then_some(nc);
+    }
+    out
 }
 
 /// Normal `n` bent by a tangent-space normal-map texel (× `scale` in x, y),

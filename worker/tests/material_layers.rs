@@ -1,7 +1,8 @@
-//! `KHR_materials_clearcoat` in whole renders: the coat's Fresnel share
-//! over a black base, energy over a white one, its weight texture, its
-//! normal (the unmapped one unless it has its own map), and the loader's
-//! errors for a coat's broken texture references.
+//! The material's layers in whole renders: `KHR_materials_clearcoat` (the
+//! coat's Fresnel share over a black base, energy over a white one, its
+//! weight texture, its normal — the unmapped one unless it has its own
+//! map —, the loader's errors for a coat's broken texture references) and
+//! the textures of `KHR_materials_specular` and `_transmission`.
 
 mod common;
 
@@ -120,4 +121,84 @@ fn a_coat_with_a_broken_texture_is_named() {
     v["extensionsRequired"] = json!(["KHR_materials_clearcoat"]);
     let s = load(&v, CameraChoice::First).unwrap();
     assert!(s.warnings.iter().all(|w| !w.contains("clearcoat")), "{:?}", s.warnings);
+}
+
+/// The two-texel floor (left black, right white; nearest) with a black base
+/// of roughness 0 under a full dielectric layer: all it shows of the unit
+/// sky is its Fresnel reflection, F0 = 0.04 × specular colour × specular.
+fn black_glossy_floor() -> Value {
+    let mut v = two_texel_floor();
+    let m = &mut v["materials"][0];
+    m["pbrMetallicRoughness"] =
+        json!({"baseColorFactor": [0.0, 0.0, 0.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.0});
+    m["extensions"]["KHR_materials_specular"] = json!({"specularFactor": 1.0});
+    v
+}
+
+#[test]
+fn the_specular_colour_texture_tints_the_dielectric_layer() {
+    let mut v = black_glossy_floor();
+    add_uv(&mut v, 0, [0.75, 0.5]); // the white texel
+    add_uv(&mut v, 1, [0.25, 0.5]); // the black texel
+    let plain = lit(&v);
+    assert!((plain[0] - 0.04).abs() < 1e-4, "F0 of IOR 1.5 straight down: {plain:?}");
+    let specular = |v: &mut Value, ext: Value| v["materials"][0]["extensions"]["KHR_materials_specular"] = ext;
+    // specularColorTexture (sRGB RGB) × specularColorFactor, × specularFactor
+    specular(&mut v, json!({"specularFactor": 1.0, "specularColorTexture": {"index": 0, "texCoord": 1}}));
+    let black = lit(&v);
+    assert!(black.iter().all(|c| *c < 1e-9), "a black specular colour texel: no reflection, {black:?}");
+    specular(&mut v, json!({"specularFactor": 1.0, "specularColorTexture": {"index": 0}}));
+    assert_eq!(lit(&v), plain, "a white one: the untextured reflection");
+    specular(
+        &mut v,
+        json!({"specularFactor": 0.5, "specularColorFactor": [1.0, 0.5, 0.0], "specularColorTexture": {"index": 0}}),
+    );
+    let tinted = lit(&v);
+    for (c, want) in tinted.iter().zip([0.02, 0.01, 0.0]) {
+        assert!((c - want).abs() < 1e-4, "factor × texel: {tinted:?}");
+    }
+}
+
+#[test]
+fn the_specular_texture_reads_its_alpha() {
+    // a 1×1 texture of alpha 0: specular 0, the dielectric layer gone
+    let mut v = black_glossy_floor();
+    v["images"] = json!([{"uri": png_data_uri(1, 1, &[255, 255, 255, 0])}]);
+    add_uv(&mut v, 0, [0.5, 0.5]);
+    v["materials"][0]["extensions"]["KHR_materials_specular"] =
+        json!({"specularFactor": 1.0, "specularTexture": {"index": 0}});
+    assert_eq!(lit(&v), [0.0; 3]);
+    v["images"] = json!([{"uri": png_data_uri(1, 1, &[0, 0, 0, 255])}]);
+    assert!((lit(&v)[0] - 0.04).abs() < 1e-4, "alpha 1 (its RGB is not read)");
+}
+
+#[test]
+fn the_transmission_texture_reads_its_red_channel() {
+    // a thin, smooth, white transmissive quad over a black floor, seen from
+    // above under the unit sky: transmitting, it shows the black floor
+    // through it (only its 4 % reflection is seen); not transmitting, its
+    // white diffuse base reflects the sky
+    let mut b = worker::testing::GltfBuilder::default();
+    let pane = b.material(worker::testing::TestMaterial::pbr([1.0; 3], 0.0, 0.0));
+    let black = b.material(worker::testing::TestMaterial::diffuse([0.0; 3]));
+    b.quad(pane, [-50.0, 0.5, 50.0], [50.0, 0.5, 50.0], [50.0, 0.5, -50.0], [-50.0, 0.5, -50.0]);
+    b.quad(black, [-50.0, 0.0, 50.0], [50.0, 0.0, 50.0], [50.0, 0.0, -50.0], [-50.0, 0.0, -50.0]);
+    let s = std::f32::consts::FRAC_1_SQRT_2;
+    b.camera([0.0, 1.0, 0.0], [-s, 0.0, 0.0, s], 0.02);
+    let mut v = doc(&b);
+    v["images"] = json!([{"uri": two_texel_png()}]);
+    v["samplers"] = json!([{"magFilter": 9728}]);
+    v["textures"] = json!([{"source": 0, "sampler": 0}]);
+    add_uv(&mut v, 0, [0.75, 0.5]); // white: R = 1
+    v["extensionsUsed"].as_array_mut().unwrap().push(json!("KHR_materials_transmission"));
+    let transmission = |v: &mut Value, t: Value| v["materials"][pane]["extensions"]["KHR_materials_transmission"] = t;
+    transmission(&mut v, json!({"transmissionFactor": 1.0, "transmissionTexture": {"index": 0}}));
+    let through = lit(&v)[0];
+    transmission(&mut v, json!({"transmissionFactor": 1.0}));
+    assert_eq!(lit(&v)[0], through, "a white texel is the factor");
+    assert!(through < 0.05, "transmitting: {through}");
+    add_uv(&mut v, 1, [0.25, 0.5]); // black: R = 0
+    transmission(&mut v, json!({"transmissionFactor": 1.0, "transmissionTexture": {"index": 0, "texCoord": 1}}));
+    let opaque = lit(&v)[0];
+    assert!(opaque > 0.9, "a black texel: no transmission, the white base lit: {opaque}");
 }
