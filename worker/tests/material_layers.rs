@@ -10,6 +10,7 @@ use common::*;
 use serde_json::{json, Value};
 use worker::scene::environment::Environment;
 use worker::scene::{CameraChoice, Scene};
+use worker::{Rect, World};
 
 /// Sets material 0's clear coat.
 fn coat(v: &mut Value, coat: Value) {
@@ -201,4 +202,51 @@ fn the_transmission_texture_reads_its_red_channel() {
     transmission(&mut v, json!({"transmissionFactor": 1.0, "transmissionTexture": {"index": 0, "texCoord": 1}}));
     let opaque = lit(&v)[0];
     assert!(opaque > 0.9, "a black texel: no transmission, the white base lit: {opaque}");
+}
+
+/// A scene lit only by a white emitter quad (radiance 1) facing the
+/// camera straight on (`direct`), or, above the camera, a Lambert floor.
+fn emitter_scene(direct: bool) -> Value {
+    use worker::testing::{GltfBuilder, TestMaterial};
+    let mut b = GltfBuilder::default();
+    let lamp = b.material(TestMaterial::emitter([0.0; 3], [1.0; 3], 1.0));
+    let s = std::f32::consts::FRAC_1_SQRT_2;
+    if direct {
+        let q = [[-50.0, 0.0, 50.0], [50.0, 0.0, 50.0], [50.0, 0.0, -50.0], [-50.0, 0.0, -50.0]];
+        b.quad_facing(lamp, q, [0.0, 1.0, 0.0]);
+        b.camera([0.0, 1.0, 0.0], [-s, 0.0, 0.0, s], 0.02);
+    } else {
+        let floor = b.material(TestMaterial::diffuse([1.0; 3]));
+        b.quad(floor, [-50.0, 0.0, 50.0], [50.0, 0.0, 50.0], [50.0, 0.0, -50.0], [-50.0, 0.0, -50.0]);
+        let q = [[-0.1, 1.0, 0.1], [0.1, 1.0, 0.1], [0.1, 1.0, -0.1], [-0.1, 1.0, -0.1]];
+        b.quad_facing(lamp, q, [0.0, 0.0, 0.0]);
+        b.camera([0.0, 0.5, 0.0], [-s, 0.0, 0.0, s], 0.02);
+    }
+    let mut v = doc(&b);
+    v["extensionsUsed"].as_array_mut().unwrap().push(json!("KHR_materials_clearcoat"));
+    v
+}
+
+#[test]
+fn a_clear_coat_darkens_the_emission_under_it_on_both_sides_of_mis() {
+    // coated_emission = emission × (1 − c·F_c(n·v)): seen straight on
+    // (camera rays), 0.96 of it under a full coat
+    let seen = |v: &Value| mean_4x4(load(v, CameraChoice::First).unwrap());
+    let mut v = emitter_scene(true);
+    let bare = seen(&v)[0];
+    assert!((bare - 1.0).abs() < 1e-6, "{bare}");
+    v["materials"][0]["extensions"]["KHR_materials_clearcoat"] = json!({"clearcoatFactor": 1.0});
+    let coated = seen(&v)[0];
+    assert!((coated - 0.96).abs() < 1e-5, "straight on: {coated}");
+    // and light sampling darkens it as the hit does: a floor lit from 1 m
+    // by a 0.2 m lamp (within 8° of its normal, where F_c < 0.0401)
+    let mut v = emitter_scene(false);
+    let lit = |v: &Value| {
+        let w = World::new(load(v, CameraChoice::First).unwrap());
+        mean_rgb(&render(&w, &uniform(4, 256, 2), Rect { x0: 0, y0: 0, width: 4, height: 4 }))[0]
+    };
+    let bare = lit(&v);
+    v["materials"][0]["extensions"]["KHR_materials_clearcoat"] = json!({"clearcoatFactor": 1.0});
+    let ratio = lit(&v) / bare;
+    assert!((ratio - 0.96).abs() < 2e-3, "the floor under a coated lamp: {ratio} of its light");
 }

@@ -63,6 +63,8 @@ struct Emitter {
     texture: Option<TexRef>,
     /// Selection probability / area.
     pdf_area: f32,
+    /// The clear coat's factor over the emission (0: none).
+    coat: f32,
 }
 
 /// A point sampled on a light, seen from a shading point.
@@ -112,6 +114,7 @@ impl Lights {
                     radiance: m.emission,
                     texture: m.emissive_texture,
                     pdf_area: 0.0,
+                    coat: m.clearcoat.as_ref().map_or(0.0, |c| c.factor),
                 };
                 let mut w = e.area as f64 * (e.radiance.x + e.radiance.y + e.radiance.z) as f64;
                 if let Some(r) = e.texture.filter(|r| (r.texture as usize) < scene.textures.len()) {
@@ -214,10 +217,13 @@ impl Lights {
         if !(pdf.is_finite() && pdf > 0.0) {
             return None;
         }
-        let radiance = match e.texture {
+        let mut radiance = match e.texture {
             None => e.radiance,
             Some(t) => e.radiance * emission_texel(scene, e.triangle, t, b1, b2),
         };
+        if e.coat > 0.0 {
+            radiance *= crate::scene::material::coat_transmittance(e.coat, cos_light);
+        }
         Some(LightSample { wi, distance, radiance, pdf, delta: false })
     }
 

@@ -268,8 +268,8 @@ impl Material {
                 k.looks_up = k.texture_refs().next().is_some() || mat.normal_texture.is_some();
                 Box::new(k)
             });
-            if mat.clearcoat.is_some() && mat.is_emissive() {
-                warn.add("emission under a clear coat (not darkened by the coat)", "material", &name);
+            if mat.clearcoat.as_ref().is_some_and(|c| c.texture.is_some()) && mat.is_emissive() {
+                warn.add("a clear coat's texture over emission (its factor darkens the emission)", "material", &name);
             }
             if c.get("extensions").and_then(|e| e.get("KHR_materials_clearcoat_ior")).is_some() {
                 warn.add("KHR_materials_clearcoat_ior (the coat's IOR is 1.5)", "material", &name);
@@ -381,6 +381,16 @@ impl Clearcoat {
             normal: Vec3A::Z,
         }
     }
+}
+
+/// What of an emission leaves through a clear coat of weight `coat` seen
+/// at `cos` from the (geometric) normal: 1 − coat·F_c(cos), the
+/// extension's `coated_emission`. The same on both sides of MIS: the hit
+/// that sees the emitter and the light sample that picks it.
+#[inline]
+pub fn coat_transmittance(coat: f32, cos: f32) -> f32 {
+    let m = (1.0 - cos).clamp(0.0, 1.0);
+    1.0 - coat * (0.04 + 0.96 * (m * m) * (m * m) * m)
 }
 
 /// The KHR_texture_transform of a texture reference, as raw JSON.

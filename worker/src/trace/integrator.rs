@@ -460,7 +460,11 @@ pub fn trace_path(
                 None => 1.0,
                 Some(bsdf_pdf) => power_heuristic(bsdf_pdf, world.lights.pdf(hit.triangle, hit.t, s.cos_front)),
             };
-            st.radiance += st.beta * s.emission * w;
+            let emission = match &material.clearcoat {
+                None => s.emission,
+                Some(c) => s.emission * crate::scene::material::coat_transmittance(c.factor, s.cos_front),
+            };
+            st.radiance += st.beta * emission * w;
         }
         if st.segments >= max_segments {
             break;
