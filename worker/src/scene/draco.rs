@@ -42,8 +42,8 @@ pub(super) fn decode(prim: &gltf::Primitive<'_>, ext: &Value, view: &[u8]) -> Re
             let mut v = a.read_f32s(n, components);
             if normalized {
                 // a normalised integer attribute keeps glTF's meaning
-                if let Some(scale) = normalizing_scale(a.data_type()) {
-                    v.iter_mut().for_each(|c| *c = (*c * scale).max(-1.0));
+                if let Some((bits, signed)) = integer_width(a.data_type()) {
+                    v.iter_mut().for_each(|c| *c = super::quantized::unnormalize(*c, bits, signed));
                 }
             }
             v
@@ -85,15 +85,15 @@ fn semantic(name: &str) -> gltf::Semantic {
     }
 }
 
-/// 1 / (2^bits − 1) (unsigned) or 1 / (2^(bits−1) − 1) (signed) for an
-/// integer type a normalised attribute may have; None for floats.
-fn normalizing_scale(t: draco_core::draco_types::DataType) -> Option<f32> {
+/// The bits and signedness of an integer type a normalised attribute may
+/// have; None for floats.
+fn integer_width(t: draco_core::draco_types::DataType) -> Option<(u32, bool)> {
     use draco_core::draco_types::DataType as T;
     Some(match t {
-        T::Uint8 => 1.0 / 255.0,
-        T::Int8 => 1.0 / 127.0,
-        T::Uint16 => 1.0 / 65535.0,
-        T::Int16 => 1.0 / 32767.0,
+        T::Uint8 => (8, false),
+        T::Int8 => (8, true),
+        T::Uint16 => (16, false),
+        T::Int16 => (16, true),
         _ => return None,
     })
 }

@@ -179,14 +179,10 @@ impl<'a> Loader<'a> {
         let positions: Vec<[f32; 3]> = attribute(gltf::Semantic::Positions)
             .and_then(|a| super::quantized::read(a, get))
             .ok_or_else(|| self.invalid(element, "POSITION data is missing"))?;
-        if let Some((i, _)) = positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
-            return Err(self.invalid(element, format!("vertex {i} has a NaN or infinite position")));
-        }
+        self.check_finite(&positions, element)?;
         let n = positions.len();
         let indices = self.read_indices(prim, &reader, n, element)?;
-        if let Some(bad) = indices.iter().find(|&&i| i as usize >= n) {
-            return Err(self.invalid(element, format!("index {bad} is out of range: the primitive has {n} vertices")));
-        }
+        self.check_in_range(&indices, n, element)?;
         // attributes of the wrong length are malformed; say which
         let sized = |len: usize, what: &str| -> Result<(), SceneError> {
             if len == n {
@@ -216,6 +212,24 @@ impl<'a> Loader<'a> {
         Ok(Some(PrimitiveData { positions, normals, uv: [uv0, uv1], colors, tangents, triangles }))
     }
 
+    /// Every position is finite.
+    fn check_finite(&self, positions: &[[f32; 3]], element: &str) -> Result<(), SceneError> {
+        match positions.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+            Some(i) => Err(self.invalid(element, format!("vertex {i} has a NaN or infinite position"))),
+            None => Ok(()),
+        }
+    }
+
+    /// Every index names one of the primitive's `n` vertices.
+    fn check_in_range(&self, indices: &[u32], n: usize, element: &str) -> Result<(), SceneError> {
+        match indices.iter().find(|&&i| i as usize >= n) {
+            Some(bad) => {
+                Err(self.invalid(element, format!("index {bad} is out of range: the primitive has {n} vertices")))
+            }
+            None => Ok(()),
+        }
+    }
+
     /// A `KHR_draco_mesh_compression` primitive: its bitstream decoded,
     /// then the checks the uncompressed reader makes on what it read.
     fn read_draco_primitive(
@@ -237,13 +251,8 @@ impl<'a> Loader<'a> {
                 self.invalid(element, format!("Draco bufferView {} lies outside its buffer", view.index()))
             })?;
         let d = super::draco::decode(prim, ext, bytes).map_err(|problem| self.invalid(element, problem))?;
-        let n = d.positions.len();
-        if let Some((i, _)) = d.positions.iter().enumerate().find(|(_, p)| !p.iter().all(|c| c.is_finite())) {
-            return Err(self.invalid(element, format!("vertex {i} has a NaN or infinite position")));
-        }
-        if let Some(bad) = d.indices.iter().find(|&&i| i as usize >= n) {
-            return Err(self.invalid(element, format!("index {bad} is out of range: the primitive has {n} vertices")));
-        }
+        self.check_finite(&d.positions, element)?;
+        self.check_in_range(&d.indices, d.positions.len(), element)?;
         let triangles = assemble_triangles(gltf::mesh::Mode::Triangles, &d.indices);
         let (normals, uv, colors, tangents) = (d.normals, d.uv, d.colors, d.tangents);
         Ok(PrimitiveData { positions: d.positions, normals, uv, colors, tangents, triangles })

@@ -44,15 +44,28 @@ where
     let normalized = acc.normalized();
     match acc.data_type() {
         DataType::F32 => Some(Iter::<[f32; N]>::new(acc, get)?.collect()),
-        DataType::I8 if normalized => each(acc, get, |c: i8| (c as f32 * 127.0_f32.recip()).max(-1.0)),
-        DataType::I16 if normalized => each(acc, get, |c: i16| (c as f32 * 32767.0_f32.recip()).max(-1.0)),
-        DataType::U8 if normalized => each(acc, get, |c: u8| c as f32 * 255.0_f32.recip()),
-        DataType::U16 if normalized => each(acc, get, |c: u16| c as f32 * 65535.0_f32.recip()),
+        DataType::I8 if normalized => each(acc, get, |c: i8| unnormalize(c as f32, 8, true)),
+        DataType::I16 if normalized => each(acc, get, |c: i16| unnormalize(c as f32, 16, true)),
+        DataType::U8 if normalized => each(acc, get, |c: u8| unnormalize(c as f32, 8, false)),
+        DataType::U16 if normalized => each(acc, get, |c: u16| unnormalize(c as f32, 16, false)),
         DataType::I8 => each(acc, get, |c: i8| c as f32),
         DataType::I16 => each(acc, get, |c: i16| c as f32),
         DataType::U8 => each(acc, get, |c: u8| c as f32),
         DataType::U16 => each(acc, get, |c: u16| c as f32),
         DataType::U32 => None,
+    }
+}
+
+/// A normalised integer `c` of `bits` bits as the float it stands for:
+/// c / (2^bits − 1) unsigned, max(c / (2^(bits−1) − 1), −1) signed.
+#[inline]
+pub(super) fn unnormalize(c: f32, bits: u32, signed: bool) -> f32 {
+    let max = if signed { (1u32 << (bits - 1)) - 1 } else { (1u32 << bits) - 1 };
+    let v = c * (max as f32).recip();
+    if signed {
+        v.max(-1.0)
+    } else {
+        v
     }
 }
 
