@@ -69,22 +69,11 @@ fn draco_normals_and_texture_coordinates_shade_as_the_originals() {
 
 /// The GLB's JSON chunk, edited by `edit`, with the same BIN chunk.
 fn edited(glb: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
-    let len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
-    let mut json: serde_json::Value = serde_json::from_slice(&glb[20..20 + len]).unwrap();
+    let mut g = gltf::Glb::from_slice(glb).unwrap();
+    let mut json: serde_json::Value = serde_json::from_slice(&g.json).unwrap();
     edit(&mut json);
-    let mut chunk = serde_json::to_vec(&json).unwrap();
-    while !chunk.len().is_multiple_of(4) {
-        chunk.push(b' ');
-    }
-    let bin = &glb[20 + len..];
-    let mut out = b"glTF".to_vec();
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&((20 + chunk.len() + bin.len()) as u32).to_le_bytes());
-    out.extend_from_slice(&(chunk.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&chunk);
-    out.extend_from_slice(bin);
-    out
+    g.json = serde_json::to_vec(&json).unwrap().into();
+    g.to_vec().unwrap()
 }
 
 #[test]

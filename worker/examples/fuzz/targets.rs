@@ -75,9 +75,8 @@ fn compressed_files() -> &'static [(serde_json::Value, Vec<u8>)] {
             .iter()
             .map(|name| {
                 let glb = std::fs::read(data.join(name)).expect("worker/tests/data has the compressed files");
-                let len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
-                let json = serde_json::from_slice(&glb[20..20 + len]).unwrap();
-                (json, glb[28 + len..].to_vec())
+                let g = gltf::Glb::from_slice(&glb).unwrap();
+                (serde_json::from_slice(&g.json).unwrap(), g.bin.unwrap_or_default().into_owned())
             })
             .collect()
     })
@@ -87,24 +86,9 @@ fn compressed_files() -> &'static [(serde_json::Value, Vec<u8>)] {
 fn glb_with_bin(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
     let mut json = json.clone();
     json["buffers"][0]["byteLength"] = bin.len().into();
-    let mut chunk = serde_json::to_vec(&json).unwrap();
-    while !chunk.len().is_multiple_of(4) {
-        chunk.push(b' ');
-    }
-    let mut bin = bin.to_vec();
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let mut out = b"glTF".to_vec();
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(28 + chunk.len() as u32 + bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(&(chunk.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&chunk);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
-    out
+    let header = gltf::binary::Header { magic: *b"glTF", version: 2, length: 0 };
+    let g = gltf::Glb { header, json: serde_json::to_vec(&json).unwrap().into(), bin: Some(bin.into()) };
+    g.to_vec().unwrap()
 }
 
 fn outcome<E: std::fmt::Display>(r: Result<(), E>) -> String {
