@@ -9,6 +9,9 @@ as data: URIs) and the environment map scenes/sky.hdr. Pure Python.
   coated.gltf        clear coats (KHR_materials_clearcoat) over black, red
                      and gold bases, one weighted by a texture over a
                      normal-mapped base; under sky.hdr
+  sheen.gltf         fabrics (KHR_materials_sheen): velvet, cloth, a sheen
+                     alone over black, a striped sheen texture and a sheen
+                     under a clear coat; under sky.hdr
   glass.gltf         a glass sphere (transmission + volume) on a checker
                      floor, lit by a small area light: caustics
   features.gltf      vertex colours, an alpha-masked leaf texture, an
@@ -302,6 +305,33 @@ def coated():
     d.write("coated.gltf")
 
 
+def sheen():
+    d = Doc("sheen")
+    d.use("KHR_materials_sheen")
+    d.use("KHR_materials_clearcoat")
+    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
+    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+    n = 64
+    stripes = [bytes(b for x in range(n) for b in ((255, 255, 255, 255) if int(x / n * 12) % 2 else (40, 40, 40, 255)))
+               for _ in range(n)]
+    t_stripes = d.texture(n, n, stripes)
+    cloth = lambda color, rough: {"baseColorFactor": list(color) + [1.0], "metallicFactor": 0.0, "roughnessFactor": rough}
+    spheres = [
+        ("Red velvet", cloth((0.25, 0.01, 0.02), 0.9), {"sheenColorFactor": [1.0, 0.35, 0.35], "sheenRoughnessFactor": 0.3}, {}),
+        ("Blue cloth", cloth((0.04, 0.08, 0.35), 1.0), {"sheenColorFactor": [0.6, 0.7, 1.0], "sheenRoughnessFactor": 0.7}, {}),
+        ("Sheen over black", cloth((0.0, 0.0, 0.0), 1.0), {"sheenColorFactor": [1.0, 1.0, 1.0], "sheenRoughnessFactor": 0.5}, {}),
+        ("Striped sheen", cloth((0.05, 0.25, 0.05), 0.8),
+         {"sheenColorFactor": [1.0, 1.0, 0.8], "sheenRoughnessFactor": 0.4, "sheenColorTexture": {"index": t_stripes}}, {}),
+        ("Coated sheen", cloth((0.3, 0.15, 0.02), 0.8), {"sheenColorFactor": [1.0, 0.8, 0.5], "sheenRoughnessFactor": 0.5},
+         {"KHR_materials_clearcoat": {"clearcoatFactor": 1.0, "clearcoatRoughnessFactor": 0.1}}),
+    ]
+    for i, (name, pbr, sh, more) in enumerate(spheres):
+        mat = d.material({"name": name, "pbrMetallicRoughness": pbr, "extensions": dict({"KHR_materials_sheen": sh}, **more)})
+        d.node({"name": name, "mesh": d.mesh(name, [d.primitive(sphere(-4.0 + 2.0 * i, 0.8, 0.0, 0.8, 48, 24), mat)])})
+    d.camera((0.0, 4.5, 9.0), (0.0, 0.6, 0.0), 36.0)
+    d.write("sheen.gltf")
+
+
 def glass():
     d = Doc("glass")
     d.use("KHR_materials_transmission")
@@ -432,6 +462,7 @@ if __name__ == "__main__":
     textured()
     materials()
     coated()
+    sheen()
     glass()
     features()
     sky_hdr(os.path.join(HERE, "sky.hdr"))

@@ -407,10 +407,10 @@ fn shipped(name: &str) -> Scene {
 
 #[test]
 fn textured_scenes_are_bit_identical_across_tile_sizes() {
-    for name in ["textured.gltf", "features.gltf", "coated.gltf"] {
+    for name in ["textured.gltf", "features.gltf", "coated.gltf", "sheen.gltf"] {
         let mut scene = shipped(name);
         if scene.punctual.is_empty() && scene.materials.iter().all(|m| !m.is_emissive()) {
-            // coated.gltf is lit by an environment: a sky brighter near the zenith
+            // coated.gltf and sheen.gltf are lit by an environment: a sky brighter near the zenith
             let texels = (0..32).map(|i| [4.0 - (i / 8) as f32; 3]).collect();
             scene.environment = Some(worker::scene::environment::Environment::new(8, 4, texels, 1.0, 0.0).unwrap());
         }
@@ -451,4 +451,10 @@ fn shipped_feature_scenes_load_what_they_use() {
     let coats: Vec<_> = c.materials.iter().filter_map(|m| m.clearcoat.as_ref()).collect();
     assert_eq!(coats.len(), 5);
     assert_eq!(coats.iter().filter(|k| k.texture.is_some()).count(), 1);
+    let s = shipped("sheen.gltf");
+    assert!(s.warnings.iter().all(|w| w.contains("no lights")), "{:?}", s.warnings);
+    let sheens: Vec<_> = s.materials.iter().filter_map(|m| m.sheen.as_ref()).collect();
+    assert_eq!(sheens.len(), 5);
+    assert_eq!(sheens.iter().filter(|k| k.color_texture.is_some()).count(), 1);
+    assert_eq!(s.materials.iter().filter(|m| m.sheen.is_some() && m.clearcoat.is_some()).count(), 1);
 }

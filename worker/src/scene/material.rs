@@ -1,6 +1,6 @@
 //! Materials: the glTF metallic-roughness material with the extensions we
 //! model (`KHR_materials_emissive_strength`, `_ior`, `_specular`,
-//! `_transmission`, `_volume`, `_unlit`, `_clearcoat`, `KHR_texture_transform`), read into
+//! `_transmission`, `_volume`, `_unlit`, `_clearcoat`, `_sheen`, `KHR_texture_transform`), read into
 //! plain values. [`BsdfKind`] names the fast paths, so a Lambert-only or a
 //! mirror scene runs the same few instructions as before textures existed.
 
@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3A};
 
 use super::texture::{transform_matrix, TexRef};
 use super::warnings::Warnings;
-use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, CoatParams, PbrParams};
+use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, CoatParams, PbrParams, SheenParams};
 use crate::trace::microfacet::ALPHA_DELTA;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,6 +62,8 @@ pub struct Material {
     /// KHR_materials_clearcoat, when its factor is above 0 (boxed: the
     /// materials without one stay as small as they were).
     pub clearcoat: Option<Box<Clearcoat>>,
+    /// KHR_materials_sheen, when its colour is not black (boxed likewise).
+    pub sheen: Option<Box<Sheen>>,
     /// KHR_materials_specular's and _transmission's textures, if any.
     pub layer_textures: Option<Box<LayerTextures>>,
     /// A hit needs [`crate::trace::surface::layer_inputs`]: some texture
@@ -95,13 +97,22 @@ pub struct LayerTexels {
     pub transmission: f32,
     /// The clear coat's weight (R) and roughness (G) texels.
     pub coat: Vec2,
+    /// The sheen's colour texel (RGB, linear) and roughness texel (A).
+    pub sheen: glam::Vec4,
     /// The clear coat's unit normal where it is not the shading normal.
     pub coat_normal: Option<Vec3A>,
 }
 
 impl Default for LayerTexels {
     fn default() -> Self {
-        Self { specular: 1.0, specular_color: Vec3A::ONE, transmission: 1.0, coat: Vec2::ONE, coat_normal: None }
+        Self {
+            specular: 1.0,
+            specular_color: Vec3A::ONE,
+            transmission: 1.0,
+            coat: Vec2::ONE,
+            sheen: glam::Vec4::ONE,
+            coat_normal: None,
+        }
     }
 }
 
@@ -132,21 +143,7 @@ impl Clearcoat {
         if factor == 0.0 {
             return Ok(None);
         }
-        let texture = |k: &str| -> Result<Option<TexRef>, String> {
-            let Some(t) = c.get(k) else { return Ok(None) };
-            let index = t.get("index").and_then(|i| i.as_u64()).filter(|&i| i <= u32::MAX as u64).ok_or_else(|| {
-                format!("KHR_materials_clearcoat's {k} has no valid \"index\" (a texture's number is required)")
-            })?;
-            let (transform, tc) = transform_of(t.get("extensions").and_then(|e| e.get("KHR_texture_transform")));
-            let own = t.get("texCoord").and_then(|v| v.as_u64()).unwrap_or(0);
-            let scale = t.get("scale").and_then(|v| v.as_f64()).map(|v| v as f32).filter(|v| v.is_finite());
-            Ok(Some(TexRef {
-                texture: index as u32,
-                tex_coord: tc.map_or(own, u64::from).min(255) as u8,
-                transform,
-                scale: scale.unwrap_or(1.0),
-            }))
-        };
+        let texture = |k: &str| json_texture_ref(c, "KHR_materials_clearcoat", k);
         Ok(Some(Self {
             factor,
             roughness: number("clearcoatRoughnessFactor", 0.0).clamp(0.0, 1.0),
@@ -159,6 +156,87 @@ impl Clearcoat {
 
     fn texture_refs(&self) -> impl Iterator<Item = &TexRef> {
         [&self.texture, &self.roughness_texture, &self.normal_texture].into_iter().flatten()
+    }
+}
+
+/// A texture reference inside an extension's JSON object (`ext` names it
+/// in the error); None where the key is absent.
+fn json_texture_ref(object: &serde_json::Value, ext: &str, key: &str) -> Result<Option<TexRef>, String> {
+    let Some(t) = object.get(key) else { return Ok(None) };
+    let index = t
+        .get("index")
+        .and_then(|i| i.as_u64())
+        .filter(|&i| i <= u32::MAX as u64)
+        .ok_or_else(|| format!("{ext}'s {key} has no valid \"index\" (a texture's number is required)"))?;
+    let (transform, tc) = transform_of(t.get("extensions").and_then(|e| e.get("KHR_texture_transform")));
+    let own = t.get("texCoord").and_then(|v| v.as_u64()).unwrap_or(0);
+    let scale = t.get("scale").and_then(|v| v.as_f64()).map(|v| v as f32).filter(|v| v.is_finite());
+    Ok(Some(TexRef {
+        texture: index as u32,
+        tex_coord: tc.map_or(own, u64::from).min(255) as u8,
+        transform,
+        scale: scale.unwrap_or(1.0),
+    }))
+}
+
+/// `KHR_materials_sheen`: a Charlie sheen over the base, under any coat.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sheen {
+    /// sheenColorFactor (linear RGB).
+    pub color: Vec3A,
+    pub roughness: f32,
+    /// × color (sRGB, its RGB channels).
+    pub color_texture: Option<TexRef>,
+    /// × roughness (its A channel).
+    pub roughness_texture: Option<TexRef>,
+}
+
+impl Sheen {
+    /// The extension's object; None when its colour is black (no sheen).
+    fn from_json(v: &serde_json::Value) -> Result<Option<Self>, String> {
+        let ext = "KHR_materials_sheen";
+        let color = match v.get("sheenColorFactor") {
+            None => Vec3A::ZERO,
+            Some(c) => {
+                let a = c.as_array().filter(|a| a.len() == 3).ok_or_else(|| {
+                    format!("{ext}'s sheenColorFactor is not three numbers (write [r, g, b], each in 0..1)")
+                })?;
+                let mut rgb = [0.0f32; 3];
+                for (o, x) in rgb.iter_mut().zip(a) {
+                    let x = x
+                        .as_f64()
+                        .filter(|x| x.is_finite())
+                        .ok_or_else(|| format!("{ext}'s sheenColorFactor has a value that is not a finite number"))?;
+                    *o = (x as f32).clamp(0.0, 1.0);
+                }
+                Vec3A::from(rgb)
+            }
+        };
+        let color_texture = json_texture_ref(v, ext, "sheenColorTexture")?;
+        let roughness_texture = json_texture_ref(v, ext, "sheenRoughnessTexture")?;
+        if color.max_element() == 0.0 {
+            return Ok(None);
+        }
+        let roughness = v.get("sheenRoughnessFactor").and_then(|r| r.as_f64()).filter(|r| r.is_finite());
+        Ok(Some(Self {
+            color,
+            roughness: roughness.unwrap_or(0.0).clamp(0.0, 1.0) as f32,
+            color_texture,
+            roughness_texture,
+        }))
+    }
+
+    fn texture_refs(&self) -> impl Iterator<Item = &TexRef> {
+        [&self.color_texture, &self.roughness_texture].into_iter().flatten()
+    }
+
+    /// The sheen's BSDF parameters from its factors and texel (RGB: the
+    /// colour texture's, A: the roughness texture's; 1 where it has none).
+    pub fn params(&self, texel: glam::Vec4) -> SheenParams {
+        SheenParams {
+            color: (self.color * Vec3A::from(texel.truncate())).clamp(Vec3A::ZERO, Vec3A::ONE),
+            roughness: (self.roughness * texel.w).clamp(0.0, 1.0),
+        }
     }
 }
 
@@ -186,6 +264,7 @@ impl Material {
             normal_texture: None,
             emissive_texture: None,
             clearcoat: None,
+            sheen: None,
             layer_textures: None,
             looks_up_layers: false,
         }
@@ -275,9 +354,11 @@ impl Material {
                 warn.add("KHR_materials_clearcoat_ior (the coat's IOR is 1.5)", "material", &name);
             }
         }
+        if let Some(v) = m.extension_value("KHR_materials_sheen") {
+            mat.sheen = Sheen::from_json(v)?.map(Box::new);
+        }
         // occlusionTexture is ignored on purpose: a path tracer computes occlusion
         for (ext, what) in [
-            ("KHR_materials_sheen", "sheen"),
             ("KHR_materials_iridescence", "iridescence"),
             ("KHR_materials_anisotropy", "anisotropy"),
             ("KHR_materials_dispersion", "dispersion"),
@@ -288,7 +369,9 @@ impl Material {
             }
         }
         mat.kind = mat.classify(m.unlit());
-        mat.looks_up_layers = mat.layer_textures.is_some() || mat.clearcoat.as_ref().is_some_and(|c| c.looks_up);
+        mat.looks_up_layers = mat.layer_textures.is_some()
+            || mat.clearcoat.as_ref().is_some_and(|c| c.looks_up)
+            || mat.sheen.as_ref().is_some_and(|s| s.texture_refs().next().is_some());
         Ok(mat)
     }
 
@@ -297,7 +380,10 @@ impl Material {
         if unlit {
             return BsdfKind::Unlit;
         }
-        let plain = self.transmission == 0.0 && self.metallic_roughness_texture.is_none() && self.clearcoat.is_none();
+        let plain = self.transmission == 0.0
+            && self.metallic_roughness_texture.is_none()
+            && self.clearcoat.is_none()
+            && self.sheen.is_none();
         if plain && self.metallic == 0.0 && self.specular == 0.0 {
             BsdfKind::Diffuse
         } else if plain && self.metallic == 1.0 && self.roughness == 0.0 {
@@ -318,6 +404,7 @@ impl Material {
             || self.normal_texture.is_some()
             || self.emissive_texture.is_some()
             || self.clearcoat.as_ref().is_some_and(|c| c.texture_refs().next().is_some())
+            || self.sheen.as_ref().is_some_and(|s| s.texture_refs().next().is_some())
             || self.layer_textures.is_some()
     }
 
@@ -327,6 +414,7 @@ impl Material {
             .into_iter()
             .flatten()
             .chain(self.clearcoat.iter().flat_map(|c| c.texture_refs()))
+            .chain(self.sheen.iter().flat_map(|s| s.texture_refs()))
             .chain(self.layer_textures.iter().flat_map(|l| l.refs()))
     }
 

@@ -1,36 +1,41 @@
 //! The glTF 2.0 metallic-roughness BSDF (specification Appendix B, with
-//! `KHR_materials_ior`, `_specular`, `_transmission` and `_clearcoat`), in
-//! the local shading frame (z = the shading normal, turned to the side `wo`
-//! is on).
+//! `KHR_materials_ior`, `_specular`, `_transmission`, `_sheen` and
+//! `_clearcoat`), in the local shading frame (z = the shading normal,
+//! turned to the side `wo` is on).
 //!
-//!   f_base = (1 − m)·[ (1 − s·F_d)·((1 − t)·diffuse + t·btdf·base) + s·F_d·spec ]
-//!            + m·F_m·spec
-//!   f = (1 − c·F_c)·f_base + c·F_c·spec_c
+//!   f_base  = (1 − m)·[ (1 − s·F_d)·((1 − t)·diffuse + t·btdf·base) + s·F_d·spec ]
+//!             + m·F_m·spec
+//!   f_sheen = sheen(wo, wi) + f_base·scale_sheen(wo, wi)
+//!   f       = (1 − c·F_c)·f_sheen + c·F_c·spec_c
 //!
 //! with m = metallic, t = transmission, s = KHR_materials_specular's weight,
 //! spec = D·V (GGX, Smith height-correlated), F_m = Schlick(base colour) and
-//! F_d = Schlick(F0 from the IOR) at v·h, diffuse = base/π; c = the clear
-//! coat's weight, F_c = Schlick(0.04) at v·n_c and spec_c = D·V of the coat's
-//! own roughness about its own normal n_c (`KHR_materials_clearcoat`'s
-//! `fresnel_coat`: the coat's share depends on the view alone, so it is a
-//! fourth lobe with a probability known from `wo`). Three base lobes are
-//! sampled — microfacet reflection (visible normals), cosine diffuse and
-//! transmission (thin-walled: straight through; with a volume: refracted) —
-//! chosen by probabilities computed from `wo` alone, so `pdf` is the exact
-//! density of `sample` and MIS works. Below α = [`ALPHA_DELTA`] the
-//! microfacet lobes are their delta limits (mirror, straight or refracted
-//! transmission), which `eval`/`pdf` leave out and `sample` flags.
+//! F_d = Schlick(F0 from the IOR) at v·h, diffuse = base/π; the sheen and
+//! its albedo scaling are [`super::sheen`]'s, the clear coat (c, F_c,
+//! spec_c) [`super::coat`]'s. Each layer is a lobe chosen with a
+//! probability computed from `wo` alone, and the base's three lobes —
+//! microfacet reflection (visible normals), cosine diffuse and transmission
+//! (thin-walled: straight through; with a volume: refracted) — likewise, so
+//! `pdf` is the exact density of `sample` and MIS works. Below α =
+//! [`ALPHA_DELTA`] the microfacet lobes are their delta limits (mirror,
+//! straight or refracted transmission), which `eval`/`pdf` leave out and
+//! `sample` flags. A material without a layer builds none and pays one
+//! branch per call for it.
 
 use glam::Vec3A;
 
+use super::coat::CoatLobe;
+pub use super::coat::CoatParams;
 use super::microfacet::{
     ggx_d, refract, sample_visible_normal, schlick, schlick_dielectric, smith_g2, visible_normal_pdf, ALPHA_DELTA,
 };
 use super::sampling::{cosine_hemisphere_pdf, sample_cosine_hemisphere};
+use super::sheen::SheenLobe;
+pub use super::sheen::SheenParams;
 
 /// Luminance weights (the ones DESIGN §3 uses).
 #[inline]
-fn luminance(c: Vec3A) -> f32 {
+pub(super) fn luminance(c: Vec3A) -> f32 {
     0.299 * c.x + 0.587 * c.y + 0.114 * c.z
 }
 
@@ -49,105 +54,6 @@ pub struct PbrParams {
     pub ior: f32,
     /// Thin-walled transmission (no volume): light passes straight through.
     pub thin: bool,
-}
-
-/// `KHR_materials_clearcoat` at a surface point, textures applied; kept
-/// apart from [`PbrParams`] so that a material without a coat does not
-/// carry (or copy) it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CoatParams {
-    /// The coat's weight in [0, 1].
-    pub weight: f32,
-    /// The coat's roughness².
-    pub alpha: f32,
-    /// The coat's normal in the local frame (z: the shading normal; the
-    /// coat keeps the unmapped normal when only the base is normal-mapped).
-    pub normal: Vec3A,
-}
-
-/// F0 of the index of refraction (1.5) glTF gives every clear coat.
-const COAT_F0: f32 = 0.04;
-
-/// The clear coat at one point, for one `wo`.
-#[derive(Clone, Copy, Debug)]
-struct CoatLobe {
-    /// c·F_c(wo·n_c): the share of the base every direction loses to the coat.
-    blend: f32,
-    alpha: f32,
-    /// The probability of sampling the coat.
-    p: f32,
-    /// The coat's frame (t, b, n_c) in the local frame; None: the local frame.
-    frame: Option<[Vec3A; 3]>,
-    /// `wo` in the coat's frame.
-    wo: Vec3A,
-}
-
-impl CoatLobe {
-    fn new(p: &CoatParams, wo: Vec3A, base_weight: f32) -> Option<Self> {
-        let n = p.normal;
-        let frame = (n != Vec3A::Z).then(|| {
-            let n = n.normalize();
-            let (t, b) = super::sampling::frame_from_normal(n);
-            [t, b, n]
-        });
-        let mut lobe = Self { blend: 0.0, alpha: p.alpha, p: 0.0, frame, wo };
-        lobe.wo = lobe.in_coat_frame(wo);
-        if !(lobe.wo.z > 0.0) {
-            // a coat normal facing away from the viewer shows no coat
-            return None;
-        }
-        lobe.blend = p.weight * schlick(Vec3A::splat(COAT_F0), lobe.wo.z).x;
-        let rest = (1.0 - lobe.blend) * base_weight;
-        lobe.p = if rest > 0.0 && rest.is_finite() { lobe.blend / (lobe.blend + rest) } else { 1.0 };
-        Some(lobe)
-    }
-
-    #[inline]
-    fn in_coat_frame(&self, w: Vec3A) -> Vec3A {
-        match &self.frame {
-            None => w,
-            Some([t, b, n]) => Vec3A::new(w.dot(*t), w.dot(*b), w.dot(*n)),
-        }
-    }
-
-    #[inline]
-    fn in_local_frame(&self, w: Vec3A) -> Vec3A {
-        match &self.frame {
-            None => w,
-            Some([t, b, n]) => (*t * w.x + *b * w.y + *n * w.z).normalize(),
-        }
-    }
-
-    fn delta(&self) -> bool {
-        self.alpha < ALPHA_DELTA
-    }
-
-    /// spec_c·(wi·n_c) and the density of sampling the coat's lobe.
-    fn eval(&self, wi: Vec3A) -> (f32, f32) {
-        let (wo, wi) = (self.wo, self.in_coat_frame(wi));
-        if self.delta() || !(wi.z > 0.0) {
-            return (0.0, 0.0);
-        }
-        let h = (wo + wi).normalize_or_zero();
-        let cos_oh = wo.dot(h);
-        if h == Vec3A::ZERO || cos_oh <= 0.0 {
-            return (0.0, 0.0);
-        }
-        let spec = ggx_d(self.alpha, h.z) * smith_g2(self.alpha, wo.z, wi.z) / (4.0 * wo.z);
-        (spec, visible_normal_pdf(wo, h, self.alpha) / (4.0 * cos_oh))
-    }
-
-    /// A direction reflected by the coat (None below its normal).
-    fn sample(&self, u: f32, v: f32) -> Option<Vec3A> {
-        let wo = self.wo;
-        let wi = if self.delta() {
-            Vec3A::new(-wo.x, -wo.y, wo.z)
-        } else {
-            let h = sample_visible_normal(wo, self.alpha, u, v);
-            h * (2.0 * wo.dot(h)) - wo
-        };
-        (wi.z > 0.0).then(|| self.in_local_frame(wi))
-    }
 }
 
 /// One scattering direction drawn from the BSDF.
@@ -174,6 +80,8 @@ pub struct Bsdf {
     /// The sum of the base's lobe weights (what the coat's probability is
     /// measured against).
     base_weight: f32,
+    /// The sheen, if the material has one.
+    sheen: Option<SheenLobe>,
     /// The clear coat, if the material has one.
     coat: Option<CoatLobe>,
 }
@@ -195,16 +103,36 @@ impl Bsdf {
         } else {
             (1.0, 0.0, 0.0)
         };
-        Self { p, wo, eta, p_spec, p_diff, p_trans, base_weight: total, coat: None }
+        Self { p, wo, eta, p_spec, p_diff, p_trans, base_weight: total, sheen: None, coat: None }
+    }
+
+    /// The BSDF under a sheen and a clear coat, either optional (a black
+    /// sheen or a coat of weight 0: the one [`Self::new`] makes).
+    #[inline(always)]
+    pub fn layered(
+        p: PbrParams,
+        sheen: Option<SheenParams>,
+        coat: Option<CoatParams>,
+        wo: Vec3A,
+        entering: bool,
+    ) -> Self {
+        let mut b = Self::new(p, wo, entering);
+        let mut below_coat = b.base_weight;
+        if let Some(s) = sheen {
+            b.sheen = SheenLobe::new(&s, wo, b.base_weight);
+            if let Some(l) = &b.sheen {
+                below_coat = l.weight + l.base_scale(wo) * b.base_weight;
+            }
+        }
+        if let Some(c) = coat.filter(|c| c.weight > 0.0) {
+            b.coat = CoatLobe::new(&c, wo, below_coat);
+        }
+        b
     }
 
     /// The BSDF under a clear coat (weight 0: the one [`Self::new`] makes).
     pub fn coated(p: PbrParams, coat: CoatParams, wo: Vec3A, entering: bool) -> Self {
-        let mut b = Self::new(p, wo, entering);
-        if coat.weight > 0.0 {
-            b.coat = CoatLobe::new(&coat, wo, b.base_weight);
-        }
-        b
+        Self::layered(p, None, Some(coat), wo, entering)
     }
 
     fn dielectric_fresnel_of(p: &PbrParams, cos: f32, eta: f32) -> Vec3A {
@@ -226,7 +154,7 @@ impl Bsdf {
 
     /// True if some lobe is not a delta (light sampling can reach it).
     pub fn has_smooth_lobe(&self) -> bool {
-        self.p_diff > 0.0 || !self.delta() || self.coat.is_some_and(|c| !c.delta())
+        self.p_diff > 0.0 || !self.delta() || self.sheen.is_some() || self.coat.is_some_and(|c| !c.delta())
     }
 
     /// f·|cos θi| and the solid-angle pdf of `sample` for direction `wi`,
@@ -234,18 +162,35 @@ impl Bsdf {
     #[inline]
     pub fn eval(&self, wi: Vec3A) -> (Vec3A, f32) {
         match &self.coat {
-            None => self.eval_base(wi),
+            None => self.eval_below_coat(wi),
             Some(c) => self.eval_coated(c, wi),
         }
     }
 
     fn eval_coated(&self, c: &CoatLobe, wi: Vec3A) -> (Vec3A, f32) {
-        let (f, pdf) = self.eval_base(wi);
+        let (f, pdf) = self.eval_below_coat(wi);
         let (f_c, pdf_c) = c.eval(wi);
         (f * (1.0 - c.blend) + Vec3A::splat(f_c * c.blend), pdf * (1.0 - c.p) + pdf_c * c.p)
     }
 
-    /// [`Self::eval`] of the material under the coat, as if it had none.
+    /// [`Self::eval`] of what lies under the coat, as if it had none.
+    #[inline(always)]
+    fn eval_below_coat(&self, wi: Vec3A) -> (Vec3A, f32) {
+        match &self.sheen {
+            None => self.eval_base(wi),
+            Some(s) => self.eval_sheened(s, wi),
+        }
+    }
+
+    // out of line: a material without a sheen pays one branch for it
+    #[inline(never)]
+    fn eval_sheened(&self, s: &SheenLobe, wi: Vec3A) -> (Vec3A, f32) {
+        let (f, pdf) = self.eval_base(wi);
+        let (f_s, pdf_s) = s.eval(self.wo, wi);
+        (f * s.base_scale(wi) + f_s, pdf * (1.0 - s.p) + pdf_s * s.p)
+    }
+
+    /// [`Self::eval`] of the base alone, without its layers.
     fn eval_base(&self, wi: Vec3A) -> (Vec3A, f32) {
         let (p, wo) = (&self.p, self.wo);
         let dielectric = 1.0 - p.metallic;
@@ -313,7 +258,7 @@ impl Bsdf {
     #[inline]
     pub fn sample(&self, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
         match &self.coat {
-            None => self.sample_base(u_lobe, u, v),
+            None => self.sample_below_coat(u_lobe, u, v),
             Some(c) => self.sample_coated(c, u_lobe, u, v),
         }
     }
@@ -329,11 +274,34 @@ impl Bsdf {
         }
         // the same number, stretched over the base's lobes
         let u_base = ((u_lobe - c.p) / (1.0 - c.p)).min(1.0 - f32::EPSILON / 2.0);
-        let mut s = self.sample_base(u_base, u, v)?;
+        let mut s = self.sample_below_coat(u_base, u, v)?;
         if s.delta {
             // a smooth sample was weighed by the whole mixture already
             s.weight *= (1.0 - c.blend) / (1.0 - c.p);
             s.pdf *= 1.0 - c.p;
+        }
+        Some(s)
+    }
+
+    /// [`Self::sample`] among the sheen and the base's lobes.
+    #[inline(always)]
+    fn sample_below_coat(&self, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
+        match &self.sheen {
+            None => self.sample_base(u_lobe, u, v),
+            Some(sh) => self.sample_sheened(sh, u_lobe, u, v),
+        }
+    }
+
+    #[inline(never)]
+    fn sample_sheened(&self, sh: &SheenLobe, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
+        if u_lobe < sh.p {
+            return self.smooth(sh.sample(u, v));
+        }
+        let u_base = ((u_lobe - sh.p) / (1.0 - sh.p)).min(1.0 - f32::EPSILON / 2.0);
+        let mut s = self.sample_base(u_base, u, v)?;
+        if s.delta {
+            s.weight *= sh.base_scale(s.wi) / (1.0 - sh.p);
+            s.pdf *= 1.0 - sh.p;
         }
         Some(s)
     }
@@ -390,6 +358,11 @@ impl Bsdf {
     /// under a coat they are the base's, chosen after the coat's.
     pub fn lobe_probabilities(&self) -> [f32; 3] {
         [self.p_spec, self.p_diff, self.p_trans]
+    }
+
+    /// The sheen's probability of being sampled (0 without a sheen), for tests.
+    pub fn sheen_probability(&self) -> f32 {
+        self.sheen.map_or(0.0, |s| s.p)
     }
 
     /// The coat's probability of being sampled (0 without a coat), for tests.

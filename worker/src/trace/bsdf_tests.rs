@@ -309,3 +309,84 @@ fn a_coat_normal_facing_away_shows_no_coat() {
     let plain = Bsdf::new(params(0.5, 0.0), wo_at(30.0), true);
     assert_eq!(b.eval(wo_at(10.0)), plain.eval(wo_at(10.0)));
 }
+
+fn sheen(color: f32, roughness: f32) -> Option<SheenParams> {
+    Some(SheenParams { color: Vec3A::new(color, color * 0.8, color * 0.6), roughness })
+}
+
+#[test]
+fn chi2_sheen_lobes() {
+    for &sr in &[0.0f32, 0.3, 0.8] {
+        for &theta in &[5.0f32, 60.0, 85.0] {
+            let seed = (theta as u64) * 15_485_863 + (sr * 1e3) as u64;
+            let over_plastic = Bsdf::layered(params(0.6, 0.0), sheen(1.0, sr), None, wo_at(theta), true);
+            assert!(chi2(&over_plastic, seed) > 1e-4, "sheen {sr} over plastic, θ {theta}°");
+            if theta < 80.0 {
+                // (the grid that integrates the pdf is too coarse for a
+                // metal's and a coat's grazing mirror peaks, as in the coat's test)
+                let coated = Bsdf::layered(params(0.4, 1.0), sheen(0.7, sr), Some(coat(0.8, 0.3)), wo_at(theta), true);
+                assert!(chi2(&coated, seed + 1) > 1e-4, "sheen {sr} over metal under a coat, θ {theta}°");
+            }
+        }
+    }
+}
+
+#[test]
+fn sheen_is_reciprocal() {
+    // away from the horizon, where the lobe keeps the extension's formula
+    // (near it a smooth sheen is scaled to albedo 1, which is not reciprocal)
+    let mut rng = SampleRng::from_hash(5);
+    for &(sr, roughness, metallic) in &[(0.2f32, 0.5f32, 0.0f32), (0.7, 0.3, 1.0)] {
+        for _ in 0..200 {
+            let a = crate::trace::sampling::sample_cosine_hemisphere(rng.next_f32(), rng.next_f32());
+            let b = crate::trace::sampling::sample_cosine_hemisphere(rng.next_f32(), rng.next_f32());
+            if a.z < 0.2 || b.z < 0.2 {
+                continue;
+            }
+            let p = params(roughness, metallic);
+            let fab = Bsdf::layered(p, sheen(1.0, sr), None, a, true).eval(b).0 / b.z;
+            let fba = Bsdf::layered(p, sheen(1.0, sr), None, b, true).eval(a).0 / a.z;
+            assert!((fab - fba).abs().max_element() <= 1e-4 * fab.max_element().max(1e-3), "{fab} vs {fba}");
+        }
+    }
+}
+
+#[test]
+fn a_sheen_over_black_reflects_its_directional_albedo() {
+    let black = PbrParams { base: Vec3A::ZERO, specular: 0.0, ..params(1.0, 0.0) };
+    let white = Some(SheenParams { color: Vec3A::ONE, roughness: 0.4 });
+    for theta in [10.0f32, 50.0, 80.0] {
+        let a = albedo_of(&Bsdf::layered(black, white, None, wo_at(theta), true));
+        let want = crate::trace::sheen::directional_albedo(libm::cosf(theta.to_radians()), 0.4);
+        assert!((a - want).abs() < 0.02 * want.max(0.05), "θ {theta}: albedo {a}, E {want}");
+    }
+}
+
+#[test]
+fn a_sheen_takes_from_the_base_what_it_reflects() {
+    // a white sheen over a white Lambert or a white mirror never reflects
+    // more than arrives, and over the mirror (where the minimum of the two
+    // sides' scalings is the view's) exactly all of it
+    let lambert = PbrParams { base: Vec3A::ONE, specular: 0.0, ..params(1.0, 0.0) };
+    let mirror = PbrParams { base: Vec3A::ONE, ..params(0.0, 1.0) };
+    for sr in [0.1f32, 0.5, 1.0] {
+        let white = Some(SheenParams { color: Vec3A::ONE, roughness: sr });
+        for theta in [0.0f32, 45.0, 80.0] {
+            let a = albedo_of(&Bsdf::layered(lambert, white, None, wo_at(theta), true));
+            assert!(a <= 1.005 && a > 0.8, "sheen {sr} over Lambert, θ {theta}: albedo {a}");
+            let m = albedo_of(&Bsdf::layered(mirror, white, None, wo_at(theta), true));
+            assert!((m - 1.0).abs() < 0.01, "sheen {sr} over a mirror, θ {theta}: albedo {m}");
+        }
+    }
+}
+
+#[test]
+fn a_black_sheen_is_the_material_without_one_bit_for_bit() {
+    let p = params(0.4, 0.3);
+    let black = Some(SheenParams { color: Vec3A::ZERO, roughness: 0.5 });
+    let (a, b) = (Bsdf::new(p, wo_at(30.0), true), Bsdf::layered(p, black, None, wo_at(30.0), true));
+    assert_eq!(b.sheen_probability(), 0.0);
+    let wi = Vec3A::new(-0.5, 0.3, 0.81).normalize();
+    assert_eq!(a.eval(wi), b.eval(wi));
+    assert_eq!(a.sample(0.7, 0.2, 0.9).map(|s| s.weight), b.sample(0.7, 0.2, 0.9).map(|s| s.weight));
+}

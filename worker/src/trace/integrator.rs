@@ -316,16 +316,19 @@ fn scatter_pbr_body(
     if let Some(t) = &texels {
         params = material.with_layer_texels(params, t);
     }
-    let bsdf = match &material.clearcoat {
-        None => Bsdf::new(params, to_local(wo_world), s.front),
-        Some(c) => {
-            let texels = texels.unwrap_or_default();
+    let bsdf = if material.clearcoat.is_none() && material.sheen.is_none() {
+        Bsdf::new(params, to_local(wo_world), s.front)
+    } else {
+        let texels = texels.unwrap_or_default();
+        let coat = material.clearcoat.as_ref().map(|c| {
             let mut coat = c.params(texels.coat);
             if let Some(n) = texels.coat_normal {
                 coat.normal = to_local(n);
             }
-            Bsdf::coated(params, coat, to_local(wo_world), s.front)
-        }
+            coat
+        });
+        let sheen = material.sheen.as_ref().map(|sh| sh.params(texels.sheen));
+        Bsdf::layered(params, sheen, coat, to_local(wo_world), s.front)
     };
     let offset = |through: bool| s.p + s.ng * if through { -world.ray_epsilon } else { world.ray_epsilon };
     if bsdf.has_smooth_lobe() {

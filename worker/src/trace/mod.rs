@@ -4,10 +4,12 @@
 pub mod bsdf;
 pub mod bvh;
 mod bvh_build;
+mod coat;
 mod instanced;
 pub mod integrator;
 pub mod microfacet;
 pub mod sampling;
+pub mod sheen;
 pub mod simd;
 pub mod surface;
 mod traversal;

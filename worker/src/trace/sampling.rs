@@ -19,6 +19,19 @@ pub fn cosine_hemisphere_pdf(cos_theta: f32) -> f32 {
     cos_theta.max(0.0) * std::f32::consts::FRAC_1_PI
 }
 
+/// Uniform direction on the hemisphere around +Z: the concentric disk
+/// lifted by the area-preserving map z = 1 − r² (so strata stay strata).
+/// pdf = 1 / 2π.
+#[inline]
+pub fn sample_uniform_hemisphere(u: f32, v: f32) -> Vec3A {
+    let (dx, dy) = sample_concentric_disk(u, v);
+    let r2 = dx * dx + dy * dy;
+    let s = (2.0 - r2).max(0.0).sqrt();
+    Vec3A::new(dx * s, dy * s, (1.0 - r2).max(0.0))
+}
+
+pub const UNIFORM_HEMISPHERE_PDF: f32 = 0.5 * std::f32::consts::FRAC_1_PI;
+
 /// Shirley–Chiu concentric map of [0,1)² onto the unit disk.
 #[inline]
 pub fn sample_concentric_disk(u: f32, v: f32) -> (f32, f32) {
@@ -105,6 +118,23 @@ mod tests {
         let est = acc / n as f64;
         let two_pi = 2.0 * std::f64::consts::PI;
         assert!((est - two_pi).abs() / two_pi < 0.02, "estimate {est}");
+    }
+
+    #[test]
+    fn uniform_hemisphere_samples_are_unit_upper_and_uniform() {
+        // uniform: the mean of z is 1/2 and a quarter of the samples lie above z = 3/4
+        let mut r = SampleRng::from_hash(4);
+        let n = 200_000;
+        let (mut z_sum, mut high) = (0.0f64, 0usize);
+        for _ in 0..n {
+            let (u, v) = r.next_2d();
+            let d = sample_uniform_hemisphere(u, v);
+            assert!((d.length() - 1.0).abs() < 1e-5 && d.z >= 0.0, "{d}");
+            z_sum += d.z as f64;
+            high += (d.z > 0.75) as usize;
+        }
+        assert!((z_sum / n as f64 - 0.5).abs() < 0.005);
+        assert!((high as f64 / n as f64 - 0.25).abs() < 0.005);
     }
 
     #[test]

@@ -203,8 +203,8 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
 }
 
 /// What a material's layers need beyond [`Surface`] (whose size every
-/// path pays for, so it carries nothing of theirs): the specular and
-/// transmission textures' texels, the clear coat's weight and roughness
+/// path pays for, so it carries nothing of theirs): the specular,
+/// transmission and sheen textures' texels, the clear coat's weight and roughness
 /// texels and its unit normal where that is not `s.ns` (the unmapped normal
 /// under a base normal map, or the coat's own map). Computed again from the
 /// hit, only for materials that have any of these
@@ -222,6 +222,10 @@ pub fn layer_inputs(world: &World, ray_dir: Vec3A, hit: &Hit, s: &Surface, mater
         out.specular = texel(&l.specular, false).map_or(1.0, |t| t.w);
         out.specular_color = texel(&l.specular_color, true).map_or(Vec3A::ONE, |t| Vec3A::from(t.truncate()));
         out.transmission = texel(&l.transmission, false).map_or(1.0, |t| t.x);
+    }
+    if let Some(sh) = &material.sheen {
+        let color = texel(&sh.color_texture, true).map_or(Vec3A::ONE, |t| Vec3A::from(t.truncate()));
+        out.sheen = color.extend(texel(&sh.roughness_texture, false).map_or(1.0, |t| t.w));
     }
     if let Some(c) = material.clearcoat.as_ref().filter(|c| c.looks_up) {
         out.coat = Vec2::new(
