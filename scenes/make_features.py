@@ -12,6 +12,9 @@ as data: URIs) and the environment map scenes/sky.hdr. Pure Python.
   sheen.gltf         fabrics (KHR_materials_sheen): velvet, cloth, a sheen
                      alone over black, a striped sheen texture and a sheen
                      under a clear coat; under sky.hdr
+  brushed.gltf       brushed metals (KHR_materials_anisotropy): strength
+                     0.5 and 1 along the tangent, one turned 90°, a striped
+                     strength texture and a brushed plastic; under sky.hdr
   glass.gltf         a glass sphere (transmission + volume) on a checker
                      floor, lit by a small area light: caustics
   features.gltf      vertex colours, an alpha-masked leaf texture, an
@@ -332,6 +335,32 @@ def sheen():
     d.write("sheen.gltf")
 
 
+def brushed():
+    d = Doc("brushed")
+    d.use("KHR_materials_anisotropy")
+    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
+    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+    n = 64
+    # direction (1, 0) everywhere; strength 1 on every other band of v
+    bands = [bytes((255, 128, 255 if int(y / n * 8) % 2 else 0, 255) * n) for y in range(n)]
+    t_bands = d.texture(n, n, bands)
+    metal = lambda color, rough: {"baseColorFactor": list(color) + [1.0], "metallicFactor": 1.0, "roughnessFactor": rough}
+    steel, gold = (0.85, 0.85, 0.88), (0.9, 0.6, 0.2)
+    spheres = [
+        ("Half brushed", metal(steel, 0.25), {"anisotropyStrength": 0.5}),
+        ("Brushed", metal(steel, 0.25), {"anisotropyStrength": 1.0}),
+        ("Brushed across", metal(steel, 0.25), {"anisotropyStrength": 1.0, "anisotropyRotation": math.pi / 2}),
+        ("Banded gold", metal(gold, 0.2), {"anisotropyStrength": 1.0, "anisotropyTexture": {"index": t_bands}}),
+        ("Brushed plastic", {"baseColorFactor": [0.5, 0.05, 0.05, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.2},
+         {"anisotropyStrength": 0.8}),
+    ]
+    for i, (name, pbr, an) in enumerate(spheres):
+        mat = d.material({"name": name, "pbrMetallicRoughness": pbr, "extensions": {"KHR_materials_anisotropy": an}})
+        d.node({"name": name, "mesh": d.mesh(name, [d.primitive(sphere(-4.0 + 2.0 * i, 0.8, 0.0, 0.8, 64, 32), mat)])})
+    d.camera((0.0, 4.5, 9.0), (0.0, 0.6, 0.0), 36.0)
+    d.write("brushed.gltf")
+
+
 def glass():
     d = Doc("glass")
     d.use("KHR_materials_transmission")
@@ -463,6 +492,7 @@ if __name__ == "__main__":
     materials()
     coated()
     sheen()
+    brushed()
     glass()
     features()
     sky_hdr(os.path.join(HERE, "sky.hdr"))

@@ -407,10 +407,10 @@ fn shipped(name: &str) -> Scene {
 
 #[test]
 fn textured_scenes_are_bit_identical_across_tile_sizes() {
-    for name in ["textured.gltf", "features.gltf", "coated.gltf", "sheen.gltf"] {
+    for name in ["textured.gltf", "features.gltf", "coated.gltf", "sheen.gltf", "brushed.gltf"] {
         let mut scene = shipped(name);
         if scene.punctual.is_empty() && scene.materials.iter().all(|m| !m.is_emissive()) {
-            // coated.gltf and sheen.gltf are lit by an environment: a sky brighter near the zenith
+            // the layered scenes are lit by an environment: a sky brighter near the zenith
             let texels = (0..32).map(|i| [4.0 - (i / 8) as f32; 3]).collect();
             scene.environment = Some(worker::scene::environment::Environment::new(8, 4, texels, 1.0, 0.0).unwrap());
         }
@@ -457,4 +457,9 @@ fn shipped_feature_scenes_load_what_they_use() {
     assert_eq!(sheens.len(), 5);
     assert_eq!(sheens.iter().filter(|k| k.color_texture.is_some()).count(), 1);
     assert_eq!(s.materials.iter().filter(|m| m.sheen.is_some() && m.clearcoat.is_some()).count(), 1);
+    let b = shipped("brushed.gltf");
+    assert!(b.warnings.iter().all(|w| w.contains("no lights")), "{:?}", b.warnings);
+    assert_eq!(b.materials.iter().filter(|m| m.anisotropy.is_some()).count(), 5);
+    // the spheres have no TANGENT: MikkTSpace made them for the anisotropy
+    assert!(b.vertices.tangent.iter().filter(|t| t.truncate().length() > 0.5).count() > 5 * 64 * 32);
 }

@@ -71,12 +71,7 @@ fn the_coat_texture_weighs_it_by_its_red_channel() {
 /// a 1×1 normal map tilting normals 45° towards the tangent as texture 0.
 fn floor_with_tilting_map() -> Value {
     let mut v = doc(&floor(0.0));
-    let position = v["meshes"][0]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize;
-    let p = accessor_f32(&v, position);
-    let uv: Vec<u8> =
-        p.chunks(3).flat_map(|q| [(q[0] + 50.0) / 100.0, (q[2] + 50.0) / 100.0]).flat_map(f32::to_le_bytes).collect();
-    let acc = add_accessor(&mut v, &uv, 5126, p.len() / 3, "VEC2", false);
-    v["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(acc);
+    add_planar_uv(&mut v, 0);
     v["images"] = json!([{"uri": png_data_uri(1, 1, &[218, 128, 218, 255])}]);
     v["textures"] = json!([{"source": 0}]);
     v

@@ -1,6 +1,7 @@
 //! Materials: the glTF metallic-roughness material with the extensions we
 //! model (`KHR_materials_emissive_strength`, `_ior`, `_specular`,
-//! `_transmission`, `_volume`, `_unlit`, `_clearcoat`, `_sheen`, `KHR_texture_transform`), read into
+//! `_transmission`, `_volume`, `_unlit`, `_clearcoat`, `_sheen`, `_anisotropy`,
+//! `KHR_texture_transform`), read into
 //! plain values. [`BsdfKind`] names the fast paths, so a Lambert-only or a
 //! mirror scene runs the same few instructions as before textures existed.
 
@@ -8,7 +9,7 @@ use glam::{Vec2, Vec3A};
 
 use super::texture::{transform_matrix, TexRef};
 use super::warnings::Warnings;
-use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, CoatParams, PbrParams, SheenParams};
+use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, Anisotropic, CoatParams, PbrParams, SheenParams};
 use crate::trace::microfacet::ALPHA_DELTA;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -64,6 +65,8 @@ pub struct Material {
     pub clearcoat: Option<Box<Clearcoat>>,
     /// KHR_materials_sheen, when its colour is not black (boxed likewise).
     pub sheen: Option<Box<Sheen>>,
+    /// KHR_materials_anisotropy, when its strength or texture can make any.
+    pub anisotropy: Option<Box<Anisotropy>>,
     /// KHR_materials_specular's and _transmission's textures, if any.
     pub layer_textures: Option<Box<LayerTextures>>,
     /// A hit needs [`crate::trace::surface::layer_inputs`]: some texture
@@ -99,6 +102,8 @@ pub struct LayerTexels {
     pub coat: Vec2,
     /// The sheen's colour texel (RGB, linear) and roughness texel (A).
     pub sheen: glam::Vec4,
+    /// The anisotropy texel (RG: direction, B: strength; (1, ½, 1) without one).
+    pub anisotropy: Vec3A,
     /// The clear coat's unit normal where it is not the shading normal.
     pub coat_normal: Option<Vec3A>,
 }
@@ -111,6 +116,7 @@ impl Default for LayerTexels {
             transmission: 1.0,
             coat: Vec2::ONE,
             sheen: glam::Vec4::ONE,
+            anisotropy: Vec3A::new(1.0, 0.5, 1.0),
             coat_normal: None,
         }
     }
@@ -240,6 +246,54 @@ impl Sheen {
     }
 }
 
+/// `KHR_materials_anisotropy`: the base's GGX stretched along a direction
+/// in tangent space.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Anisotropy {
+    /// anisotropyStrength in [0, 1].
+    pub strength: f32,
+    /// anisotropyRotation (radians, counter-clockwise from the tangent) as
+    /// its cosine and sine.
+    pub rotation: Vec2,
+    /// RG: direction (2x − 1), B: × strength.
+    pub texture: Option<TexRef>,
+}
+
+impl Anisotropy {
+    /// The extension's object; None when it cannot stretch anything
+    /// (strength 0, the default, with or without a texture).
+    fn from_json(v: &serde_json::Value) -> Result<Option<Self>, String> {
+        let ext = "KHR_materials_anisotropy";
+        let number = |k: &str| -> Result<f32, String> {
+            match v.get(k) {
+                None => Ok(0.0),
+                Some(x) => x
+                    .as_f64()
+                    .filter(|x| x.is_finite())
+                    .map(|x| x as f32)
+                    .ok_or_else(|| format!("{ext}'s {k} is not a finite number")),
+            }
+        };
+        let (strength, angle) = (number("anisotropyStrength")?.clamp(0.0, 1.0), number("anisotropyRotation")?);
+        let texture = json_texture_ref(v, ext, "anisotropyTexture")?;
+        if strength == 0.0 {
+            return Ok(None);
+        }
+        Ok(Some(Self { strength, rotation: Vec2::new(libm::cosf(angle), libm::sinf(angle)), texture }))
+    }
+
+    /// The direction (unit, tangent space) and the stretched lobe for
+    /// roughness² `alpha`, from the texel in `t` (the default texel where
+    /// there is no texture: direction (1, 0), strength × 1).
+    pub fn params(&self, alpha: f32, t: &LayerTexels) -> (Vec2, Anisotropic) {
+        let d = Vec2::new(2.0 * t.anisotropy.x - 1.0, 2.0 * t.anisotropy.y - 1.0);
+        let (c, s) = (self.rotation.x, self.rotation.y);
+        let turned = Vec2::new(c * d.x - s * d.y, s * d.x + c * d.y).normalize_or_zero();
+        let dir = if turned == Vec2::ZERO { Vec2::X } else { turned };
+        (dir, Anisotropic::from_strength(alpha, self.strength * t.anisotropy.z))
+    }
+}
+
 impl Material {
     /// glTF's default material (no `material` on the primitive): white,
     /// metallic 1, roughness 1, as the specification says.
@@ -265,6 +319,7 @@ impl Material {
             emissive_texture: None,
             clearcoat: None,
             sheen: None,
+            anisotropy: None,
             layer_textures: None,
             looks_up_layers: false,
         }
@@ -357,10 +412,12 @@ impl Material {
         if let Some(v) = m.extension_value("KHR_materials_sheen") {
             mat.sheen = Sheen::from_json(v)?.map(Box::new);
         }
+        if let Some(v) = m.extension_value("KHR_materials_anisotropy") {
+            mat.anisotropy = Anisotropy::from_json(v)?.map(Box::new);
+        }
         // occlusionTexture is ignored on purpose: a path tracer computes occlusion
         for (ext, what) in [
             ("KHR_materials_iridescence", "iridescence"),
-            ("KHR_materials_anisotropy", "anisotropy"),
             ("KHR_materials_dispersion", "dispersion"),
             ("KHR_materials_pbrSpecularGlossiness", "specular-glossiness (the metallic-roughness values are used)"),
         ] {
@@ -371,7 +428,8 @@ impl Material {
         mat.kind = mat.classify(m.unlit());
         mat.looks_up_layers = mat.layer_textures.is_some()
             || mat.clearcoat.as_ref().is_some_and(|c| c.looks_up)
-            || mat.sheen.as_ref().is_some_and(|s| s.texture_refs().next().is_some());
+            || mat.sheen.as_ref().is_some_and(|s| s.texture_refs().next().is_some())
+            || mat.anisotropy.as_ref().is_some_and(|a| a.texture.is_some());
         Ok(mat)
     }
 
@@ -383,7 +441,8 @@ impl Material {
         let plain = self.transmission == 0.0
             && self.metallic_roughness_texture.is_none()
             && self.clearcoat.is_none()
-            && self.sheen.is_none();
+            && self.sheen.is_none()
+            && self.anisotropy.is_none();
         if plain && self.metallic == 0.0 && self.specular == 0.0 {
             BsdfKind::Diffuse
         } else if plain && self.metallic == 1.0 && self.roughness == 0.0 {
@@ -391,6 +450,22 @@ impl Material {
         } else {
             BsdfKind::Pbr
         }
+    }
+
+    /// Has a layer or a modifier beyond the base BSDF (a coat, a sheen,
+    /// anisotropy): the path takes [`crate::trace::bsdf::Bsdf::layered`].
+    #[inline]
+    pub fn has_layers(&self) -> bool {
+        self.clearcoat.is_some() || self.sheen.is_some() || self.anisotropy.is_some()
+    }
+
+    /// The texture-coordinate set whose tangents the material needs
+    /// (normal maps and anisotropy read the tangent frame), if any.
+    pub fn tangent_uv_set(&self) -> Option<u8> {
+        if let Some(n) = &self.normal_texture {
+            return Some(n.tex_coord);
+        }
+        self.anisotropy.as_ref().map(|a| a.texture.as_ref().map_or(0, |t| t.tex_coord))
     }
 
     pub fn is_emissive(&self) -> bool {
@@ -405,6 +480,7 @@ impl Material {
             || self.emissive_texture.is_some()
             || self.clearcoat.as_ref().is_some_and(|c| c.texture_refs().next().is_some())
             || self.sheen.as_ref().is_some_and(|s| s.texture_refs().next().is_some())
+            || self.anisotropy.as_ref().is_some_and(|a| a.texture.is_some())
             || self.layer_textures.is_some()
     }
 
@@ -415,6 +491,7 @@ impl Material {
             .flatten()
             .chain(self.clearcoat.iter().flat_map(|c| c.texture_refs()))
             .chain(self.sheen.iter().flat_map(|s| s.texture_refs()))
+            .chain(self.anisotropy.iter().flat_map(|a| a.texture.iter()))
             .chain(self.layer_textures.iter().flat_map(|l| l.refs()))
     }
 

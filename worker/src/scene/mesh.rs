@@ -258,14 +258,15 @@ impl<'a> Loader<'a> {
         Ok(PrimitiveData { positions: d.positions, normals, uv, colors, tangents, triangles })
     }
 
-    /// Normal-mapped primitives without TANGENT get MikkTSpace tangents
-    /// (the glTF specification's rule), computed in object space.
+    /// Normal-mapped or anisotropic primitives without TANGENT get
+    /// MikkTSpace tangents (the glTF specification's rule), computed in
+    /// object space.
     fn with_tangents(&mut self, mut d: PrimitiveData, material: u32) -> PrimitiveData {
-        let Some(nt) = self.materials[material as usize].normal_texture else { return d };
+        let Some(set) = self.materials[material as usize].tangent_uv_set() else { return d };
         if d.tangents.is_some() {
             return d;
         }
-        let Some(uv) = d.uv[nt.tex_coord.min(1) as usize].clone() else { return d };
+        let Some(uv) = d.uv[set.min(1) as usize].clone() else { return d };
         let tangents = super::tangent::generate(&d.positions, d.normals.as_deref(), &uv, &d.triangles);
         // tangents are per corner: un-index the primitive
         let corners: Vec<usize> = d.triangles.iter().flat_map(|t| t.map(|i| i as usize)).collect();

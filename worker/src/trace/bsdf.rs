@@ -24,6 +24,7 @@
 
 use glam::Vec3A;
 
+pub use super::anisotropy::Anisotropic;
 use super::coat::CoatLobe;
 pub use super::coat::CoatParams;
 use super::microfacet::{
@@ -56,6 +57,16 @@ pub struct PbrParams {
     pub thin: bool,
 }
 
+/// What a material has beyond the base at a point: all optional.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Layers {
+    /// `KHR_materials_anisotropy`: the base's GGX lobes stretched along the
+    /// local x axis (the caller turns its frame to the anisotropy direction).
+    pub anisotropy: Option<Anisotropic>,
+    pub sheen: Option<SheenParams>,
+    pub coat: Option<CoatParams>,
+}
+
 /// One scattering direction drawn from the BSDF.
 #[derive(Clone, Copy, Debug)]
 pub struct BsdfSample {
@@ -80,6 +91,9 @@ pub struct Bsdf {
     /// The sum of the base's lobe weights (what the coat's probability is
     /// measured against).
     base_weight: f32,
+    /// The base's anisotropic GGX, if the material has one (None: the
+    /// isotropic functions of `p.alpha`, as before anisotropy existed).
+    aniso: Option<Anisotropic>,
     /// The sheen, if the material has one.
     sheen: Option<SheenLobe>,
     /// The clear coat, if the material has one.
@@ -103,28 +117,27 @@ impl Bsdf {
         } else {
             (1.0, 0.0, 0.0)
         };
-        Self { p, wo, eta, p_spec, p_diff, p_trans, base_weight: total, sheen: None, coat: None }
+        Self { p, wo, eta, p_spec, p_diff, p_trans, base_weight: total, aniso: None, sheen: None, coat: None }
     }
 
-    /// The BSDF under a sheen and a clear coat, either optional (a black
-    /// sheen or a coat of weight 0: the one [`Self::new`] makes).
+    /// The BSDF with its layers (none: the one [`Self::new`] makes; a
+    /// black sheen or a coat of weight 0 are none too).
     #[inline(always)]
-    pub fn layered(
-        p: PbrParams,
-        sheen: Option<SheenParams>,
-        coat: Option<CoatParams>,
-        wo: Vec3A,
-        entering: bool,
-    ) -> Self {
+    pub fn layered(p: PbrParams, layers: &Layers, wo: Vec3A, entering: bool) -> Self {
         let mut b = Self::new(p, wo, entering);
+        if let Some(a) = layers.anisotropy {
+            b.aniso = Some(a);
+            // only the helpers below read α now; this keeps `delta` false
+            b.p.alpha = a.alpha_x.max(a.alpha_y);
+        }
         let mut below_coat = b.base_weight;
-        if let Some(s) = sheen {
+        if let Some(s) = layers.sheen {
             b.sheen = SheenLobe::new(&s, wo, b.base_weight);
             if let Some(l) = &b.sheen {
                 below_coat = l.weight + l.base_scale(wo) * b.base_weight;
             }
         }
-        if let Some(c) = coat.filter(|c| c.weight > 0.0) {
+        if let Some(c) = layers.coat.filter(|c| c.weight > 0.0) {
             b.coat = CoatLobe::new(&c, wo, below_coat);
         }
         b
@@ -132,7 +145,32 @@ impl Bsdf {
 
     /// The BSDF under a clear coat (weight 0: the one [`Self::new`] makes).
     pub fn coated(p: PbrParams, coat: CoatParams, wo: Vec3A, entering: bool) -> Self {
-        Self::layered(p, None, Some(coat), wo, entering)
+        Self::layered(p, &Layers { coat: Some(coat), ..Layers::default() }, wo, entering)
+    }
+
+    /// D(h)·G2(wo, wi) of the base's GGX.
+    #[inline(always)]
+    fn ggx_dg(&self, h: Vec3A, wo: Vec3A, wi: Vec3A) -> f32 {
+        match &self.aniso {
+            None => ggx_d(self.p.alpha, h.z) * smith_g2(self.p.alpha, wo.z, wi.z),
+            Some(a) => a.d(h) * a.g2(wo, wi),
+        }
+    }
+
+    #[inline(always)]
+    fn ggx_visible_normal_pdf(&self, wo: Vec3A, h: Vec3A) -> f32 {
+        match &self.aniso {
+            None => visible_normal_pdf(wo, h, self.p.alpha),
+            Some(a) => a.visible_normal_pdf(wo, h),
+        }
+    }
+
+    #[inline(always)]
+    fn ggx_sample_visible_normal(&self, wo: Vec3A, u: f32, v: f32) -> Vec3A {
+        match &self.aniso {
+            None => sample_visible_normal(wo, self.p.alpha, u, v),
+            Some(a) => a.sample_visible_normal(wo, u, v),
+        }
     }
 
     fn dielectric_fresnel_of(p: &PbrParams, cos: f32, eta: f32) -> Vec3A {
@@ -205,10 +243,10 @@ impl Bsdf {
             let mut f = p.base * (dielectric * layer * (1.0 - p.transmission) * std::f32::consts::FRAC_1_PI);
             let mut pdf = self.p_diff * cosine_hemisphere_pdf(wi.z);
             if !self.delta() {
-                let spec = ggx_d(p.alpha, h.z) * smith_g2(p.alpha, wo.z, wi.z) / (4.0 * wo.z * wi.z);
+                let spec = self.ggx_dg(h, wo, wi) / (4.0 * wo.z * wi.z);
                 let fresnel = schlick(p.base, cos_oh) * p.metallic + f_d * (dielectric * p.specular);
                 f += fresnel * spec;
-                pdf += self.p_spec * visible_normal_pdf(wo, h, p.alpha) / (4.0 * cos_oh);
+                pdf += self.p_spec * self.ggx_visible_normal_pdf(wo, h) / (4.0 * cos_oh);
             }
             return (f * wi.z, pdf);
         }
@@ -228,9 +266,9 @@ impl Bsdf {
             return (Vec3A::ZERO, 0.0);
         }
         let layer = 1.0 - p.specular * Self::dielectric_fresnel_of(p, cos_oh, self.eta).max_element();
-        let spec = ggx_d(p.alpha, h.z) * smith_g2(p.alpha, wo.z, wr.z) / (4.0 * wo.z * wr.z);
+        let spec = self.ggx_dg(h, wo, wr) / (4.0 * wo.z * wr.z);
         let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * spec * wr.z);
-        (f, self.p_trans * visible_normal_pdf(wo, h, p.alpha) / (4.0 * cos_oh))
+        (f, self.p_trans * self.ggx_visible_normal_pdf(wo, h) / (4.0 * cos_oh))
     }
 
     /// Rough refraction into a volume (Walter et al. 2007), radiance transport.
@@ -246,12 +284,11 @@ impl Bsdf {
         }
         let layer = 1.0 - p.specular * Self::dielectric_fresnel_of(p, cos_oh, eta).max_element();
         let denom = cos_ih + cos_oh / eta;
-        let d = ggx_d(p.alpha, h.z);
-        let g = smith_g2(p.alpha, wo.z, wi.z.abs());
-        let ft = d * g * (cos_ih * cos_oh).abs() / (denom * denom * wo.z) / (eta * eta);
+        let dg = self.ggx_dg(h, wo, Vec3A::new(wi.x, wi.y, wi.z.abs()));
+        let ft = dg * (cos_ih * cos_oh).abs() / (denom * denom * wo.z) / (eta * eta);
         let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * ft);
         let dh_dwi = cos_ih.abs() / (denom * denom);
-        (f, self.p_trans * visible_normal_pdf(wo, h, p.alpha) * dh_dwi)
+        (f, self.p_trans * self.ggx_visible_normal_pdf(wo, h) * dh_dwi)
     }
 
     /// Draws a direction: `u_lobe` picks the lobe, (u, v) the direction.
@@ -316,7 +353,7 @@ impl Bsdf {
                     + Self::dielectric_fresnel_of(p, wo.z, self.eta) * ((1.0 - p.metallic) * p.specular);
                 return Some(BsdfSample { wi, weight: f / self.p_spec, pdf: self.p_spec, delta: true });
             }
-            let h = sample_visible_normal(wo, p.alpha, u, v);
+            let h = self.ggx_sample_visible_normal(wo, u, v);
             let wi = h * (2.0 * wo.dot(h)) - wo;
             // a reflection below the surface is lost (single scattering)
             return if wi.z > 0.0 { self.smooth(wi) } else { None };
@@ -332,7 +369,7 @@ impl Bsdf {
             let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * scale);
             return Some(BsdfSample { wi, weight: f / self.p_trans, pdf: self.p_trans, delta: true });
         }
-        let h = sample_visible_normal(wo, p.alpha, u, v);
+        let h = self.ggx_sample_visible_normal(wo, u, v);
         let wi = if p.thin {
             let wr = h * (2.0 * wo.dot(h)) - wo;
             Vec3A::new(wr.x, wr.y, -wr.z)

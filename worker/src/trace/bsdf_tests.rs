@@ -57,7 +57,10 @@ fn chi2(bsdf: &Bsdf, seed: u64) -> f64 {
     }
     // expected counts: Simpson-free midpoint integration, 12×12 per bin
     // narrow lobes need a finer grid to integrate the pdf accurately
-    let sub = if bsdf.p.alpha < 0.05 || bsdf.coat.is_some_and(|c| c.alpha < 0.05) { 160 } else { 12 };
+    let narrow = bsdf.p.alpha < 0.05
+        || bsdf.coat.is_some_and(|c| c.alpha < 0.05)
+        || bsdf.aniso.is_some_and(|a| a.alpha_x.min(a.alpha_y) < 0.05);
+    let sub = if narrow { 160 } else { 12 };
     let (dt, dp) = (std::f64::consts::PI / NT as f64, 2.0 * std::f64::consts::PI / NP as f64);
     let mut expected = vec![0f64; NT * NP];
     for i in 0..NT {
@@ -310,6 +313,11 @@ fn a_coat_normal_facing_away_shows_no_coat() {
     assert_eq!(b.eval(wo_at(10.0)), plain.eval(wo_at(10.0)));
 }
 
+/// The BSDF with a sheen and a coat, both optional, seen from `wo`.
+fn layered(p: PbrParams, sheen: Option<SheenParams>, coat: Option<CoatParams>, wo: Vec3A, entering: bool) -> Bsdf {
+    Bsdf::layered(p, &Layers { sheen, coat, ..Layers::default() }, wo, entering)
+}
+
 fn sheen(color: f32, roughness: f32) -> Option<SheenParams> {
     Some(SheenParams { color: Vec3A::new(color, color * 0.8, color * 0.6), roughness })
 }
@@ -319,12 +327,12 @@ fn chi2_sheen_lobes() {
     for &sr in &[0.0f32, 0.3, 0.8] {
         for &theta in &[5.0f32, 60.0, 85.0] {
             let seed = (theta as u64) * 15_485_863 + (sr * 1e3) as u64;
-            let over_plastic = Bsdf::layered(params(0.6, 0.0), sheen(1.0, sr), None, wo_at(theta), true);
+            let over_plastic = layered(params(0.6, 0.0), sheen(1.0, sr), None, wo_at(theta), true);
             assert!(chi2(&over_plastic, seed) > 1e-4, "sheen {sr} over plastic, θ {theta}°");
             if theta < 80.0 {
                 // (the grid that integrates the pdf is too coarse for a
                 // metal's and a coat's grazing mirror peaks, as in the coat's test)
-                let coated = Bsdf::layered(params(0.4, 1.0), sheen(0.7, sr), Some(coat(0.8, 0.3)), wo_at(theta), true);
+                let coated = layered(params(0.4, 1.0), sheen(0.7, sr), Some(coat(0.8, 0.3)), wo_at(theta), true);
                 assert!(chi2(&coated, seed + 1) > 1e-4, "sheen {sr} over metal under a coat, θ {theta}°");
             }
         }
@@ -344,8 +352,8 @@ fn sheen_is_reciprocal() {
                 continue;
             }
             let p = params(roughness, metallic);
-            let fab = Bsdf::layered(p, sheen(1.0, sr), None, a, true).eval(b).0 / b.z;
-            let fba = Bsdf::layered(p, sheen(1.0, sr), None, b, true).eval(a).0 / a.z;
+            let fab = layered(p, sheen(1.0, sr), None, a, true).eval(b).0 / b.z;
+            let fba = layered(p, sheen(1.0, sr), None, b, true).eval(a).0 / a.z;
             assert!((fab - fba).abs().max_element() <= 1e-4 * fab.max_element().max(1e-3), "{fab} vs {fba}");
         }
     }
@@ -356,7 +364,7 @@ fn a_sheen_over_black_reflects_its_directional_albedo() {
     let black = PbrParams { base: Vec3A::ZERO, specular: 0.0, ..params(1.0, 0.0) };
     let white = Some(SheenParams { color: Vec3A::ONE, roughness: 0.4 });
     for theta in [10.0f32, 50.0, 80.0] {
-        let a = albedo_of(&Bsdf::layered(black, white, None, wo_at(theta), true));
+        let a = albedo_of(&layered(black, white, None, wo_at(theta), true));
         let want = crate::trace::sheen::directional_albedo(libm::cosf(theta.to_radians()), 0.4);
         assert!((a - want).abs() < 0.02 * want.max(0.05), "θ {theta}: albedo {a}, E {want}");
     }
@@ -372,9 +380,9 @@ fn a_sheen_takes_from_the_base_what_it_reflects() {
     for sr in [0.1f32, 0.5, 1.0] {
         let white = Some(SheenParams { color: Vec3A::ONE, roughness: sr });
         for theta in [0.0f32, 45.0, 80.0] {
-            let a = albedo_of(&Bsdf::layered(lambert, white, None, wo_at(theta), true));
+            let a = albedo_of(&layered(lambert, white, None, wo_at(theta), true));
             assert!(a <= 1.005 && a > 0.8, "sheen {sr} over Lambert, θ {theta}: albedo {a}");
-            let m = albedo_of(&Bsdf::layered(mirror, white, None, wo_at(theta), true));
+            let m = albedo_of(&layered(mirror, white, None, wo_at(theta), true));
             assert!((m - 1.0).abs() < 0.01, "sheen {sr} over a mirror, θ {theta}: albedo {m}");
         }
     }
@@ -384,9 +392,75 @@ fn a_sheen_takes_from_the_base_what_it_reflects() {
 fn a_black_sheen_is_the_material_without_one_bit_for_bit() {
     let p = params(0.4, 0.3);
     let black = Some(SheenParams { color: Vec3A::ZERO, roughness: 0.5 });
-    let (a, b) = (Bsdf::new(p, wo_at(30.0), true), Bsdf::layered(p, black, None, wo_at(30.0), true));
+    let (a, b) = (Bsdf::new(p, wo_at(30.0), true), layered(p, black, None, wo_at(30.0), true));
     assert_eq!(b.sheen_probability(), 0.0);
     let wi = Vec3A::new(-0.5, 0.3, 0.81).normalize();
     assert_eq!(a.eval(wi), b.eval(wi));
     assert_eq!(a.sample(0.7, 0.2, 0.9).map(|s| s.weight), b.sample(0.7, 0.2, 0.9).map(|s| s.weight));
+}
+
+fn anisotropic(p: PbrParams, strength: f32, wo: Vec3A, entering: bool) -> Bsdf {
+    let anisotropy = Some(Anisotropic::from_strength(p.alpha, strength));
+    Bsdf::layered(p, &Layers { anisotropy, ..Layers::default() }, wo, entering)
+}
+
+#[test]
+fn chi2_anisotropic_lobes() {
+    // the azimuth matters now: views along the stretched axis, across it and between
+    for &(roughness, strength) in &[(0.3f32, 0.8f32), (0.5, 0.5), (0.1, 1.0)] {
+        for &(theta, phi) in &[(10.0f32, 0.0f32), (50.0, 90.0), (70.0, 30.0)] {
+            let (t, f) = (theta.to_radians(), phi.to_radians());
+            let wo = Vec3A::new(libm::sinf(t) * libm::cosf(f), libm::sinf(t) * libm::sinf(f), libm::cosf(t));
+            let seed = (theta as u64) * 7_368_787 + (phi as u64) * 31 + (roughness * 1e3) as u64;
+            for (what, p) in [("metal", params(roughness, 1.0)), ("plastic", params(roughness, 0.0))] {
+                let b = anisotropic(p, strength, wo, true);
+                let pv = chi2(&b, seed);
+                assert!(pv > 1e-4, "anisotropic {what} (r {roughness}, s {strength}, θ {theta}, φ {phi}): p {pv:e}");
+            }
+            let glass = PbrParams { transmission: 1.0, thin: false, ..params(roughness.max(0.3), 0.0) };
+            let b = anisotropic(glass, strength, wo, true);
+            assert!(chi2(&b, seed + 5) > 1e-4, "anisotropic refraction (s {strength}, θ {theta}, φ {phi})");
+        }
+    }
+}
+
+#[test]
+fn anisotropy_is_reciprocal_and_keeps_energy() {
+    let mut rng = SampleRng::from_hash(9);
+    let p = params(0.4, 1.0);
+    for _ in 0..200 {
+        let a = crate::trace::sampling::sample_cosine_hemisphere(rng.next_f32(), rng.next_f32());
+        let b = crate::trace::sampling::sample_cosine_hemisphere(rng.next_f32(), rng.next_f32());
+        if a.z < 1e-3 || b.z < 1e-3 {
+            continue;
+        }
+        let fab = anisotropic(p, 0.9, a, true).eval(b).0 / b.z;
+        let fba = anisotropic(p, 0.9, b, true).eval(a).0 / a.z;
+        assert!((fab - fba).abs().max_element() <= 1e-4 * fab.max_element().max(1e-3), "{fab} vs {fba}");
+    }
+    // a white conductor loses what single scattering loses, most where
+    // the lobe is widest (α_x = 1 at strength 1), never more than it has;
+    // the isotropic lobe of the larger α bounds the loss from below
+    for theta in [0.0f32, 45.0, 80.0] {
+        let white_metal = PbrParams { base: Vec3A::ONE, ..params(0.3, 1.0) };
+        let a = albedo_of(&anisotropic(white_metal, 1.0, wo_at(theta), true));
+        let widest = albedo_of(&Bsdf::new(PbrParams { base: Vec3A::ONE, ..params(1.0, 1.0) }, wo_at(theta), true));
+        assert!(a <= 1.005 && a >= widest - 0.01, "θ {theta}: albedo {a}, isotropic α = 1: {widest}");
+    }
+}
+
+#[test]
+fn strength_zero_is_the_isotropic_lobe() {
+    // the same lobe through the anisotropic functions (not the same bits:
+    // the loader never builds a lobe of strength 0)
+    let p = params(0.4, 0.5);
+    let (iso, aniso) = (Bsdf::new(p, wo_at(35.0), true), anisotropic(p, 0.0, wo_at(35.0), true));
+    for wi in [Vec3A::new(-0.5, 0.3, 0.81), Vec3A::new(0.2, -0.6, 0.4), Vec3A::new(0.1, 0.1, -0.9)] {
+        let wi = wi.normalize();
+        let ((fa, pa), (fb, pb)) = (iso.eval(wi), aniso.eval(wi));
+        assert!(
+            (fa - fb).abs().max_element() <= 1e-5 * fa.max_element().max(1e-3)
+                && (pa - pb).abs() <= 1e-5 * pa.max(1e-3)
+        );
+    }
 }

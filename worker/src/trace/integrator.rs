@@ -16,7 +16,7 @@ use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
 use crate::scene::light::LightSample;
 use crate::scene::material::{reflect, BsdfKind, Material};
-use crate::trace::bsdf::Bsdf;
+use crate::trace::bsdf::{Bsdf, Layers};
 use crate::trace::bvh::Hit;
 use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
 use crate::trace::surface::{layer_inputs, passes_through, shade, Surface, MAX_PASS_THROUGH};
@@ -309,14 +309,30 @@ fn scatter_pbr_body(
         }
         None => frame_from_normal(ns),
     };
-    let to_local = |w: Vec3A| Vec3A::new(w.dot(t), w.dot(b), w.dot(ns));
-    let to_world = |l: Vec3A| (t * l.x + b * l.y + ns * l.z).normalize();
     let mut params = material.pbr_params(s.base, s.mr);
     let texels = material.looks_up_layers.then(|| layer_inputs(world, -wo_world, hit, s, material));
     if let Some(t) = &texels {
         params = material.with_layer_texels(params, t);
     }
-    let bsdf = if material.clearcoat.is_none() && material.sheen.is_none() {
+    let anisotropy = material.anisotropy.as_ref().map(|a| a.params(params.alpha, &texels.unwrap_or_default()));
+    let (t, b) = match anisotropy {
+        // the frame turned so that x is the anisotropy direction: the
+        // tangent-space (x, y) of KHR_materials_anisotropy, y along the
+        // bitangent n × t of the tangent's handedness
+        Some((dir, _)) => {
+            let handed = if s.tangent.is_some_and(|tg| tg.w < 0.0) { -1.0 } else { 1.0 };
+            let ta = (t * dir.x + b * (dir.y * handed)).normalize_or_zero();
+            if ta == Vec3A::ZERO {
+                (t, b)
+            } else {
+                (ta, ns.cross(ta))
+            }
+        }
+        None => (t, b),
+    };
+    let to_local = |w: Vec3A| Vec3A::new(w.dot(t), w.dot(b), w.dot(ns));
+    let to_world = |l: Vec3A| (t * l.x + b * l.y + ns * l.z).normalize();
+    let bsdf = if !material.has_layers() {
         Bsdf::new(params, to_local(wo_world), s.front)
     } else {
         let texels = texels.unwrap_or_default();
@@ -327,8 +343,12 @@ fn scatter_pbr_body(
             }
             coat
         });
-        let sheen = material.sheen.as_ref().map(|sh| sh.params(texels.sheen));
-        Bsdf::layered(params, sheen, coat, to_local(wo_world), s.front)
+        let layers = Layers {
+            anisotropy: anisotropy.map(|(_, a)| a),
+            sheen: material.sheen.as_ref().map(|sh| sh.params(texels.sheen)),
+            coat,
+        };
+        Bsdf::layered(params, &layers, to_local(wo_world), s.front)
     };
     let offset = |through: bool| s.p + s.ng * if through { -world.ray_epsilon } else { world.ray_epsilon };
     if bsdf.has_smooth_lobe() {

@@ -48,8 +48,15 @@ pub fn smith_g2(alpha: f32, cos_o: f32, cos_i: f32) -> f32 {
 /// G1(wo)·max(0, wo·h)·D(h) / wo.z.
 #[inline]
 pub fn sample_visible_normal(wo: Vec3A, alpha: f32, u: f32, v: f32) -> Vec3A {
+    sample_visible_normal_xy(wo, alpha, alpha, u, v)
+}
+
+/// [`sample_visible_normal`] with its own α along x and along y
+/// (anisotropic GGX, [`super::anisotropy`]).
+#[inline(always)]
+pub fn sample_visible_normal_xy(wo: Vec3A, alpha_x: f32, alpha_y: f32, u: f32, v: f32) -> Vec3A {
     // stretch the view direction to the unit-roughness configuration
-    let vh = Vec3A::new(alpha * wo.x, alpha * wo.y, wo.z).normalize();
+    let vh = Vec3A::new(alpha_x * wo.x, alpha_y * wo.y, wo.z).normalize();
     let lensq = vh.x * vh.x + vh.y * vh.y;
     let t1 = if lensq > 0.0 { Vec3A::new(-vh.y, vh.x, 0.0) / lensq.sqrt() } else { Vec3A::X };
     let t2 = vh.cross(t1);
@@ -61,7 +68,7 @@ pub fn sample_visible_normal(wo: Vec3A, alpha: f32, u: f32, v: f32) -> Vec3A {
     let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * r * libm::sinf(phi);
     let nh = t1 * p1 + t2 * p2 + vh * (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
     // unstretch
-    Vec3A::new(alpha * nh.x, alpha * nh.y, nh.z.max(1e-7)).normalize()
+    Vec3A::new(alpha_x * nh.x, alpha_y * nh.y, nh.z.max(1e-7)).normalize()
 }
 
 /// Density of [`sample_visible_normal`] at h.

@@ -1,6 +1,7 @@
 //! Light transport: the BVH, one camera path with next-event estimation,
 //! and the sampling warps it draws from.
 
+pub mod anisotropy;
 pub mod bsdf;
 pub mod bvh;
 mod bvh_build;

@@ -107,6 +107,18 @@ pub fn add_uv(v: &mut Value, set: u32, uv: [f32; 2]) {
     v["meshes"][0]["primitives"][0]["attributes"][format!("TEXCOORD_{set}")] = json!(acc);
 }
 
+/// Planar texture coordinates (u along +x, v along +z, 100 units = 1) as
+/// TEXCOORD_0 of mesh `mesh`'s first primitive: MikkTSpace then gives it
+/// tangents along +x.
+pub fn add_planar_uv(v: &mut Value, mesh: usize) {
+    let position = v["meshes"][mesh]["primitives"][0]["attributes"]["POSITION"].as_u64().unwrap() as usize;
+    let p = accessor_f32(v, position);
+    let uv: Vec<u8> =
+        p.chunks(3).flat_map(|q| [(q[0] + 50.0) / 100.0, (q[2] + 50.0) / 100.0]).flat_map(f32::to_le_bytes).collect();
+    let acc = add_accessor(v, &uv, 5126, p.len() / 3, "VEC2", false);
+    v["meshes"][mesh]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(acc);
+}
+
 /// `s` under a uniform unit sky.
 pub fn under_unit_sky(mut s: Scene) -> Scene {
     s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
