@@ -255,8 +255,7 @@ def look_rotation(f):
 def materials():
     d = Doc("materials")
     d.use("KHR_materials_specular")
-    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
-    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+    grey_floor(d)
     for row, metallic in enumerate((0.0, 1.0)):
         for i, rough in enumerate((0.0, 0.25, 0.5, 0.75, 1.0)):
             color = (0.9, 0.6, 0.2) if metallic else (0.7, 0.1, 0.1)
@@ -268,12 +267,26 @@ def materials():
     d.write("materials.gltf")
 
 
+def grey_floor(d):
+    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
+    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+
+
+def sphere_row(d, materials, fname, nu=48, nv=24):
+    """Five spheres along x on the grey floor, one per (name, material),
+    the camera of the layered-material scenes, written to fname."""
+    for i, (name, m) in enumerate(materials):
+        mat = d.material(m)
+        d.node({"name": name, "mesh": d.mesh(name, [d.primitive(sphere(-4.0 + 2.0 * i, 0.8, 0.0, 0.8, nu, nv), mat)])})
+    d.camera((0.0, 4.5, 9.0), (0.0, 0.6, 0.0), 36.0)
+    d.write(fname)
+
+
 def coated():
     d = Doc("coated")
     d.use("KHR_materials_specular")
     d.use("KHR_materials_clearcoat")
-    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
-    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+    grey_floor(d)
     # the last sphere: bumps in the base's normal map (the coat stays
     # smooth: it has no map of its own) and the coat only on stripes
     n = 128
@@ -300,20 +313,15 @@ def coated():
         ("Striped coat", plastic((0.1, 0.25, 0.6), 0.6), {"clearcoatFactor": 1.0, "clearcoatTexture": {"index": t_coat}},
          {"normalTexture": {"index": t_nrm}}),
     ]
-    for i, (name, pbr, coat, extra) in enumerate(spheres):
-        m = dict({"name": name, "pbrMetallicRoughness": pbr, "extensions": {"KHR_materials_clearcoat": coat}}, **extra)
-        mat = d.material(m)
-        d.node({"name": name, "mesh": d.mesh(name, [d.primitive(sphere(-4.0 + 2.0 * i, 0.8, 0.0, 0.8, 48, 24), mat)])})
-    d.camera((0.0, 4.5, 9.0), (0.0, 0.6, 0.0), 36.0)
-    d.write("coated.gltf")
+    sphere_row(d, [(name, dict({"name": name, "pbrMetallicRoughness": pbr, "extensions": {"KHR_materials_clearcoat": coat}},
+                               **extra)) for name, pbr, coat, extra in spheres], "coated.gltf")
 
 
 def sheen():
     d = Doc("sheen")
     d.use("KHR_materials_sheen")
     d.use("KHR_materials_clearcoat")
-    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
-    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+    grey_floor(d)
     n = 64
     stripes = [bytes(b for x in range(n) for b in ((255, 255, 255, 255) if int(x / n * 12) % 2 else (40, 40, 40, 255)))
                for _ in range(n)]
@@ -328,18 +336,14 @@ def sheen():
         ("Coated sheen", cloth((0.3, 0.15, 0.02), 0.8), {"sheenColorFactor": [1.0, 0.8, 0.5], "sheenRoughnessFactor": 0.5},
          {"KHR_materials_clearcoat": {"clearcoatFactor": 1.0, "clearcoatRoughnessFactor": 0.1}}),
     ]
-    for i, (name, pbr, sh, more) in enumerate(spheres):
-        mat = d.material({"name": name, "pbrMetallicRoughness": pbr, "extensions": dict({"KHR_materials_sheen": sh}, **more)})
-        d.node({"name": name, "mesh": d.mesh(name, [d.primitive(sphere(-4.0 + 2.0 * i, 0.8, 0.0, 0.8, 48, 24), mat)])})
-    d.camera((0.0, 4.5, 9.0), (0.0, 0.6, 0.0), 36.0)
-    d.write("sheen.gltf")
+    sphere_row(d, [(name, {"name": name, "pbrMetallicRoughness": pbr, "extensions": dict({"KHR_materials_sheen": sh}, **more)})
+                   for name, pbr, sh, more in spheres], "sheen.gltf")
 
 
 def brushed():
     d = Doc("brushed")
     d.use("KHR_materials_anisotropy")
-    grey = d.material(lambert((0.5, 0.5, 0.5), name="Floor"))
-    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)]), grey)])})
+    grey_floor(d)
     n = 64
     # direction (1, 0) everywhere; strength 1 on every other band of v
     bands = [bytes((255, 128, 255 if int(y / n * 8) % 2 else 0, 255) * n) for y in range(n)]
@@ -354,11 +358,8 @@ def brushed():
         ("Brushed plastic", {"baseColorFactor": [0.5, 0.05, 0.05, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.2},
          {"anisotropyStrength": 0.8}),
     ]
-    for i, (name, pbr, an) in enumerate(spheres):
-        mat = d.material({"name": name, "pbrMetallicRoughness": pbr, "extensions": {"KHR_materials_anisotropy": an}})
-        d.node({"name": name, "mesh": d.mesh(name, [d.primitive(sphere(-4.0 + 2.0 * i, 0.8, 0.0, 0.8, 64, 32), mat)])})
-    d.camera((0.0, 4.5, 9.0), (0.0, 0.6, 0.0), 36.0)
-    d.write("brushed.gltf")
+    sphere_row(d, [(name, {"name": name, "pbrMetallicRoughness": pbr, "extensions": {"KHR_materials_anisotropy": an}})
+                   for name, pbr, an in spheres], "brushed.gltf", 64, 32)
 
 
 def glass():
