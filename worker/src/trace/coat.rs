@@ -9,7 +9,7 @@ use glam::Vec3A;
 use super::microfacet::{ggx_d, sample_visible_normal, schlick, smith_g2, visible_normal_pdf, ALPHA_DELTA};
 
 /// `KHR_materials_clearcoat` at a surface point, textures applied; kept
-/// apart from [`PbrParams`] so that a material without a coat does not
+/// apart from [`super::bsdf::PbrParams`] so that a material without a coat does not
 /// carry (or copy) it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CoatParams {

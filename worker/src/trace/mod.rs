@@ -5,7 +5,7 @@ pub mod anisotropy;
 pub mod bsdf;
 pub mod bvh;
 mod bvh_build;
-mod coat;
+pub mod coat;
 mod instanced;
 pub mod integrator;
 pub mod microfacet;

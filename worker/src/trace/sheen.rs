@@ -8,7 +8,7 @@
 //! D(h) = (2 + 1/α)·sin(θh)^(1/α) / 2π with α = roughness², V the Charlie
 //! visibility 1 / ((1 + Λ(v) + Λ(l))·4·(n·v)(n·l)) with Estevez and Kulla's
 //! fitted Λ, and E the lobe's directional albedo. E is integrated from this
-//! very lobe once per process ([`albedo_table`]), so the base loses exactly
+//! very lobe once per process (`albedo_table`), so the base loses exactly
 //! what the sheen reflects; nothing is copied from another renderer's table.
 //! Every transcendental goes through `libm`, so the lobe (and the table) are
 //! the same bits on every machine, as DESIGN §4 requires.
