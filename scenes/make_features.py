@@ -15,6 +15,10 @@ as data: URIs) and the environment map scenes/sky.hdr. Pure Python.
   brushed.gltf       brushed metals (KHR_materials_anisotropy): strength
                      0.5 and 1 along the tangent, one turned 90°, a striped
                      strength texture and a brushed plastic; under sky.hdr
+  iridescent.gltf    thin films (KHR_materials_iridescence): 250 and 450 nm
+                     over black plastic, half a film, one over steel and
+                     one whose thickness follows a gradient texture; under
+                     sky.hdr
   glass.gltf         a glass sphere (transmission + volume) on a checker
                      floor, lit by a small area light: caustics
   features.gltf      vertex colours, an alpha-masked leaf texture, an
@@ -362,6 +366,29 @@ def brushed():
                    for name, pbr, an in spheres], "brushed.gltf", 64, 32)
 
 
+def iridescent():
+    d = Doc("iridescent")
+    d.use("KHR_materials_iridescence")
+    grey_floor(d)
+    n = 64
+    # thickness from the minimum (top, v = 0) to the maximum (bottom)
+    ramp = [bytes((255, int(255 * y / (n - 1)), 0, 255) * n) for y in range(n)]
+    t_ramp = d.texture(n, n, ramp)
+    plastic = lambda color, rough: {"baseColorFactor": list(color) + [1.0], "metallicFactor": 0.0, "roughnessFactor": rough}
+    black = plastic((0.01, 0.01, 0.01), 0.15)
+    spheres = [
+        ("Film 250 nm", black, {"iridescenceFactor": 1.0, "iridescenceThicknessMaximum": 250.0}),
+        ("Film 450 nm", black, {"iridescenceFactor": 1.0, "iridescenceThicknessMaximum": 450.0}),
+        ("Half a film", black, {"iridescenceFactor": 0.5, "iridescenceThicknessMaximum": 450.0}),
+        ("Film on steel", {"baseColorFactor": [0.8, 0.8, 0.82, 1.0], "metallicFactor": 1.0, "roughnessFactor": 0.15},
+         {"iridescenceFactor": 1.0, "iridescenceIor": 1.5, "iridescenceThicknessMaximum": 350.0}),
+        ("Film gradient", black, {"iridescenceFactor": 1.0, "iridescenceThicknessMinimum": 100.0,
+                                  "iridescenceThicknessMaximum": 800.0, "iridescenceThicknessTexture": {"index": t_ramp}}),
+    ]
+    sphere_row(d, [(name, {"name": name, "pbrMetallicRoughness": pbr, "extensions": {"KHR_materials_iridescence": f}})
+                   for name, pbr, f in spheres], "iridescent.gltf")
+
+
 def glass():
     d = Doc("glass")
     d.use("KHR_materials_transmission")
@@ -494,6 +521,7 @@ if __name__ == "__main__":
     coated()
     sheen()
     brushed()
+    iridescent()
     glass()
     features()
     sky_hdr(os.path.join(HERE, "sky.hdr"))

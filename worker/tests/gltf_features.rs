@@ -407,7 +407,7 @@ fn shipped(name: &str) -> Scene {
 
 #[test]
 fn textured_scenes_are_bit_identical_across_tile_sizes() {
-    for name in ["textured.gltf", "features.gltf", "coated.gltf", "sheen.gltf", "brushed.gltf"] {
+    for name in ["textured.gltf", "features.gltf", "coated.gltf", "sheen.gltf", "brushed.gltf", "iridescent.gltf"] {
         let mut scene = shipped(name);
         if scene.punctual.is_empty() && scene.materials.iter().all(|m| !m.is_emissive()) {
             // the layered scenes are lit by an environment: a sky brighter near the zenith
@@ -462,4 +462,9 @@ fn shipped_feature_scenes_load_what_they_use() {
     assert_eq!(b.materials.iter().filter(|m| m.anisotropy.is_some()).count(), 5);
     // the spheres have no TANGENT: MikkTSpace made them for the anisotropy
     assert!(b.vertices.tangent.iter().filter(|t| t.truncate().length() > 0.5).count() > 5 * 64 * 32);
+    let i = shipped("iridescent.gltf");
+    assert!(i.warnings.iter().all(|w| w.contains("no lights")), "{:?}", i.warnings);
+    let films: Vec<_> = i.materials.iter().filter_map(|m| m.iridescence.as_ref()).collect();
+    assert_eq!(films.len(), 5);
+    assert_eq!(films.iter().filter(|f| f.thickness_texture.is_some()).count(), 1);
 }

@@ -1,6 +1,6 @@
 //! Materials: the glTF metallic-roughness material with the extensions we
 //! model (`KHR_materials_emissive_strength`, `_ior`, `_specular`,
-//! `_transmission`, `_volume`, `_unlit`, `_clearcoat`, `_sheen`, `_anisotropy`,
+//! `_transmission`, `_volume`, `_unlit`, `_clearcoat`, `_sheen`, `_anisotropy`, `_iridescence`,
 //! `KHR_texture_transform`), read into
 //! plain values. [`BsdfKind`] names the fast paths, so a Lambert-only or a
 //! mirror scene runs the same few instructions as before textures existed.
@@ -9,7 +9,9 @@ use glam::{Vec2, Vec3A};
 
 use super::texture::{transform_matrix, TexRef};
 use super::warnings::Warnings;
-use crate::trace::bsdf::{alpha_from_roughness, f0_from_ior, Anisotropic, CoatParams, PbrParams, SheenParams};
+use crate::trace::bsdf::{
+    alpha_from_roughness, f0_from_ior, Anisotropic, CoatParams, IridescenceParams, PbrParams, SheenParams,
+};
 use crate::trace::microfacet::ALPHA_DELTA;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -67,6 +69,8 @@ pub struct Material {
     pub sheen: Option<Box<Sheen>>,
     /// KHR_materials_anisotropy, when its strength or texture can make any.
     pub anisotropy: Option<Box<Anisotropy>>,
+    /// KHR_materials_iridescence, when its factor is above 0.
+    pub iridescence: Option<Box<Iridescence>>,
     /// KHR_materials_specular's and _transmission's textures, if any.
     pub layer_textures: Option<Box<LayerTextures>>,
     /// A hit needs [`crate::trace::surface::layer_inputs`]: some texture
@@ -104,6 +108,8 @@ pub struct LayerTexels {
     pub sheen: glam::Vec4,
     /// The anisotropy texel (RG: direction, B: strength; (1, ½, 1) without one).
     pub anisotropy: Vec3A,
+    /// The iridescence factor texel (R) and thickness texel (G).
+    pub iridescence: Vec2,
     /// The clear coat's unit normal where it is not the shading normal.
     pub coat_normal: Option<Vec3A>,
 }
@@ -117,6 +123,7 @@ impl Default for LayerTexels {
             coat: Vec2::ONE,
             sheen: glam::Vec4::ONE,
             anisotropy: Vec3A::new(1.0, 0.5, 1.0),
+            iridescence: Vec2::ONE,
             coat_normal: None,
         }
     }
@@ -294,6 +301,65 @@ impl Anisotropy {
     }
 }
 
+/// `KHR_materials_iridescence`: a thin film over the base.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Iridescence {
+    pub factor: f32,
+    /// × factor (its R channel).
+    pub texture: Option<TexRef>,
+    pub ior: f32,
+    /// The thickness range in nanometres: mix(min, max, the thickness
+    /// texture's G); without that texture, the maximum.
+    pub thickness: Vec2,
+    pub thickness_texture: Option<TexRef>,
+}
+
+impl Iridescence {
+    /// The extension's object; None when its factor is 0 (the default).
+    fn from_json(v: &serde_json::Value) -> Result<Option<Self>, String> {
+        let ext = "KHR_materials_iridescence";
+        let number = |k: &str, default: f32| -> Result<f32, String> {
+            match v.get(k) {
+                None => Ok(default),
+                Some(x) => x
+                    .as_f64()
+                    .filter(|x| x.is_finite())
+                    .map(|x| x as f32)
+                    .ok_or_else(|| format!("{ext}'s {k} is not a finite number")),
+            }
+        };
+        let factor = number("iridescenceFactor", 0.0)?.clamp(0.0, 1.0);
+        let ior = number("iridescenceIor", 1.3)?;
+        let (min, max) = (number("iridescenceThicknessMinimum", 100.0)?, number("iridescenceThicknessMaximum", 400.0)?);
+        if !(ior >= 1.0) {
+            return Err(format!("{ext}'s iridescenceIor is {ior}: an index of refraction is at least 1"));
+        }
+        if !(min >= 0.0 && max >= 0.0) {
+            return Err(format!("{ext}'s thickness range {min}..{max} nm is negative (thicknesses are ≥ 0)"));
+        }
+        let texture = json_texture_ref(v, ext, "iridescenceTexture")?;
+        let thickness_texture = json_texture_ref(v, ext, "iridescenceThicknessTexture")?;
+        if factor == 0.0 {
+            return Ok(None);
+        }
+        Ok(Some(Self { factor, texture, ior: ior.min(5.0), thickness: Vec2::new(min, max), thickness_texture }))
+    }
+
+    fn texture_refs(&self) -> impl Iterator<Item = &TexRef> {
+        [&self.texture, &self.thickness_texture].into_iter().flatten()
+    }
+
+    /// The film at a point from the texels in `t` (1 where there is none).
+    pub fn params(&self, t: &LayerTexels) -> IridescenceParams {
+        let g = if self.thickness_texture.is_some() { t.iridescence.y } else { 1.0 };
+        IridescenceParams {
+            factor: (self.factor * t.iridescence.x).clamp(0.0, 1.0),
+            ior: self.ior,
+            thickness: self.thickness.x + (self.thickness.y - self.thickness.x) * g,
+        }
+    }
+}
+
 impl Material {
     /// glTF's default material (no `material` on the primitive): white,
     /// metallic 1, roughness 1, as the specification says.
@@ -320,6 +386,7 @@ impl Material {
             clearcoat: None,
             sheen: None,
             anisotropy: None,
+            iridescence: None,
             layer_textures: None,
             looks_up_layers: false,
         }
@@ -412,12 +479,14 @@ impl Material {
         if let Some(v) = m.extension_value("KHR_materials_sheen") {
             mat.sheen = Sheen::from_json(v)?.map(Box::new);
         }
+        if let Some(v) = m.extension_value("KHR_materials_iridescence") {
+            mat.iridescence = Iridescence::from_json(v)?.map(Box::new);
+        }
         if let Some(v) = m.extension_value("KHR_materials_anisotropy") {
             mat.anisotropy = Anisotropy::from_json(v)?.map(Box::new);
         }
         // occlusionTexture is ignored on purpose: a path tracer computes occlusion
         for (ext, what) in [
-            ("KHR_materials_iridescence", "iridescence"),
             ("KHR_materials_dispersion", "dispersion"),
             ("KHR_materials_pbrSpecularGlossiness", "specular-glossiness (the metallic-roughness values are used)"),
         ] {
@@ -429,7 +498,8 @@ impl Material {
         mat.looks_up_layers = mat.layer_textures.is_some()
             || mat.clearcoat.as_ref().is_some_and(|c| c.looks_up)
             || mat.sheen.as_ref().is_some_and(|s| s.texture_refs().next().is_some())
-            || mat.anisotropy.as_ref().is_some_and(|a| a.texture.is_some());
+            || mat.anisotropy.as_ref().is_some_and(|a| a.texture.is_some())
+            || mat.iridescence.as_ref().is_some_and(|i| i.texture_refs().next().is_some());
         Ok(mat)
     }
 
@@ -442,7 +512,8 @@ impl Material {
             && self.metallic_roughness_texture.is_none()
             && self.clearcoat.is_none()
             && self.sheen.is_none()
-            && self.anisotropy.is_none();
+            && self.anisotropy.is_none()
+            && self.iridescence.is_none();
         if plain && self.metallic == 0.0 && self.specular == 0.0 {
             BsdfKind::Diffuse
         } else if plain && self.metallic == 1.0 && self.roughness == 0.0 {
@@ -453,10 +524,10 @@ impl Material {
     }
 
     /// Has a layer or a modifier beyond the base BSDF (a coat, a sheen,
-    /// anisotropy): the path takes [`crate::trace::bsdf::Bsdf::layered`].
+    /// anisotropy, a film): the path takes [`crate::trace::bsdf::Bsdf::layered`].
     #[inline]
     pub fn has_layers(&self) -> bool {
-        self.clearcoat.is_some() || self.sheen.is_some() || self.anisotropy.is_some()
+        self.clearcoat.is_some() || self.sheen.is_some() || self.anisotropy.is_some() || self.iridescence.is_some()
     }
 
     /// The texture-coordinate set whose tangents the material needs
@@ -481,6 +552,7 @@ impl Material {
             || self.clearcoat.as_ref().is_some_and(|c| c.texture_refs().next().is_some())
             || self.sheen.as_ref().is_some_and(|s| s.texture_refs().next().is_some())
             || self.anisotropy.as_ref().is_some_and(|a| a.texture.is_some())
+            || self.iridescence.as_ref().is_some_and(|i| i.texture_refs().next().is_some())
             || self.layer_textures.is_some()
     }
 
@@ -492,6 +564,7 @@ impl Material {
             .chain(self.clearcoat.iter().flat_map(|c| c.texture_refs()))
             .chain(self.sheen.iter().flat_map(|s| s.texture_refs()))
             .chain(self.anisotropy.iter().flat_map(|a| a.texture.iter()))
+            .chain(self.iridescence.iter().flat_map(|i| i.texture_refs()))
             .chain(self.layer_textures.iter().flat_map(|l| l.refs()))
     }
 

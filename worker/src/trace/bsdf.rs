@@ -27,6 +27,8 @@ use glam::Vec3A;
 pub use super::anisotropy::Anisotropic;
 use super::coat::CoatLobe;
 pub use super::coat::CoatParams;
+use super::iridescence::film_fresnel;
+pub use super::iridescence::IridescenceParams;
 use super::microfacet::{
     ggx_d, refract, sample_visible_normal, schlick, schlick_dielectric, smith_g2, visible_normal_pdf, ALPHA_DELTA,
 };
@@ -63,6 +65,8 @@ pub struct Layers {
     /// `KHR_materials_anisotropy`: the base's GGX lobes stretched along the
     /// local x axis (the caller turns its frame to the anisotropy direction).
     pub anisotropy: Option<Anisotropic>,
+    /// `KHR_materials_iridescence`: a thin film changing the base's Fresnel.
+    pub iridescence: Option<IridescenceParams>,
     pub sheen: Option<SheenParams>,
     pub coat: Option<CoatParams>,
 }
@@ -94,6 +98,8 @@ pub struct Bsdf {
     /// The base's anisotropic GGX, if the material has one (None: the
     /// isotropic functions of `p.alpha`, as before anisotropy existed).
     aniso: Option<Anisotropic>,
+    /// The base's iridescent film, if the material has one.
+    film: Option<IridescenceParams>,
     /// The sheen, if the material has one.
     sheen: Option<SheenLobe>,
     /// The clear coat, if the material has one.
@@ -117,7 +123,19 @@ impl Bsdf {
         } else {
             (1.0, 0.0, 0.0)
         };
-        Self { p, wo, eta, p_spec, p_diff, p_trans, base_weight: total, aniso: None, sheen: None, coat: None }
+        Self {
+            p,
+            wo,
+            eta,
+            p_spec,
+            p_diff,
+            p_trans,
+            base_weight: total,
+            aniso: None,
+            film: None,
+            sheen: None,
+            coat: None,
+        }
     }
 
     /// The BSDF with its layers (none: the one [`Self::new`] makes; a
@@ -130,6 +148,7 @@ impl Bsdf {
             // only the helpers below read α now; this keeps `delta` false
             b.p.alpha = a.alpha_x.max(a.alpha_y);
         }
+        b.film = layers.iridescence.filter(|f| f.factor > 0.0);
         let mut below_coat = b.base_weight;
         if let Some(s) = layers.sheen {
             b.sheen = SheenLobe::new(&s, wo, b.base_weight);
@@ -171,6 +190,37 @@ impl Bsdf {
             None => sample_visible_normal(wo, self.p.alpha, u, v),
             Some(a) => a.sample_visible_normal(wo, u, v),
         }
+    }
+
+    /// The dielectric layer's Fresnel at cos θ = `cos` (to the microfacet),
+    /// through any iridescent film.
+    #[inline(always)]
+    fn dielectric_fresnel(&self, cos: f32) -> Vec3A {
+        let f = Self::dielectric_fresnel_of(&self.p, cos, self.eta);
+        match &self.film {
+            None => f,
+            Some(film) => self.through_film(f, film, cos, self.p.f0),
+        }
+    }
+
+    /// The conductor's Fresnel (Schlick of the base colour), through any film.
+    #[inline(always)]
+    fn metal_fresnel(&self, cos: f32) -> Vec3A {
+        let f = schlick(self.p.base, cos);
+        match &self.film {
+            None => f,
+            Some(film) => self.through_film(f, film, cos, self.p.base),
+        }
+    }
+
+    /// mix(F, F_film, factor); the film lies on the outside, so a ray
+    /// inside a volume meets the bare interface.
+    #[inline(never)]
+    fn through_film(&self, f: Vec3A, film: &IridescenceParams, cos: f32, base_f0: Vec3A) -> Vec3A {
+        if !self.p.thin && self.p.transmission > 0.0 && self.eta < 1.0 {
+            return f;
+        }
+        f + (film_fresnel(film, cos, base_f0) - f) * film.factor
     }
 
     fn dielectric_fresnel_of(p: &PbrParams, cos: f32, eta: f32) -> Vec3A {
@@ -238,13 +288,13 @@ impl Bsdf {
             if h == Vec3A::ZERO || cos_oh <= 0.0 {
                 return (Vec3A::ZERO, 0.0);
             }
-            let f_d = Self::dielectric_fresnel_of(p, cos_oh, self.eta);
+            let f_d = self.dielectric_fresnel(cos_oh);
             let layer = 1.0 - p.specular * f_d.max_element();
             let mut f = p.base * (dielectric * layer * (1.0 - p.transmission) * std::f32::consts::FRAC_1_PI);
             let mut pdf = self.p_diff * cosine_hemisphere_pdf(wi.z);
             if !self.delta() {
                 let spec = self.ggx_dg(h, wo, wi) / (4.0 * wo.z * wi.z);
-                let fresnel = schlick(p.base, cos_oh) * p.metallic + f_d * (dielectric * p.specular);
+                let fresnel = self.metal_fresnel(cos_oh) * p.metallic + f_d * (dielectric * p.specular);
                 f += fresnel * spec;
                 pdf += self.p_spec * self.ggx_visible_normal_pdf(wo, h) / (4.0 * cos_oh);
             }
@@ -265,7 +315,7 @@ impl Bsdf {
         if h == Vec3A::ZERO || cos_oh <= 0.0 {
             return (Vec3A::ZERO, 0.0);
         }
-        let layer = 1.0 - p.specular * Self::dielectric_fresnel_of(p, cos_oh, self.eta).max_element();
+        let layer = 1.0 - p.specular * self.dielectric_fresnel(cos_oh).max_element();
         let spec = self.ggx_dg(h, wo, wr) / (4.0 * wo.z * wr.z);
         let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * spec * wr.z);
         (f, self.p_trans * self.ggx_visible_normal_pdf(wo, h) / (4.0 * cos_oh))
@@ -282,7 +332,7 @@ impl Bsdf {
         if h == Vec3A::ZERO || cos_oh <= 0.0 || cos_ih >= 0.0 {
             return (Vec3A::ZERO, 0.0);
         }
-        let layer = 1.0 - p.specular * Self::dielectric_fresnel_of(p, cos_oh, eta).max_element();
+        let layer = 1.0 - p.specular * self.dielectric_fresnel(cos_oh).max_element();
         let denom = cos_ih + cos_oh / eta;
         let dg = self.ggx_dg(h, wo, Vec3A::new(wi.x, wi.y, wi.z.abs()));
         let ft = dg * (cos_ih * cos_oh).abs() / (denom * denom * wo.z) / (eta * eta);
@@ -349,8 +399,8 @@ impl Bsdf {
         if u_lobe < self.p_spec {
             if self.delta() {
                 let wi = Vec3A::new(-wo.x, -wo.y, wo.z);
-                let f = schlick(p.base, wo.z) * p.metallic
-                    + Self::dielectric_fresnel_of(p, wo.z, self.eta) * ((1.0 - p.metallic) * p.specular);
+                let f = self.metal_fresnel(wo.z) * p.metallic
+                    + self.dielectric_fresnel(wo.z) * ((1.0 - p.metallic) * p.specular);
                 return Some(BsdfSample { wi, weight: f / self.p_spec, pdf: self.p_spec, delta: true });
             }
             let h = self.ggx_sample_visible_normal(wo, u, v);
@@ -362,7 +412,7 @@ impl Bsdf {
             return self.smooth(sample_cosine_hemisphere(u, v));
         }
         if self.delta() {
-            let f_d = Self::dielectric_fresnel_of(p, wo.z, self.eta);
+            let f_d = self.dielectric_fresnel(wo.z);
             let layer = 1.0 - p.specular * f_d.max_element();
             let (wi, scale) =
                 if p.thin { (-wo, 1.0) } else { (refract(wo, Vec3A::Z, self.eta)?, 1.0 / (self.eta * self.eta)) };

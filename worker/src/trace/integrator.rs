@@ -345,6 +345,7 @@ fn scatter_pbr_body(
         });
         let layers = Layers {
             anisotropy: anisotropy.map(|(_, a)| a),
+            iridescence: material.iridescence.as_ref().map(|i| i.params(&texels)),
             sheen: material.sheen.as_ref().map(|sh| sh.params(texels.sheen)),
             coat,
         };

@@ -8,6 +8,7 @@ mod bvh_build;
 pub mod coat;
 mod instanced;
 pub mod integrator;
+pub mod iridescence;
 pub mod microfacet;
 pub mod sampling;
 pub mod sheen;

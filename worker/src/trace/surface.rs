@@ -204,7 +204,7 @@ fn shade_attributes(world: &World, ray: &Ray, hit: &Hit, flat: Surface) -> Surfa
 
 /// What a material's layers need beyond [`Surface`] (whose size every
 /// path pays for, so it carries nothing of theirs): the specular,
-/// transmission, sheen and anisotropy textures' texels, the clear coat's weight and roughness
+/// transmission, sheen, anisotropy and iridescence textures' texels, the clear coat's weight and roughness
 /// texels and its unit normal where that is not `s.ns` (the unmapped normal
 /// under a base normal map, or the coat's own map). Computed again from the
 /// hit, only for materials that have any of these
@@ -226,6 +226,12 @@ pub fn layer_inputs(world: &World, ray_dir: Vec3A, hit: &Hit, s: &Surface, mater
     if let Some(sh) = &material.sheen {
         let color = texel(&sh.color_texture, true).map_or(Vec3A::ONE, |t| Vec3A::from(t.truncate()));
         out.sheen = color.extend(texel(&sh.roughness_texture, false).map_or(1.0, |t| t.w));
+    }
+    if let Some(i) = &material.iridescence {
+        out.iridescence = Vec2::new(
+            texel(&i.texture, false).map_or(1.0, |t| t.x),
+            texel(&i.thickness_texture, false).map_or(1.0, |t| t.y),
+        );
     }
     if let Some(t) = material.anisotropy.as_ref().and_then(|a| texel(&a.texture, false)) {
         out.anisotropy = Vec3A::from(t.truncate());
