@@ -100,6 +100,8 @@ pub struct Bsdf {
     aniso: Option<Anisotropic>,
     /// The base's iridescent film, if the material has one.
     film: Option<IridescenceParams>,
+    /// Neither anisotropy nor a film: the base's copies without their branches.
+    plain: bool,
     /// The sheen, if the material has one.
     sheen: Option<SheenLobe>,
     /// The clear coat, if the material has one.
@@ -133,6 +135,7 @@ impl Bsdf {
             base_weight: total,
             aniso: None,
             film: None,
+            plain: true,
             sheen: None,
             coat: None,
         }
@@ -149,6 +152,7 @@ impl Bsdf {
             b.p.alpha = a.alpha_x.max(a.alpha_y);
         }
         b.film = layers.iridescence.filter(|f| f.factor > 0.0);
+        b.plain = b.aniso.is_none() && b.film.is_none();
         let mut below_coat = b.base_weight;
         if let Some(s) = layers.sheen {
             b.sheen = SheenLobe::new(&s, wo, b.base_weight);
@@ -169,24 +173,24 @@ impl Bsdf {
 
     /// D(h)·G2(wo, wi) of the base's GGX.
     #[inline(always)]
-    fn ggx_dg(&self, h: Vec3A, wo: Vec3A, wi: Vec3A) -> f32 {
-        match &self.aniso {
+    fn ggx_dg<const PLAIN: bool>(&self, h: Vec3A, wo: Vec3A, wi: Vec3A) -> f32 {
+        match if PLAIN { &None } else { &self.aniso } {
             None => ggx_d(self.p.alpha, h.z) * smith_g2(self.p.alpha, wo.z, wi.z),
             Some(a) => a.d(h) * a.g2(wo, wi),
         }
     }
 
     #[inline(always)]
-    fn ggx_visible_normal_pdf(&self, wo: Vec3A, h: Vec3A) -> f32 {
-        match &self.aniso {
+    fn ggx_visible_normal_pdf<const PLAIN: bool>(&self, wo: Vec3A, h: Vec3A) -> f32 {
+        match if PLAIN { &None } else { &self.aniso } {
             None => visible_normal_pdf(wo, h, self.p.alpha),
             Some(a) => a.visible_normal_pdf(wo, h),
         }
     }
 
     #[inline(always)]
-    fn ggx_sample_visible_normal(&self, wo: Vec3A, u: f32, v: f32) -> Vec3A {
-        match &self.aniso {
+    fn ggx_sample_visible_normal<const PLAIN: bool>(&self, wo: Vec3A, u: f32, v: f32) -> Vec3A {
+        match if PLAIN { &None } else { &self.aniso } {
             None => sample_visible_normal(wo, self.p.alpha, u, v),
             Some(a) => a.sample_visible_normal(wo, u, v),
         }
@@ -195,9 +199,9 @@ impl Bsdf {
     /// The dielectric layer's Fresnel at cos θ = `cos` (to the microfacet),
     /// through any iridescent film.
     #[inline(always)]
-    fn dielectric_fresnel(&self, cos: f32) -> Vec3A {
+    fn dielectric_fresnel<const PLAIN: bool>(&self, cos: f32) -> Vec3A {
         let f = Self::dielectric_fresnel_of(&self.p, cos, self.eta);
-        match &self.film {
+        match if PLAIN { &None } else { &self.film } {
             None => f,
             Some(film) => self.through_film(f, film, cos, self.p.f0),
         }
@@ -205,9 +209,9 @@ impl Bsdf {
 
     /// The conductor's Fresnel (Schlick of the base colour), through any film.
     #[inline(always)]
-    fn metal_fresnel(&self, cos: f32) -> Vec3A {
+    fn metal_fresnel<const PLAIN: bool>(&self, cos: f32) -> Vec3A {
         let f = schlick(self.p.base, cos);
-        match &self.film {
+        match if PLAIN { &None } else { &self.film } {
             None => f,
             Some(film) => self.through_film(f, film, cos, self.p.base),
         }
@@ -278,8 +282,20 @@ impl Bsdf {
         (f * s.base_scale(wi) + f_s, pdf * (1.0 - s.p) + pdf_s * s.p)
     }
 
-    /// [`Self::eval`] of the base alone, without its layers.
+    /// [`Self::eval_base_of`], the copy without anisotropy and film
+    /// branches when the material has neither (so it pays one branch here).
+    #[inline(always)]
     fn eval_base(&self, wi: Vec3A) -> (Vec3A, f32) {
+        if self.plain {
+            self.eval_base_of::<true>(wi)
+        } else {
+            self.eval_base_of::<false>(wi)
+        }
+    }
+
+    /// [`Self::eval`] of the base alone, without its layers; `PLAIN`: no
+    /// anisotropy and no film.
+    fn eval_base_of<const PLAIN: bool>(&self, wi: Vec3A) -> (Vec3A, f32) {
         let (p, wo) = (&self.p, self.wo);
         let dielectric = 1.0 - p.metallic;
         if wi.z > 0.0 {
@@ -288,26 +304,26 @@ impl Bsdf {
             if h == Vec3A::ZERO || cos_oh <= 0.0 {
                 return (Vec3A::ZERO, 0.0);
             }
-            let f_d = self.dielectric_fresnel(cos_oh);
+            let f_d = self.dielectric_fresnel::<PLAIN>(cos_oh);
             let layer = 1.0 - p.specular * f_d.max_element();
             let mut f = p.base * (dielectric * layer * (1.0 - p.transmission) * std::f32::consts::FRAC_1_PI);
             let mut pdf = self.p_diff * cosine_hemisphere_pdf(wi.z);
             if !self.delta() {
-                let spec = self.ggx_dg(h, wo, wi) / (4.0 * wo.z * wi.z);
-                let fresnel = self.metal_fresnel(cos_oh) * p.metallic + f_d * (dielectric * p.specular);
+                let spec = self.ggx_dg::<PLAIN>(h, wo, wi) / (4.0 * wo.z * wi.z);
+                let fresnel = self.metal_fresnel::<PLAIN>(cos_oh) * p.metallic + f_d * (dielectric * p.specular);
                 f += fresnel * spec;
-                pdf += self.p_spec * self.ggx_visible_normal_pdf(wo, h) / (4.0 * cos_oh);
+                pdf += self.p_spec * self.ggx_visible_normal_pdf::<PLAIN>(wo, h) / (4.0 * cos_oh);
             }
             return (f * wi.z, pdf);
         }
         if wi.z < 0.0 && self.p_trans > 0.0 && !self.delta() {
-            return if p.thin { self.eval_thin(wi) } else { self.eval_refraction(wi) };
+            return if p.thin { self.eval_thin::<PLAIN>(wi) } else { self.eval_refraction::<PLAIN>(wi) };
         }
         (Vec3A::ZERO, 0.0)
     }
 
     /// Thin-walled transmission: the reflection lobe mirrored through the surface.
-    fn eval_thin(&self, wi: Vec3A) -> (Vec3A, f32) {
+    fn eval_thin<const PLAIN: bool>(&self, wi: Vec3A) -> (Vec3A, f32) {
         let (p, wo) = (&self.p, self.wo);
         let wr = Vec3A::new(wi.x, wi.y, -wi.z);
         let h = (wo + wr).normalize_or_zero();
@@ -315,14 +331,14 @@ impl Bsdf {
         if h == Vec3A::ZERO || cos_oh <= 0.0 {
             return (Vec3A::ZERO, 0.0);
         }
-        let layer = 1.0 - p.specular * self.dielectric_fresnel(cos_oh).max_element();
-        let spec = self.ggx_dg(h, wo, wr) / (4.0 * wo.z * wr.z);
+        let layer = 1.0 - p.specular * self.dielectric_fresnel::<PLAIN>(cos_oh).max_element();
+        let spec = self.ggx_dg::<PLAIN>(h, wo, wr) / (4.0 * wo.z * wr.z);
         let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * spec * wr.z);
-        (f, self.p_trans * self.ggx_visible_normal_pdf(wo, h) / (4.0 * cos_oh))
+        (f, self.p_trans * self.ggx_visible_normal_pdf::<PLAIN>(wo, h) / (4.0 * cos_oh))
     }
 
     /// Rough refraction into a volume (Walter et al. 2007), radiance transport.
-    fn eval_refraction(&self, wi: Vec3A) -> (Vec3A, f32) {
+    fn eval_refraction<const PLAIN: bool>(&self, wi: Vec3A) -> (Vec3A, f32) {
         let (p, wo, eta) = (&self.p, self.wo, self.eta);
         let mut h = (wo + wi * eta).normalize_or_zero();
         if h.z < 0.0 {
@@ -332,13 +348,13 @@ impl Bsdf {
         if h == Vec3A::ZERO || cos_oh <= 0.0 || cos_ih >= 0.0 {
             return (Vec3A::ZERO, 0.0);
         }
-        let layer = 1.0 - p.specular * self.dielectric_fresnel(cos_oh).max_element();
+        let layer = 1.0 - p.specular * self.dielectric_fresnel::<PLAIN>(cos_oh).max_element();
         let denom = cos_ih + cos_oh / eta;
-        let dg = self.ggx_dg(h, wo, Vec3A::new(wi.x, wi.y, wi.z.abs()));
+        let dg = self.ggx_dg::<PLAIN>(h, wo, Vec3A::new(wi.x, wi.y, wi.z.abs()));
         let ft = dg * (cos_ih * cos_oh).abs() / (denom * denom * wo.z) / (eta * eta);
         let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * ft);
         let dh_dwi = cos_ih.abs() / (denom * denom);
-        (f, self.p_trans * self.ggx_visible_normal_pdf(wo, h) * dh_dwi)
+        (f, self.p_trans * self.ggx_visible_normal_pdf::<PLAIN>(wo, h) * dh_dwi)
     }
 
     /// Draws a direction: `u_lobe` picks the lobe, (u, v) the direction.
@@ -393,17 +409,26 @@ impl Bsdf {
         Some(s)
     }
 
-    /// [`Self::sample`] among the base's lobes.
+    #[inline(always)]
     fn sample_base(&self, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
+        if self.plain {
+            self.sample_base_of::<true>(u_lobe, u, v)
+        } else {
+            self.sample_base_of::<false>(u_lobe, u, v)
+        }
+    }
+
+    /// [`Self::sample`] among the base's lobes; `PLAIN` as for [`Self::eval_base_of`].
+    fn sample_base_of<const PLAIN: bool>(&self, u_lobe: f32, u: f32, v: f32) -> Option<BsdfSample> {
         let (p, wo) = (&self.p, self.wo);
         if u_lobe < self.p_spec {
             if self.delta() {
                 let wi = Vec3A::new(-wo.x, -wo.y, wo.z);
-                let f = self.metal_fresnel(wo.z) * p.metallic
-                    + self.dielectric_fresnel(wo.z) * ((1.0 - p.metallic) * p.specular);
+                let f = self.metal_fresnel::<PLAIN>(wo.z) * p.metallic
+                    + self.dielectric_fresnel::<PLAIN>(wo.z) * ((1.0 - p.metallic) * p.specular);
                 return Some(BsdfSample { wi, weight: f / self.p_spec, pdf: self.p_spec, delta: true });
             }
-            let h = self.ggx_sample_visible_normal(wo, u, v);
+            let h = self.ggx_sample_visible_normal::<PLAIN>(wo, u, v);
             let wi = h * (2.0 * wo.dot(h)) - wo;
             // a reflection below the surface is lost (single scattering)
             return if wi.z > 0.0 { self.smooth(wi) } else { None };
@@ -412,14 +437,14 @@ impl Bsdf {
             return self.smooth(sample_cosine_hemisphere(u, v));
         }
         if self.delta() {
-            let f_d = self.dielectric_fresnel(wo.z);
+            let f_d = self.dielectric_fresnel::<PLAIN>(wo.z);
             let layer = 1.0 - p.specular * f_d.max_element();
             let (wi, scale) =
                 if p.thin { (-wo, 1.0) } else { (refract(wo, Vec3A::Z, self.eta)?, 1.0 / (self.eta * self.eta)) };
             let f = p.base * ((1.0 - p.metallic) * layer * p.transmission * scale);
             return Some(BsdfSample { wi, weight: f / self.p_trans, pdf: self.p_trans, delta: true });
         }
-        let h = self.ggx_sample_visible_normal(wo, u, v);
+        let h = self.ggx_sample_visible_normal::<PLAIN>(wo, u, v);
         let wi = if p.thin {
             let wr = h * (2.0 * wo.dot(h)) - wo;
             Vec3A::new(wr.x, wr.y, -wr.z)
