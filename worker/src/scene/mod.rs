@@ -23,6 +23,7 @@ pub mod document;
 mod draco;
 pub mod environment;
 pub mod instancing;
+pub mod layers;
 pub mod light;
 pub mod material;
 pub mod mesh;
