@@ -19,6 +19,9 @@ as data: URIs) and the environment map scenes/sky.hdr. Pure Python.
                      over black plastic, half a film, one over steel and
                      one whose thickness follows a gradient texture; under
                      sky.hdr
+  dispersion.gltf    three glass spheres (KHR_materials_dispersion 0, 2
+                     and 10) over a fine checker under sky.hdr: colour
+                     fringes in the refracted checker
   glass.gltf         a glass sphere (transmission + volume) on a checker
                      floor, lit by a small area light: caustics
   features.gltf      vertex colours, an alpha-masked leaf texture, an
@@ -416,6 +419,25 @@ def glass():
     d.write("glass.gltf")
 
 
+def dispersion():
+    d = Doc("dispersion")
+    for e in ("KHR_materials_transmission", "KHR_materials_volume", "KHR_materials_dispersion", "KHR_materials_specular"):
+        d.use(e)
+    floor_tex = d.texture(64, 64, checker(64, 4, (240, 240, 240, 255), (15, 15, 15, 255)), nearest=True)
+    floor = d.material({"name": "Floor", "pbrMetallicRoughness": {"baseColorTexture": {"index": floor_tex}, "metallicFactor": 0.0, "roughnessFactor": 1.0},
+                        "extensions": {"KHR_materials_specular": {"specularFactor": 0.0}}})
+    d.node({"name": "Floor", "mesh": d.mesh("Floor", [d.primitive(quad([(-6, 0, 4), (6, 0, 4), (6, 0, -4), (-6, 0, -4)], 6.0), floor)])})
+    for i, disp in enumerate((0.0, 2.0, 10.0)):
+        ext = {"KHR_materials_transmission": {"transmissionFactor": 1.0}, "KHR_materials_volume": {"thicknessFactor": 1.0}}
+        if disp:
+            ext["KHR_materials_dispersion"] = {"dispersion": disp}
+        m = d.material({"name": f"Glass dispersion {disp:g}", "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 1], "metallicFactor": 0.0,
+                        "roughnessFactor": 0.0}, "extensions": ext})
+        d.node({"name": f"Glass {i}", "mesh": d.mesh(f"Glass {i}", [d.primitive(sphere(-2.5 + 2.5 * i, 1.0, 0.0, 1.0, 64, 32), m)])})
+    d.camera((0.0, 3.5, 7.5), (0.0, 0.8, 0.0), 36.0)
+    d.write("dispersion.gltf")
+
+
 def features():
     d = Doc("features")
     d.use("KHR_lights_punctual")
@@ -522,6 +544,7 @@ if __name__ == "__main__":
     sheen()
     brushed()
     iridescent()
+    dispersion()
     glass()
     features()
     sky_hdr(os.path.join(HERE, "sky.hdr"))

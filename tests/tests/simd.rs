@@ -48,13 +48,14 @@ fn the_portable_and_avx2_path_loops_render_the_same_images() {
     // alpha cut-outs and kept instances (the walks that let rays through),
     // refraction, textures, clear coats (their own normal under a normal
     // map), sheens (their albedo table is built inside whichever copy
-    // runs), anisotropic GGX, thin films
+    // runs), anisotropic GGX, thin films, dispersion's channel choice
     for (name, extra) in [
         ("materials.gltf", &["--environment", sky][..]),
         ("coated.gltf", &["--environment", sky][..]),
         ("sheen.gltf", &["--environment", sky][..]),
         ("brushed.gltf", &["--environment", sky][..]),
         ("iridescent.gltf", &["--environment", sky][..]),
+        ("dispersion.gltf", &["--environment", sky][..]),
         ("features.gltf", &["--instances", "keep"][..]),
         ("glass.gltf", &[][..]),
         ("textured.gltf", &[][..]),

@@ -407,7 +407,15 @@ fn shipped(name: &str) -> Scene {
 
 #[test]
 fn textured_scenes_are_bit_identical_across_tile_sizes() {
-    for name in ["textured.gltf", "features.gltf", "coated.gltf", "sheen.gltf", "brushed.gltf", "iridescent.gltf"] {
+    for name in [
+        "textured.gltf",
+        "features.gltf",
+        "coated.gltf",
+        "sheen.gltf",
+        "brushed.gltf",
+        "iridescent.gltf",
+        "dispersion.gltf",
+    ] {
         let mut scene = shipped(name);
         if scene.punctual.is_empty() && scene.materials.iter().all(|m| !m.is_emissive()) {
             // the layered scenes are lit by an environment: a sky brighter near the zenith
@@ -467,4 +475,9 @@ fn shipped_feature_scenes_load_what_they_use() {
     let films: Vec<_> = i.materials.iter().filter_map(|m| m.iridescence.as_ref()).collect();
     assert_eq!(films.len(), 5);
     assert_eq!(films.iter().filter(|f| f.thickness_texture.is_some()).count(), 1);
+    let d = shipped("dispersion.gltf");
+    assert!(d.warnings.iter().all(|w| w.contains("no lights")), "{:?}", d.warnings);
+    let mut dispersions: Vec<f32> = d.materials.iter().filter(|m| !m.thin).map(|m| m.dispersion).collect();
+    dispersions.sort_by(f32::total_cmp);
+    assert_eq!(dispersions, [0.0, 2.0, 10.0]);
 }

@@ -221,13 +221,16 @@ fn unmodelled_features_warn_once() {
     let b = simple();
     let json = b
         .to_json()
-        .replace("\"extensionsUsed\":[", "\"extensionsUsed\":[\"EXT_lights_image_based\",\"KHR_materials_dispersion\",")
-        .replacen("\"extensions\":{", "\"extensions\":{\"KHR_materials_dispersion\":{},", 2);
+        .replace(
+            "\"extensionsUsed\":[",
+            "\"extensionsUsed\":[\"EXT_lights_image_based\",\"KHR_materials_pbrSpecularGlossiness\",",
+        )
+        .replacen("\"extensions\":{", "\"extensions\":{\"KHR_materials_pbrSpecularGlossiness\":{},", 2);
     let s = load_bytes(json.as_bytes(), None, Path::new("w.gltf"), &CameraChoice::First).unwrap();
     assert!(s.warnings.iter().any(|w| w.contains("EXT_lights_image_based")), "{:?}", s.warnings);
     // one aggregated line for the feature, with the count
-    let dispersion: Vec<_> = s.warnings.iter().filter(|w| w.contains("dispersion")).collect();
-    assert_eq!(dispersion.len(), 1, "{:?}", s.warnings);
-    assert!(dispersion[0].contains("1 material (material 0)"), "{dispersion:?}");
+    let spec_gloss: Vec<_> = s.warnings.iter().filter(|w| w.contains("specular-glossiness")).collect();
+    assert_eq!(spec_gloss.len(), 1, "{:?}", s.warnings);
+    assert!(spec_gloss[0].contains("1 material (material 0)"), "{spec_gloss:?}");
     let _ = Arc::new(World::new(s));
 }

@@ -14,7 +14,7 @@ use super::warnings::Warnings;
 use super::SceneError;
 
 /// Extensions this renderer models, so files that require them render.
-pub const SUPPORTED_EXTENSIONS: [&str; 17] = [
+pub const SUPPORTED_EXTENSIONS: [&str; 18] = [
     "KHR_materials_emissive_strength",
     "KHR_lights_punctual",
     "KHR_materials_ior",
@@ -23,6 +23,7 @@ pub const SUPPORTED_EXTENSIONS: [&str; 17] = [
     "KHR_materials_sheen",
     "KHR_materials_anisotropy",
     "KHR_materials_iridescence",
+    "KHR_materials_dispersion",
     "KHR_materials_transmission",
     "KHR_materials_volume",
     "KHR_materials_unlit",

@@ -70,6 +70,9 @@ pub struct Material {
     pub anisotropy: Option<Box<Anisotropy>>,
     /// KHR_materials_iridescence, when its factor is above 0.
     pub iridescence: Option<Box<Iridescence>>,
+    /// KHR_materials_dispersion's 20/V (V the Abbe number); 0: none. Only
+    /// a volume (transmission with KHR_materials_volume) disperses.
+    pub dispersion: f32,
     /// KHR_materials_specular's and _transmission's textures, if any.
     pub layer_textures: Option<Box<LayerTextures>>,
     /// A hit needs [`crate::trace::surface::layer_inputs`]: some texture
@@ -104,6 +107,7 @@ impl Material {
             sheen: None,
             anisotropy: None,
             iridescence: None,
+            dispersion: 0.0,
             layer_textures: None,
             looks_up_layers: false,
         }
@@ -199,14 +203,33 @@ impl Material {
         if let Some(v) = m.extension_value("KHR_materials_iridescence") {
             mat.iridescence = Iridescence::from_json(v)?.map(Box::new);
         }
+        if let Some(v) = m.extension_value("KHR_materials_dispersion") {
+            let d = v.get("dispersion").map(|d| d.as_f64().filter(|d| d.is_finite() && *d >= 0.0));
+            match d {
+                None => {}
+                Some(None) => {
+                    return Err(
+                        "KHR_materials_dispersion's dispersion is not a number ≥ 0 (it is 20 / the Abbe number)"
+                            .to_string(),
+                    )
+                }
+                Some(Some(d)) => mat.dispersion = (d as f32).min(1000.0),
+            }
+            if mat.dispersion > 0.0 && mat.thin {
+                warn.add(
+                    "dispersion without KHR_materials_volume (a thin surface does not disperse)",
+                    "material",
+                    &name,
+                );
+            }
+        }
         if let Some(v) = m.extension_value("KHR_materials_anisotropy") {
             mat.anisotropy = Anisotropy::from_json(v)?.map(Box::new);
         }
         // occlusionTexture is ignored on purpose: a path tracer computes occlusion
-        for (ext, what) in [
-            ("KHR_materials_dispersion", "dispersion"),
-            ("KHR_materials_pbrSpecularGlossiness", "specular-glossiness (the metallic-roughness values are used)"),
-        ] {
+        for (ext, what) in
+            [("KHR_materials_pbrSpecularGlossiness", "specular-glossiness (the metallic-roughness values are used)")]
+        {
             if m.extension_value(ext).is_some() {
                 warn.add(format!("{what} is not modelled"), "material", &name);
             }
@@ -292,6 +315,20 @@ impl Material {
             p.f0 = (self.specular_color * t.specular_color * f0_from_ior(self.ior)).min(Vec3A::ONE);
             p.transmission = (self.transmission * t.transmission).clamp(0.0, 1.0);
         }
+        p
+    }
+
+    /// `p` with the IOR of colour channel `channel` (0 R, 1 G, 2 B) of a
+    /// dispersive material: the extension's spread of (ior − 1)·0.025·
+    /// dispersion either side of the green channel's `ior`, F0 to match.
+    pub fn dispersed(&self, mut p: PbrParams, channel: u8) -> PbrParams {
+        let half_spread = (self.ior - 1.0) * 0.025 * self.dispersion;
+        let ior = (self.ior + half_spread * (channel as f32 - 1.0)).max(1.0);
+        let f0 = f0_from_ior(self.ior);
+        if f0 > 0.0 {
+            p.f0 = (p.f0 * (f0_from_ior(ior) / f0)).min(Vec3A::ONE);
+        }
+        p.ior = ior;
         p
     }
 

@@ -1,5 +1,5 @@
 //! What a scene uses that is not modelled, aggregated: one line per
-//! feature with a count and the first few names ("dispersion is not modelled:
+//! feature with a count and the first few names ("specular-glossiness is not modelled:
 //! 3 materials (Cloth, Seat, …)"), never one line per element.
 
 use std::collections::BTreeMap;
@@ -55,7 +55,7 @@ mod tests {
     fn one_line_per_feature() {
         let mut w = Warnings::default();
         for name in ["Cloth", "Seat", "Cloth", "Rug", "Sofa"] {
-            w.add("dispersion is not modelled", "material", name);
+            w.add("specular-glossiness is not modelled", "material", name);
         }
         w.add("vertex colour set 1 is not modelled", "mesh", "Tree");
         w.note("animations are not modelled: the scene is rendered at rest");
@@ -64,7 +64,7 @@ mod tests {
             w.lines(),
             vec![
                 "animations are not modelled: the scene is rendered at rest".to_string(),
-                "dispersion is not modelled: 4 materials (Cloth, Seat, Rug, …)".to_string(),
+                "specular-glossiness is not modelled: 4 materials (Cloth, Seat, Rug, …)".to_string(),
                 "vertex colour set 1 is not modelled: 1 mesh (Tree)".to_string(),
             ]
         );

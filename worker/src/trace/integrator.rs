@@ -16,7 +16,7 @@ use crate::rng::SampleRng;
 use crate::scene::camera::Ray;
 use crate::scene::light::LightSample;
 use crate::scene::material::{reflect, BsdfKind, Material};
-use crate::trace::bsdf::{Bsdf, Layers};
+use crate::trace::bsdf::{Bsdf, Layers, PbrParams};
 use crate::trace::bvh::Hit;
 use crate::trace::sampling::{cosine_hemisphere_pdf, frame_from_normal, power_heuristic, sample_cosine_hemisphere};
 use crate::trace::surface::{layer_inputs, passes_through, shade, Surface, MAX_PASS_THROUGH};
@@ -200,6 +200,9 @@ struct PathState {
     segments: u32,
     /// Absorption σ of the volume the ray travels in (None outside).
     sigma: Option<Vec3A>,
+    /// The colour channel a dispersive refraction chose (0 R, 1 G, 2 B):
+    /// from then on the path carries that channel alone, ×3.
+    channel: Option<u8>,
 }
 
 /// Next-event estimation's contribution of one light sample, before beta:
@@ -314,6 +317,9 @@ fn scatter_pbr_body(
     if let Some(t) = &texels {
         params = material.with_layer_texels(params, t);
     }
+    if material.dispersion > 0.0 && !material.thin && params.transmission > 0.0 {
+        params = disperse(material, params, st, rng);
+    }
     let anisotropy = material.anisotropy.as_ref().map(|a| a.params(params.alpha, &texels.unwrap_or_default()));
     let (t, b) = match anisotropy {
         // the frame turned so that x is the anisotropy direction: the
@@ -382,6 +388,31 @@ fn scatter_pbr_body(
     Some(Scatter { wi, through })
 }
 
+/// Random numbers for a path's channel choice start here (beyond the
+/// pass-through decisions', so adding them changed no other sample).
+const DISPERSION_DIMENSION: u64 = 1 << 41;
+
+/// `KHR_materials_dispersion`: the IOR of one colour channel. The first
+/// dispersive vertex of a path picks the channel uniformly and keeps only
+/// it, ×3 (an unbiased estimate of each channel); later ones use the same.
+#[cold]
+#[inline(never)]
+fn disperse(material: &Material, params: PbrParams, st: &mut PathState, rng: &mut SampleRng) -> PbrParams {
+    let channel = match st.channel {
+        Some(c) => c,
+        None => {
+            rng.set_dimension(DISPERSION_DIMENSION + st.segments as u64);
+            let c = ((rng.next_f32() * 3.0) as u8).min(2);
+            let mut only = Vec3A::ZERO;
+            only[c as usize] = 3.0;
+            st.beta *= only;
+            st.channel = Some(c);
+            c
+        }
+    };
+    material.dispersed(params, channel)
+}
+
 /// Adds what a ray that leaves the scene sees: the constant background and
 /// the environment map (MIS-weighted against NEE's environment samples).
 #[inline]
@@ -448,7 +479,14 @@ pub fn trace_path(
     let max_segments =
         if settings.max_depth < 0 { HARD_MAX_DEPTH } else { (settings.max_depth as u32).min(HARD_MAX_DEPTH) };
     let roulette = settings.max_depth < 0;
-    let mut st = PathState { radiance: Vec3A::ZERO, beta: Vec3A::ONE, prev_bsdf_pdf: None, segments: 1, sigma: None };
+    let mut st = PathState {
+        radiance: Vec3A::ZERO,
+        beta: Vec3A::ONE,
+        prev_bsdf_pdf: None,
+        segments: 1,
+        sigma: None,
+        channel: None,
+    };
     let mut ray = camera_ray;
     let mut g = 0.0f32;
     let mut depth = f32::INFINITY;
