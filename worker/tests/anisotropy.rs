@@ -31,11 +31,7 @@ fn brushed_floor() -> Value {
 }
 
 fn anisotropy(v: &mut Value, a: Value) {
-    v["materials"][0]["extensions"]["KHR_materials_anisotropy"] = a;
-    let used = v["extensionsUsed"].as_array_mut().unwrap();
-    if !used.contains(&json!("KHR_materials_anisotropy")) {
-        used.push(json!("KHR_materials_anisotropy"));
-    }
+    set_extension(v, 0, "KHR_materials_anisotropy", a);
 }
 
 /// The mean radiance (R) of a 4×4 image at 256 spp.

@@ -12,11 +12,7 @@ use worker::scene::CameraChoice;
 use worker::{Rect, World};
 
 fn sheen(v: &mut Value, sheen: Value) {
-    v["materials"][0]["extensions"]["KHR_materials_sheen"] = sheen;
-    let used = v["extensionsUsed"].as_array_mut().unwrap();
-    if !used.contains(&json!("KHR_materials_sheen")) {
-        used.push(json!("KHR_materials_sheen"));
-    }
+    set_extension(v, 0, "KHR_materials_sheen", sheen);
 }
 
 /// The mean RGB of a 4×4 image under the unit sky at 256 spp.

@@ -26,11 +26,7 @@ fn black_glossy_floor() -> Value {
 }
 
 fn film(v: &mut Value, f: Value) {
-    v["materials"][0]["extensions"]["KHR_materials_iridescence"] = f;
-    let used = v["extensionsUsed"].as_array_mut().unwrap();
-    if !used.contains(&json!("KHR_materials_iridescence")) {
-        used.push(json!("KHR_materials_iridescence"));
-    }
+    set_extension(v, 0, "KHR_materials_iridescence", f);
 }
 
 fn lit(v: &Value) -> [f64; 3] {

@@ -119,6 +119,16 @@ pub fn add_planar_uv(v: &mut Value, mesh: usize) {
     v["meshes"][mesh]["primitives"][0]["attributes"]["TEXCOORD_0"] = json!(acc);
 }
 
+/// Sets material `material`'s extension `ext` to `value`, naming it in
+/// `extensionsUsed` once.
+pub fn set_extension(v: &mut Value, material: usize, ext: &str, value: Value) {
+    v["materials"][material]["extensions"][ext] = value;
+    let used = v["extensionsUsed"].as_array_mut().unwrap();
+    if !used.contains(&json!(ext)) {
+        used.push(json!(ext));
+    }
+}
+
 /// `s` under a uniform unit sky.
 pub fn under_unit_sky(mut s: Scene) -> Scene {
     s.environment = Some(worker::scene::environment::Environment::new(1, 1, vec![[1.0; 3]], 1.0, 0.0).unwrap());
