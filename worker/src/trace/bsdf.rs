@@ -166,11 +166,6 @@ impl Bsdf {
         b
     }
 
-    /// The BSDF under a clear coat (weight 0: the one [`Self::new`] makes).
-    pub fn coated(p: PbrParams, coat: CoatParams, wo: Vec3A, entering: bool) -> Self {
-        Self::layered(p, &Layers { coat: Some(coat), ..Layers::default() }, wo, entering)
-    }
-
     /// D(h)·G2(wo, wi) of the base's GGX.
     #[inline(always)]
     fn ggx_dg<const PLAIN: bool>(&self, h: Vec3A, wo: Vec3A, wi: Vec3A) -> f32 {

@@ -238,13 +238,18 @@ fn lambert_special_case_is_exact() {
     assert!((s.weight - p.base).abs().max_element() < 1e-5);
 }
 
+/// The BSDF under a clear coat alone.
+fn coated(p: PbrParams, coat: CoatParams, wo: Vec3A, entering: bool) -> Bsdf {
+    layered(p, None, Some(coat), wo, entering)
+}
+
 /// A coat of `weight` and roughness `roughness` about the shading normal.
 fn coat(weight: f32, roughness: f32) -> CoatParams {
     CoatParams { weight, alpha: alpha_from_roughness(roughness), normal: Vec3A::Z }
 }
 
 fn assert_coated_fits(p: PbrParams, c: CoatParams, theta: f32, what: &str) {
-    let bsdf = Bsdf::coated(p, c, wo_at(theta), true);
+    let bsdf = coated(p, c, wo_at(theta), true);
     let pv = chi2(&bsdf, (theta as u64) * 104_729 + (c.alpha * 1e4) as u64);
     assert!(pv > 1e-4, "{what} (coat roughness² {}, θ {theta}°): χ² p-value {pv:e}", c.alpha);
 }
@@ -269,7 +274,7 @@ fn a_smooth_coat_reflects_its_fresnel_share() {
     // weight is exactly c·F_c(cos θo) = c·(0.04 + 0.96·(1 − cos θo)⁵)
     let black = PbrParams { base: Vec3A::ZERO, specular: 0.0, ..params(1.0, 0.0) };
     for (theta, weight) in [(0.0f32, 1.0f32), (60.0, 1.0), (60.0, 0.5)] {
-        let b = Bsdf::coated(black, coat(weight, 0.0), wo_at(theta), true);
+        let b = coated(black, coat(weight, 0.0), wo_at(theta), true);
         assert_eq!(b.coat_probability(), 1.0);
         let s = b.sample(0.3, 0.5, 0.5).unwrap();
         let cos = libm::cosf(theta.to_radians());
@@ -285,20 +290,20 @@ fn a_coat_takes_from_the_base_what_it_reflects() {
     // c·F_c of the mirror sums to 1 at every angle (albedo by sampling)
     let white = PbrParams { base: Vec3A::ONE, specular: 0.0, ..params(1.0, 0.0) };
     for theta in [0.0f32, 45.0, 80.0] {
-        let a = albedo_of(&Bsdf::coated(white, coat(1.0, 0.0), wo_at(theta), true));
+        let a = albedo_of(&coated(white, coat(1.0, 0.0), wo_at(theta), true));
         assert!((a - 1.0).abs() < 2e-3, "θ {theta}: albedo {a}");
     }
     // a rough coat loses what single scattering loses, never more than it has
     for cr in [0.3f32, 1.0] {
         for theta in [0.0f32, 60.0, 85.0] {
             let metal = PbrParams { base: Vec3A::ONE, ..params(0.5, 1.0) };
-            let a = albedo_of(&Bsdf::coated(metal, coat(1.0, cr), wo_at(theta), true));
+            let a = albedo_of(&coated(metal, coat(1.0, cr), wo_at(theta), true));
             assert!(a <= 1.005 && a > 0.3, "coat roughness {cr} over metal, θ {theta}: albedo {a}");
         }
     }
     // weight 0 is the material without a coat, bit for bit
     let p = params(0.4, 0.3);
-    let (a, b) = (Bsdf::new(p, wo_at(30.0), true), Bsdf::coated(p, coat(0.0, 0.2), wo_at(30.0), true));
+    let (a, b) = (Bsdf::new(p, wo_at(30.0), true), coated(p, coat(0.0, 0.2), wo_at(30.0), true));
     let wi = Vec3A::new(-0.5, 0.3, 0.81).normalize();
     assert_eq!(a.eval(wi), b.eval(wi));
     assert_eq!(a.sample(0.7, 0.2, 0.9).map(|s| s.weight), b.sample(0.7, 0.2, 0.9).map(|s| s.weight));
@@ -307,7 +312,7 @@ fn a_coat_takes_from_the_base_what_it_reflects() {
 #[test]
 fn a_coat_normal_facing_away_shows_no_coat() {
     let away = CoatParams { normal: Vec3A::new(-0.8, 0.0, -0.6), ..coat(1.0, 0.2) };
-    let b = Bsdf::coated(params(0.5, 0.0), away, wo_at(30.0), true);
+    let b = coated(params(0.5, 0.0), away, wo_at(30.0), true);
     assert_eq!(b.coat_probability(), 0.0);
     let plain = Bsdf::new(params(0.5, 0.0), wo_at(30.0), true);
     assert_eq!(b.eval(wo_at(10.0)), plain.eval(wo_at(10.0)));
