@@ -196,7 +196,8 @@ impl SheenLobe {
         // reflect more than arrives (E up to 2.7 at r_min): there the lobe
         // is scaled to E = 1, the one place it leaves the extension's formula
         let color = color / e_o.max(1.0);
-        let weight = super::bsdf::luminance(color) * e_o.min(1.0);
+        // what the (scaled) lobe reflects toward `wo`: its colour × E
+        let weight = super::bsdf::luminance(color) * e_o;
         let rest = scale_o * base_weight;
         let p = if rest > 0.0 && rest.is_finite() { weight / (weight + rest) } else { 1.0 };
         Some(Self { color, alpha, roughness, strength, lambda_o: charlie_lambda(alpha, wo.z), scale_o, p, weight })
@@ -295,6 +296,18 @@ mod tests {
         // the base's scaling never exceeds the view side's
         assert!(lobe.base_scale(Vec3A::new(0.0, 0.99, 0.141)) <= lobe.scale_o);
         assert_eq!(lobe.base_scale(Vec3A::new(0.0, 0.0, -1.0)), lobe.scale_o);
+    }
+
+    #[test]
+    fn the_lobe_weight_is_what_it_reflects_even_where_it_is_scaled() {
+        // a smooth half-white sheen seen near the horizon: E > 1, so the
+        // lobe is scaled to reflect its colour exactly; its weight (which
+        // sets the lobe probabilities) is that colour's luminance
+        let wo = Vec3A::new((1.0f32 - 0.02 * 0.02).sqrt(), 0.0, 0.02);
+        assert!(directional_albedo(wo.z, MIN_ROUGHNESS) > 1.5);
+        let half = SheenParams { color: Vec3A::splat(0.5), roughness: 0.0 };
+        let lobe = SheenLobe::new(&half, wo, 1.0).unwrap();
+        assert!((lobe.weight - 0.5).abs() < 1e-3, "weight {}", lobe.weight);
     }
 
     #[test]
